@@ -1,0 +1,76 @@
+"""Named scenarios (DESIGN §2, the paper's Table ``tab:scenarios``), versioned.
+
+A scenario is a set of overrides on the defaults. A named scenario never changes silently:
+changed behaviour gets a new version (``S2@v2``) with a note, and the bare name points at the
+newest version.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from carrynet.config import RunConfig, from_dict, load_toml, merge_dicts
+from carrynet.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    version: int
+    description: str
+    settings: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def key(self) -> str:
+        return f"{self.name}@v{self.version}"
+
+
+_ALL = [
+    Scenario("S0", 1, "fixed T_s = 0.060 s, static leader (robot 1), TDMA",
+             {"mac": "tdma", "sampling.policy": "fixed", "leadership.policy": "static"}),
+    Scenario("S1", 1, "delay-aware FF+PI T_s, static leader, TDMA",
+             {"mac": "tdma", "sampling.policy": "delay_aware", "leadership.policy": "static"}),
+    Scenario("S2", 1, "delay-aware FF+PI T_s, random leader every 10 s in its own slot, TDMA",
+             {"mac": "tdma", "sampling.policy": "delay_aware", "leadership.policy": "random"}),
+    Scenario("Baseline", 1, "fixed T_s = 0.060 s, static leader, CSMA with exponential backoff",
+             {"mac": "csma", "sampling.policy": "fixed", "leadership.policy": "static"}),
+    Scenario("S2-RR", 1, "S2 with deterministic round-robin rotation (the paper's proposed fix)",
+             {"mac": "tdma", "sampling.policy": "delay_aware",
+              "leadership.policy": "round_robin"}),
+]
+SCENARIOS: dict[str, Scenario] = {}
+for _s in _ALL:
+    SCENARIOS[_s.key] = _s
+    if _s.name not in SCENARIOS or SCENARIOS[_s.name].version < _s.version:
+        SCENARIOS[_s.name] = _s
+PAPER_SCENARIOS = ("S0", "S1", "S2", "Baseline")
+
+
+def get_scenario(name: str) -> Scenario:
+    try:
+        return SCENARIOS[name]
+    except KeyError:
+        names = sorted({s.name for s in SCENARIOS.values()})
+        raise ConfigError(f"unknown scenario {name!r}; choose one of {', '.join(names)}") from None
+
+
+def scenario_config(name: str, *, n_robots: int | None = None, profile: str | None = None,
+                    seed: int | None = None, overrides: dict[str, Any] | None = None,
+                    config_file: str | Path | None = None) -> RunConfig:
+    """Resolve a scenario: defaults <- config file <- scenario <- explicit arguments <-
+    overrides (later wins)."""
+    sc = get_scenario(name)
+    base = RunConfig().to_dict()
+    if config_file is not None:
+        base = merge_dicts(base, load_toml(config_file))
+    cfg = from_dict(base).with_overrides(dict(sc.settings, scenario=sc.name))
+    explicit: dict[str, Any] = {}
+    if n_robots is not None:
+        explicit["n_robots"] = n_robots
+    if seed is not None:
+        explicit["seed"] = seed
+    if profile is not None:
+        explicit["channel.profile"] = profile
+    return cfg.with_overrides(explicit).with_overrides(overrides)

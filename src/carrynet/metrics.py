@@ -1,0 +1,156 @@
+"""Pure metrics: packet log and plant trace -> numbers, §III-F and DESIGN §1.7.
+
+Time averages of step functions (``D_hat(t)``, ``T_s(t)``) are exact integrals over the
+evaluation window divided by its length. ``D_hat`` is undefined before the first arrival and
+counts as no violation there.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from carrynet.config import RunConfig
+from carrynet.network import PacketLog
+from carrynet.network_kernel import DELIVERED, DROPPED, ERASED, LATE
+
+
+def step_mean(t_s: np.ndarray, v: np.ndarray, t0: float, t1: float,
+              before: float = 0.0) -> float:
+    """Time average over ``[t0, t1)`` of the step function that takes ``v[k]`` from ``t_s[k]``
+    (sorted) until ``t_s[k+1]``, and ``before`` ahead of ``t_s[0]``."""
+    if t1 <= t0:
+        raise ValueError("empty evaluation window")
+    edges = np.concatenate(([t0], np.clip(t_s, t0, t1), [t1]))
+    vals = np.concatenate(([before], v))
+    return float(np.sum(np.diff(edges) * vals) / (t1 - t0))
+
+
+def jain(x: np.ndarray) -> float:
+    """Jain's index ``(sum x)^2 / (N sum x^2)`` in ``[1/N, 1]`` (1 when all are zero)."""
+    x = np.asarray(x, dtype=np.float64)
+    s2 = float(np.sum(x * x))
+    return 1.0 if s2 == 0 else float(np.sum(x) ** 2 / (x.size * s2))
+
+
+def gini(x: np.ndarray) -> float:
+    """Gini coefficient ``sum_ij |x_i - x_j| / (2 N^2 mean)`` in ``[0, (N-1)/N]``."""
+    x = np.asarray(x, dtype=np.float64)
+    m = float(np.mean(x))
+    if m == 0:
+        return 0.0
+    return float(np.abs(x[:, None] - x[None, :]).sum() / (2 * x.size**2 * m))
+
+
+def cov(x: np.ndarray) -> float:
+    """Coefficient of variation: population standard deviation over mean."""
+    x = np.asarray(x, dtype=np.float64)
+    m = float(np.mean(x))
+    return 0.0 if m == 0 else float(np.std(x) / m)
+
+
+def airtime_s(log: PacketLog, n_robots: int, slot_s: float, t0: float, t1: float) -> np.ndarray:
+    """Airtime of each robot ``(n_robots,)``: one slot per packet it transmitted in the window
+    (a CSMA packet dropped before transmission uses none)."""
+    sel = _in_window(log, t0, t1) & (log.status != DROPPED)
+    return np.bincount(log.sender[sel], minlength=n_robots).astype(np.float64) * slot_s
+
+
+def _in_window(log: PacketLog, t0: float, t1: float) -> np.ndarray:
+    return (log.gen_time_s >= t0) & (log.gen_time_s < t1)
+
+
+def comm_metrics(log: PacketLog, cfg: RunConfig) -> dict[str, float | int | list[float]]:
+    """Packet counts, loss, delay statistics, ``J_D``, ``J_rate``, ``C_comm`` parts,
+    ``J_combined``, and airtime fairness over the evaluation window."""
+    t0, t1 = cfg.window_s
+    m = cfg.metrics
+    sel = _in_window(log, t0, t1)
+    st = log.status[sel]
+    n_total = int(st.size)
+    counts = {name: int(np.sum(st == code)) for name, code in
+              (("delivered", DELIVERED), ("erased", ERASED), ("late", LATE),
+               ("dropped", DROPPED))}
+    n_lost = counts["erased"] + counts["late"] + counts["dropped"]
+    d = log.delay_s[sel][st != DROPPED]
+    mean_d = float(np.mean(d)) if d.size else float("nan")
+    p95_d = float(np.percentile(d, 95)) if d.size else float("nan")
+    loss_rate = n_lost / n_total if n_total else float("nan")
+    viol = np.maximum(0.0, log.dhat_s - m.d_star_s) ** 2
+    j_d = m.w_d * step_mean(log.dhat_time_s, viol, t0, t1)
+    j_rate = m.w_rate * step_mean(log.ts_time_s, cfg.frame_s / log.ts_s, t0, t1,
+                                  before=cfg.frame_s / log.ts_s[0])
+    c_loss = m.alpha * loss_rate
+    c_delay = m.beta * mean_d
+    air = airtime_s(log, cfg.n_robots, cfg.tdma.slot_s, t0, t1)
+    return {
+        "packets_attempted": n_total,
+        "packets_delivered": counts["delivered"],
+        "packets_erased": counts["erased"],
+        "packets_late": counts["late"],
+        "packets_dropped": counts["dropped"],
+        "loss_rate": loss_rate,
+        "mean_delay_s": mean_d,
+        "p95_delay_s": p95_d,
+        "mean_ts_s": step_mean(log.ts_time_s, log.ts_s, t0, t1, before=log.ts_s[0]),
+        "mean_dhat_s": step_mean(log.dhat_time_s, log.dhat_s, t0, t1),
+        "J_D": j_d,
+        "J_rate": j_rate,
+        "C_loss": c_loss,
+        "C_delay": c_delay,
+        "C_comm": c_loss + c_delay,
+        "J_combined": j_d + j_rate + c_loss + c_delay,
+        "airtime_s": air.tolist(),
+        "jain": jain(air),
+        "gini": gini(air),
+        "cov": cov(air),
+    }
+
+
+# ---- control metrics (plant trace) ----------------------------------------------------------
+def force_imbalance(force_n: np.ndarray) -> np.ndarray:
+    """``J_imb(t) = sum_i ||F_i - F_mean||^2``: force_n ``(T, N, 2)`` N -> ``(T,)`` N^2."""
+    dev = force_n - force_n.mean(axis=1, keepdims=True)
+    return np.sum(dev * dev, axis=(1, 2))
+
+
+def lyapunov(pos_err_m: np.ndarray, vel_err_m_s: np.ndarray) -> np.ndarray:
+    """``V(t) = sum_i ||x_i - x_i^des||^2 + ||v_i - v_att,i||^2``: ``(T, N, 2)`` -> ``(T,)``."""
+    return np.sum(pos_err_m**2, axis=(1, 2)) + np.sum(vel_err_m_s**2, axis=(1, 2))
+
+
+def segment_peaks(time_s: np.ndarray, x: np.ndarray, segment_s: float,
+                  n_segments: int) -> np.ndarray:
+    """Peak of ``x`` within each mission segment: ``(n_segments,)`` (nan for an empty one)."""
+    seg = np.minimum((time_s / segment_s + 1e-9).astype(np.int64), n_segments - 1)
+    out = np.full(n_segments, np.nan)
+    np.fmax.at(out, seg, x)
+    return out
+
+
+def control_metrics(time_s: np.ndarray, force_n: np.ndarray, pos_err_m: np.ndarray,
+                    vel_err_m_s: np.ndarray, cfg: RunConfig) -> dict[str, float | list[float]]:
+    """``J_imb`` mean and per-segment peaks (raw and normalised by their mean), ``V_ss`` mean
+    and max after the first ``ss_fraction`` of the window, slope of the per-segment V peaks
+    (least-squares line against segment index, in V per segment)."""
+    t0, t1 = cfg.window_s
+    sel = (time_s >= t0) & (time_s < t1)
+    t = time_s[sel]
+    j_imb = force_imbalance(force_n[sel])
+    v = lyapunov(pos_err_m[sel], vel_err_m_s[sel])
+    ms = cfg.mission
+    peaks = segment_peaks(t, j_imb, ms.segment_s, ms.n_segments)
+    v_peaks = segment_peaks(t, v, ms.segment_s, ms.n_segments)
+    ok = np.isfinite(v_peaks)
+    slope = (float(np.polyfit(np.nonzero(ok)[0], v_peaks[ok], 1)[0]) if ok.sum() >= 2
+             else float("nan"))
+    ss = t >= t0 + cfg.metrics.ss_fraction * (t1 - t0)
+    peak_mean = float(np.nanmean(peaks))
+    return {
+        "J_imb_mean": float(np.mean(j_imb)),
+        "J_imb_peak_mean": peak_mean,
+        "J_imb_peaks": peaks.tolist(),
+        "J_imb_peaks_norm": (peaks / peak_mean).tolist() if peak_mean > 0 else peaks.tolist(),
+        "V_ss_mean": float(np.mean(v[ss])),
+        "V_ss_max": float(np.max(v[ss])),
+        "V_peak_slope": slope,
+    }

@@ -1,0 +1,214 @@
+"""Geometry of the payload-and-robots team and the MuJoCo model that carries it.
+
+DESIGN §1.1 and ``docs/plant.md``. Everything is planar: the payload has slide x, slide y and a
+yaw hinge; every robot has slide x and slide y. Joint ``ref`` values equal the initial body
+positions, so ``qpos`` is in world coordinates (m, rad). No geom collides (``contype =
+conaffinity = 0``); gravity plays no role.
+
+``qpos`` / ``qvel`` layout (``nq = nv = 3 + 2 N``)::
+
+    [payload x, payload y, payload yaw, robot0 x, robot0 y, robot1 x, ...]
+
+Actuator layout (``nu = 4 N + 1``)::
+
+    [prop0 x, prop0 y, ..., prop(N-1) y,            motors on the robot slides, ctrl = force N
+     spring0 x, spring0 y, ..., spring(N-1) y,       site -> refsite spring-dampers [A10]
+     yaw]                                            yaw spring-damper on the payload hinge
+
+Sensor layout (``nsensordata = 2 N``): ``jointactuatorfrc`` of robot i's x and y slide, i.e.
+the total applied force ``F_i`` (spring-damper + propulsion) in the world frame.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from carrynet.config import PlantConfig
+
+#: Index of the first robot DOF in qpos/qvel.
+ROBOT_DOF0 = 3
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """Derived team geometry for one team size (all SI).
+
+    ``attach_b_m``: (N, 2) body-frame attachment offsets ``r_i^b``; robot i sits at angle
+    ``45 deg + i * 360 deg / N`` on a circle of radius ``attach_radius_m`` (counter-clockwise,
+    robot 0 at (+0.4, +0.4) for N=4).
+    """
+
+    n_robots: int
+    attach_b_m: np.ndarray
+    attach_radius_m: float
+    box_side_m: float
+    box_height_m: float
+    box_mass_kg: float
+    box_yaw_inertia_kg_m2: float
+    robot_mass_kg: float
+    prop_total_n: float
+    prop_per_robot_n: float
+    kp_n_per_m: float
+    kd_n_s_per_m: float
+    kpsi_n_m_per_rad: float
+    drag_n_s_per_m_kg: float
+
+    @property
+    def total_mass_kg(self) -> float:
+        """Payload plus robots."""
+        return self.box_mass_kg + self.n_robots * self.robot_mass_kg
+
+    @property
+    def box_drag_n_s_per_m(self) -> float:
+        """Joint damping on each payload slide: ``c * m_box`` [A3]."""
+        return self.drag_n_s_per_m_kg * self.box_mass_kg
+
+    @property
+    def robot_drag_n_s_per_m(self) -> float:
+        """Joint damping on each robot slide: ``c * m_r`` [A3]."""
+        return self.drag_n_s_per_m_kg * self.robot_mass_kg
+
+    @property
+    def cruise_speed_m_s(self) -> float:
+        """Steady speed under the full propulsion along one direction:
+        ``K_prop,total / (c * (m_box + N m_r))`` (0.5 m/s at N=4)."""
+        if self.drag_n_s_per_m_kg == 0.0:
+            return math.inf
+        return self.prop_total_n / (self.drag_n_s_per_m_kg * self.total_mass_kg)
+
+    @property
+    def drag_time_constant_s(self) -> float:
+        """Time constant of the rigid-team speed response, ``1 / c`` (1/6 s)."""
+        return math.inf if self.drag_n_s_per_m_kg == 0.0 else 1.0 / self.drag_n_s_per_m_kg
+
+
+def attach_radius_m(plant: PlantConfig, n_robots: int) -> float:
+    """``r(N) = max(r4, spacing / (2 sin(pi/N)))`` with ``r4 = sqrt(2) * attach_offset``."""
+    r4 = math.sqrt(2.0) * plant.attach_offset_m
+    if n_robots <= 4:
+        return r4
+    return max(r4, plant.robot_spacing_m / (2.0 * math.sin(math.pi / n_robots)))
+
+
+def geometry(plant: PlantConfig, n_robots: int) -> Geometry:
+    """Team geometry for ``n_robots`` (DESIGN §1.1, [A1], §IV scaling)."""
+    if n_robots < 2:
+        raise ValueError(f"n_robots must be at least 2, got {n_robots}")
+    r4 = math.sqrt(2.0) * plant.attach_offset_m
+    radius = attach_radius_m(plant, n_robots)
+    angles = math.pi / 4.0 + 2.0 * math.pi * np.arange(n_robots) / n_robots
+    attach = radius * np.column_stack([np.cos(angles), np.sin(angles)])
+    if n_robots == 4 and radius == r4:
+        # exactly the square corners (+-a, +-a), free of cos/sin rounding
+        a = plant.attach_offset_m
+        attach = np.array([[a, a], [-a, a], [-a, -a], [a, -a]])
+    side = plant.box_side_m * radius / r4
+    mass = plant.box_density_kg_m3 * side * side * plant.box_height_m
+    mass4 = plant.box_density_kg_m3 * plant.box_side_m**2 * plant.box_height_m
+    prop_total = plant.kprop_n * mass / mass4
+    attach.setflags(write=False)
+    return Geometry(
+        n_robots=n_robots,
+        attach_b_m=attach,
+        attach_radius_m=radius,
+        box_side_m=side,
+        box_height_m=plant.box_height_m,
+        box_mass_kg=mass,
+        box_yaw_inertia_kg_m2=mass * (side * side + side * side) / 12.0,
+        robot_mass_kg=plant.robot_mass_kg,
+        prop_total_n=prop_total,
+        prop_per_robot_n=prop_total / n_robots,
+        kp_n_per_m=plant.kp_n_per_m,
+        kd_n_s_per_m=plant.kd_n_s_per_m,
+        kpsi_n_m_per_rad=plant.kpsi_n_m_per_rad,
+        drag_n_s_per_m_kg=plant.drag_n_s_per_m_kg,
+    )
+
+
+def _g(x: float) -> str:
+    return repr(float(x))
+
+
+def model_xml(plant: PlantConfig, n_robots: int, *, actuators: bool = True) -> str:
+    """MJCF of the team. ``actuators=False`` gives the bare bodies/joints/damping model used by
+    the plain reference implementation (forces then come through ``qfrc_applied``)."""
+    geo = geometry(plant, n_robots)
+    half = geo.box_side_m / 2.0
+    hh = geo.box_height_m / 2.0
+    izz = geo.box_yaw_inertia_kg_m2
+    ixx = geo.box_mass_kg * (geo.box_side_m**2 + geo.box_height_m**2) / 12.0
+    cb = geo.box_drag_n_s_per_m
+    cr = geo.robot_drag_n_s_per_m
+    robot_r = 0.15
+    mr = geo.robot_mass_kg
+    ir = mr * robot_r * robot_r / 2.0  # irrelevant (no robot rotation), must be positive
+    lines = [
+        '<mujoco model="carrynet">',
+        '  <compiler angle="radian" inertiafromgeom="false"/>',
+        f'  <option timestep="{_g(plant.timestep_s)}" integrator="Euler" gravity="0 0 0">',
+        '    <flag contact="disable"/>',
+        "  </option>",
+        '  <default><geom contype="0" conaffinity="0"/></default>',
+        "  <worldbody>",
+        '    <light pos="0 0 6" dir="0 0 -1"/>',
+        '    <geom name="ground" type="plane" size="0 0 0.1" rgba="0.85 0.85 0.8 1"/>',
+        f'    <body name="payload" pos="0 0 {_g(hh)}">',
+        f'      <inertial pos="0 0 0" mass="{_g(geo.box_mass_kg)}"'
+        f' diaginertia="{_g(ixx)} {_g(ixx)} {_g(izz)}"/>',
+        f'      <joint name="payload_x" type="slide" axis="1 0 0" damping="{_g(cb)}"/>',
+        f'      <joint name="payload_y" type="slide" axis="0 1 0" damping="{_g(cb)}"/>',
+        '      <joint name="payload_yaw" type="hinge" axis="0 0 1"/>',
+        f'      <geom name="box" type="box" size="{_g(half)} {_g(half)} {_g(hh)}"'
+        ' rgba="0.8 0.55 0.3 1"/>',
+    ]
+    for i, (ax, ay) in enumerate(geo.attach_b_m):
+        lines.append(f'      <site name="attach{i}" pos="{_g(ax)} {_g(ay)} 0" size="0.03"/>')
+    lines.append("    </body>")
+    for i, (ax, ay) in enumerate(geo.attach_b_m):
+        lines += [
+            f'    <body name="robot{i}" pos="{_g(ax)} {_g(ay)} {_g(hh)}">',
+            f'      <inertial pos="0 0 0" mass="{_g(mr)}" diaginertia="{_g(ir)} {_g(ir)} {_g(ir)}"/>',
+            f'      <joint name="robot{i}_x" type="slide" axis="1 0 0" ref="{_g(ax)}"'
+            f' damping="{_g(cr)}"/>',
+            f'      <joint name="robot{i}_y" type="slide" axis="0 1 0" ref="{_g(ay)}"'
+            f' damping="{_g(cr)}"/>',
+            f'      <geom type="cylinder" size="{robot_r} {_g(hh + 0.02)}"'
+            ' rgba="0.2 0.4 0.8 0.8"/>',
+            f'      <site name="robot{i}" pos="0 0 0" size="0.03"/>',
+            "    </body>",
+        ]
+    lines.append("  </worldbody>")
+    if actuators:
+        kp, kd = geo.kp_n_per_m, geo.kd_n_s_per_m
+        lines.append("  <actuator>")
+        for i in range(n_robots):
+            for ax in "xy":
+                lines.append(f'    <motor name="prop{i}_{ax}" joint="robot{i}_{ax}" gear="1"/>')
+        for i in range(n_robots):
+            for ax, gear in (("x", "1 0 0 0 0 0"), ("y", "0 1 0 0 0 0")):
+                lines.append(
+                    f'    <general name="spring{i}_{ax}" site="robot{i}" refsite="attach{i}"'
+                    f' gear="{gear}" gainprm="0" biastype="affine"'
+                    f' biasprm="0 {_g(-kp)} {_g(-kd)}"/>'
+                )
+        lines.append(
+            '    <general name="yaw" joint="payload_yaw" gainprm="0" biastype="affine"'
+            f' biasprm="0 {_g(-geo.kpsi_n_m_per_rad)} {_g(-kd)}"/>'
+        )
+        lines.append("  </actuator>")
+        lines.append("  <sensor>")
+        for i in range(n_robots):
+            for ax in "xy":
+                lines.append(f'    <jointactuatorfrc name="force{i}_{ax}" joint="robot{i}_{ax}"/>')
+        lines.append("  </sensor>")
+    lines.append("</mujoco>")
+    return "\n".join(lines) + "\n"
+
+
+def build_model(plant: PlantConfig, n_robots: int, *, actuators: bool = True) -> mujoco.MjModel:
+    """Compile :func:`model_xml`."""
+    return mujoco.MjModel.from_xml_string(model_xml(plant, n_robots, actuators=actuators))

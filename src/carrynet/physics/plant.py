@@ -1,0 +1,313 @@
+"""The fast plant: open-loop MuJoCo rollouts of the team under a per-step command sequence.
+
+The only code outside :mod:`carrynet.physics.reference` that touches ``MjData``. All coupling
+forces are MuJoCo-native actuators (see :mod:`carrynet.physics.model`), so a whole chunk of
+physics steps runs inside ``mujoco.rollout`` with no Python per step; only every
+``stride``-th state is kept. ``docs/plant.md`` has the equations and the numbers.
+
+Timing convention: step ``k`` covers ``[k dt, (k+1) dt)``; command ``u_steps[k]`` is applied
+during it. Trace sample ``j`` is the state at ``t_j = j * stride * dt`` together with the force
+``F_i`` acting during the step that starts there (computed from that state and
+``u_steps[j * stride]``). Samples cover ``[0, horizon)``: ``T = ceil(n_steps / stride)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from mujoco import rollout as mj_rollout
+
+from carrynet.config import RunConfig
+from carrynet.errors import ConfigError, SimulationError
+from carrynet.physics.model import ROBOT_DOF0, Geometry, build_model, geometry
+
+_FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
+
+
+class PlantDiverged(SimulationError):
+    """The plant state turned non-finite or a robot left its grasp (formation error guard)."""
+
+
+@dataclass
+class PlantTrace:
+    """Sampled plant trajectory; ``T`` samples, ``N`` robots, all SI, world frame.
+
+    time_s: (T,) s; payload_pose: (T, 3) x m, y m, yaw rad; payload_vel: (T, 3) vx, vy m/s,
+    yaw rate rad/s; robot_pos_m, robot_vel_m_s: (T, N, 2); force_n: (T, N, 2) total applied
+    force ``F_i`` on robot i (spring-damper + propulsion); pos_err_m: (T, N, 2)
+    ``x_i - x_i^des``; vel_err_m_s: (T, N, 2) ``v_i - v_att,i`` (velocity of the payload's
+    material point at the attachment, [A10]).
+    """
+
+    time_s: np.ndarray
+    payload_pose: np.ndarray
+    payload_vel: np.ndarray
+    robot_pos_m: np.ndarray
+    robot_vel_m_s: np.ndarray
+    force_n: np.ndarray
+    pos_err_m: np.ndarray
+    vel_err_m_s: np.ndarray
+
+
+def state_offsets(model: mujoco.MjModel, spec: int = _FULL) -> dict[str, int]:
+    """Offsets of ``time``, ``qpos`` and ``qvel`` inside a state vector of ``spec``.
+
+    The state layout concatenates the components of ``spec`` in increasing bit order, so the
+    offset of a component is the size of the components with lower bits.
+    """
+    out = {}
+    for name, bit in (
+        ("time", mujoco.mjtState.mjSTATE_TIME),
+        ("qpos", mujoco.mjtState.mjSTATE_QPOS),
+        ("qvel", mujoco.mjtState.mjSTATE_QVEL),
+    ):
+        lower = int(spec) & (int(bit) - 1)
+        out[name] = mujoco.mj_stateSize(model, lower) if lower else 0
+    return out
+
+
+def formation_error_m(geo: Geometry, qpos: np.ndarray) -> np.ndarray:
+    """``|x_i - x_i^des|`` for qpos (k, 3 + 2N): (k, N) m (the guard's cheap form)."""
+    psi = qpos[:, 2:3]
+    c, s = np.cos(psi), np.sin(psi)
+    rx, ry = geo.attach_b_m[:, 0], geo.attach_b_m[:, 1]
+    dx = qpos[:, ROBOT_DOF0::2] - qpos[:, 0:1] - c * rx + s * ry
+    dy = qpos[:, ROBOT_DOF0 + 1 :: 2] - qpos[:, 1:2] - s * rx - c * ry
+    return np.sqrt(dx * dx + dy * dy)
+
+
+def attachment_kinematics(
+    geo: Geometry, qpos: np.ndarray, qvel: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """World attachment points and their material velocities, vectorised.
+
+    qpos, qvel: (..., 3 + 2N). Returns ``x_att = p_b + R(psi) r_i^b`` and
+    ``v_att = v_b + psi_dot z x R(psi) r_i^b``, each (..., N, 2).
+    """
+    psi = qpos[..., 2]
+    c, s = np.cos(psi)[..., None], np.sin(psi)[..., None]
+    rx, ry = geo.attach_b_m[:, 0], geo.attach_b_m[:, 1]
+    wx = c * rx - s * ry  # (..., N): R(psi) r_i^b
+    wy = s * rx + c * ry
+    x_att = np.stack([qpos[..., 0:1] + wx, qpos[..., 1:2] + wy], axis=-1)
+    w = qvel[..., 2:3]
+    v_att = np.stack([qvel[..., 0:1] - w * wy, qvel[..., 1:2] + w * wx], axis=-1)
+    return x_att, v_att
+
+
+class Plant:
+    """The team plant for one configuration; build once, simulate many episodes.
+
+    Not thread-safe (one ``MjData``); use one ``Plant`` per thread or process. Picklable.
+    """
+
+    def __init__(self, cfg: RunConfig, *, chunk_s: float = 2.0) -> None:
+        self.cfg = cfg
+        self.n_robots = cfg.n_robots
+        self.geometry = geometry(cfg.plant, cfg.n_robots)
+        self.model = build_model(cfg.plant, cfg.n_robots)
+        self.timestep_s = float(self.model.opt.timestep)
+        self.n_steps = int(round(cfg.horizon_s / self.timestep_s))
+        self.chunk_s = chunk_s
+        self._data = mujoco.MjData(self.model)
+        self._nstate = mujoco.mj_stateSize(self.model, _FULL)
+        off = state_offsets(self.model)
+        nq, nv = self.model.nq, self.model.nv
+        self._t_ix = off["time"]
+        self._q_sl = slice(off["qpos"], off["qpos"] + nq)
+        self._v_sl = slice(off["qvel"], off["qvel"] + nv)
+        self._initial_state = np.zeros(self._nstate)
+        mujoco.mj_resetData(self.model, self._data)
+        mujoco.mj_getState(self.model, self._data, self._initial_state, _FULL)
+        self._rollout: mj_rollout.Rollout | None = None
+
+    # ---- pickling: the rollout thread-pool handle is rebuilt on demand ------------------------
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_rollout"] = None
+        state["_data"] = None
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._data = mujoco.MjData(self.model)
+
+    # ---- queries ------------------------------------------------------------------------------
+    @property
+    def initial_state(self) -> np.ndarray:
+        """(nstate,) ``mjSTATE_FULLPHYSICS`` vector at t = 0 (robots at x_i^des, at rest)."""
+        return self._initial_state.copy()
+
+    def stride(self, trace_dt_s: float | None = None) -> int:
+        """Physics steps per trace sample (``trace_dt_s`` must be a multiple of the timestep)."""
+        trace_dt = self.cfg.sim.trace_dt_s if trace_dt_s is None else trace_dt_s
+        ratio = trace_dt / self.timestep_s
+        stride = int(round(ratio))
+        if stride < 1 or abs(ratio - stride) > 1e-6 * max(1.0, ratio):
+            raise ConfigError(
+                f"trace_dt_s={trace_dt} must be a positive multiple of timestep_s="
+                f"{self.timestep_s}"
+            )
+        return stride
+
+    def sample_times_s(self, trace_dt_s: float | None = None) -> np.ndarray:
+        """(T,) times of the trace samples, ``j * stride * dt`` for ``j*stride < n_steps``."""
+        return np.arange(0, self.n_steps, self.stride(trace_dt_s)) * self.timestep_s
+
+    # ---- simulation ---------------------------------------------------------------------------
+    def simulate(self, u_steps: np.ndarray, trace_dt_s: float | None = None) -> PlantTrace:
+        """Run one episode from the initial state.
+
+        u_steps: (n_steps, N, 2) unit-direction command of each robot during each physics step
+        (step k covers [k dt, (k+1) dt)); robot i's propulsion force is
+        ``prop_per_robot_n * u_steps[k, i]``. Returns a :class:`PlantTrace` sampled every
+        ``trace_dt_s`` (default ``cfg.sim.trace_dt_s``), first sample at t = 0.
+
+        Raises :class:`PlantDiverged` at the first step whose state is non-finite or where any
+        robot's ``|x_i - x_i^des|`` exceeds ``plant.max_formation_error_m``.
+        """
+        n, nr = self.n_steps, self.n_robots
+        u = np.asarray(u_steps, dtype=np.float64)
+        if u.shape != (n, nr, 2):
+            raise ValueError(f"u_steps must have shape {(n, nr, 2)}, got {u.shape}")
+        stride = self.stride(trace_dt_s)
+        chunk = stride * max(1, int(round(self.chunk_s / (stride * self.timestep_s))))
+        m = self.model
+        nu, ns, nsens = m.nu, self._nstate, m.nsensordata
+        n_prop = 2 * nr
+        prop = self.geometry.prop_per_robot_n
+        if self._rollout is None:
+            self._rollout = mj_rollout.Rollout(nthread=0)
+
+        t_count = -(-n // stride)
+        samples = np.empty((t_count, ns))
+        force = np.empty((t_count, nr, 2))
+        ctrl_buf = np.zeros((1, chunk, nu))
+        state_buf = np.empty((1, chunk, ns))
+        sens_buf = np.empty((1, chunk, nsens))
+        s0 = self._initial_state[None, :].copy()
+        j0 = 0
+        for start in range(0, n, chunk):
+            k = min(chunk, n - start)
+            if k == chunk:
+                ctrl, st, sd = ctrl_buf, state_buf, sens_buf
+            else:
+                ctrl = np.zeros((1, k, nu))
+                st, sd = np.empty((1, k, ns)), np.empty((1, k, nsens))
+            np.multiply(u[start : start + k].reshape(k, n_prop), prop, out=ctrl[0, :, :n_prop])
+            self._rollout.rollout(
+                [m], [self._data], s0, ctrl, state=st, sensordata=sd, nstep=k, skip_checks=True
+            )
+            self._guard(st[0], start)
+            # samples at steps start, start + stride, ...: state before the step, force during it
+            idx = np.arange(0, k, stride)
+            nj = idx.size
+            samples[j0] = s0[0]
+            if nj > 1:
+                samples[j0 + 1 : j0 + nj] = st[0, idx[1:] - 1]
+            force[j0 : j0 + nj] = sd[0, idx].reshape(nj, nr, 2)
+            j0 += nj
+            s0[0] = st[0, k - 1]
+        return self._trace(samples, force, stride)
+
+    def _guard(self, states: np.ndarray, start: int) -> None:
+        """Raise :class:`PlantDiverged` on the first bad state among the chunk's ``states``
+        (k, nstate), the states after steps ``start .. start+k-1``."""
+        k = states.shape[0]
+        dt = self.timestep_s
+        expect_t = (start + 1 + np.arange(k)) * dt
+        q = states[:, self._q_sl]
+        v = states[:, self._v_sl]
+        finite = np.isfinite(states).all(axis=1)
+        # MuJoCo resets the data on a huge/NaN acceleration: time stops advancing then
+        clock_ok = np.abs(states[:, self._t_ix] - expect_t) <= 1e-6 * dt + 1e-9 * expect_t
+        with np.errstate(invalid="ignore", over="ignore"):
+            err = formation_error_m(self.geometry, q)
+        limit = self.cfg.plant.max_formation_error_m
+        bad_err = ~(err <= limit).all(axis=1)
+        bad = ~finite | ~clock_ok | bad_err
+        if not bad.any():
+            return
+        i = int(np.argmax(bad))
+        t_s = (start + 1 + i) * dt
+        if finite[i] and clock_ok[i]:
+            robot = int(np.argmax(err[i]))
+            what = (
+                f"robot {robot} formation error {err[i, robot]:.3g} m exceeds "
+                f"plant.max_formation_error_m={limit:g}"
+            )
+        else:
+            bad_rows = ~np.isfinite(q[i, ROBOT_DOF0:].reshape(-1, 2)).all(axis=1)
+            robot = int(np.argmax(bad_rows)) if bad_rows.any() else int(np.argmax(err[i - 1]))
+            what = f"state turned non-finite (MuJoCo instability) near robot {robot}"
+        raise PlantDiverged(f"plant diverged at t={t_s:.3f} s: {what}; {self._likely_cause()}")
+
+    def _likely_cause(self) -> str:
+        """Linearise one step at the initial state: an unstable step means the timestep."""
+        m, d = self.model, mujoco.MjData(self.model)
+        mujoco.mj_forward(m, d)
+        a = np.zeros((2 * m.nv + m.na, 2 * m.nv + m.na))
+        mujoco.mjd_transitionFD(m, d, 1e-7, 1, a, None, None, None)
+        rho = float(np.max(np.abs(np.linalg.eigvals(a))))
+        if rho > 1.0 + 1e-6:
+            return (
+                f"likely cause: timestep_s={self.timestep_s:g} is too large for the "
+                f"spring-damper gains (one Euler step amplifies by {rho:.3g}; use 1e-3)"
+            )
+        return (
+            "likely cause: the propulsion or command is too strong for the grasp spring "
+            "(check plant.kprop_n, plant.kp_n_per_m and u_steps)"
+        )
+
+    def _trace(self, samples: np.ndarray, force: np.ndarray, stride: int) -> PlantTrace:
+        nr = self.n_robots
+        t_count = samples.shape[0]
+        q = samples[:, self._q_sl]
+        v = samples[:, self._v_sl]
+        robot_pos = q[:, ROBOT_DOF0:].reshape(t_count, nr, 2)
+        robot_vel = v[:, ROBOT_DOF0:].reshape(t_count, nr, 2)
+        x_att, v_att = attachment_kinematics(self.geometry, q, v)
+        return PlantTrace(
+            time_s=np.arange(t_count) * (stride * self.timestep_s),
+            payload_pose=q[:, :3].copy(),
+            payload_vel=v[:, :3].copy(),
+            robot_pos_m=robot_pos.copy(),
+            robot_vel_m_s=robot_vel.copy(),
+            force_n=force,
+            pos_err_m=robot_pos - x_att,
+            vel_err_m_s=robot_vel - v_att,
+        )
+
+
+def mission_commands(cfg: RunConfig, timestep_s: float | None = None) -> np.ndarray:
+    """(n_steps, N, 2): every robot applies the mission's ``u_d(k dt)`` (no network)."""
+    from carrynet.mission import command
+
+    dt = cfg.plant.timestep_s if timestep_s is None else timestep_s
+    n = int(round(cfg.horizon_s / dt))
+    ud = command(np.arange(n) * dt, cfg.mission)
+    return np.repeat(ud[:, None, :], cfg.n_robots, axis=1)
+
+
+def delayed_commands(u_steps: np.ndarray, robot: int, lag_steps: int) -> np.ndarray:
+    """Copy of ``u_steps`` (n_steps, N, 2) where ``robot`` applies the command ``lag_steps``
+    steps late (zero propulsion before its first command), like a follower on a stale packet."""
+    out = np.array(u_steps, dtype=np.float64, copy=True)
+    if lag_steps > 0:
+        out[lag_steps:, robot] = u_steps[:-lag_steps, robot]
+        out[:lag_steps, robot] = 0.0
+    return out
+
+
+__all__ = [
+    "Plant",
+    "PlantDiverged",
+    "PlantTrace",
+    "attachment_kinematics",
+    "formation_error_m",
+    "delayed_commands",
+    "mission_commands",
+    "state_offsets",
+]
