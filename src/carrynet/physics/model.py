@@ -171,7 +171,8 @@ def model_xml(plant: PlantConfig, n_robots: int, *, actuators: bool = True) -> s
     for i, (ax, ay) in enumerate(geo.attach_b_m):
         lines += [
             f'    <body name="robot{i}" pos="{_g(ax)} {_g(ay)} {_g(hh)}">',
-            f'      <inertial pos="0 0 0" mass="{_g(mr)}" diaginertia="{_g(ir)} {_g(ir)} {_g(ir)}"/>',
+            f'      <inertial pos="0 0 0" mass="{_g(mr)}"'
+            f' diaginertia="{_g(ir)} {_g(ir)} {_g(ir)}"/>',
             f'      <joint name="robot{i}_x" type="slide" axis="1 0 0" ref="{_g(ax)}"'
             f' damping="{_g(cr)}"/>',
             f'      <joint name="robot{i}_y" type="slide" axis="0 1 0" ref="{_g(ay)}"'

@@ -13,6 +13,8 @@ during it. Trace sample ``j`` is the state at ``t_j = j * stride * dt`` together
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import mujoco
@@ -97,6 +99,20 @@ def attachment_kinematics(
     return x_att, v_att
 
 
+@contextlib.contextmanager
+def _captured_mujoco_warnings() -> Iterator[list[str]]:
+    """Collect MuJoCo warnings instead of printing them and appending to ``MUJOCO_LOG.TXT`` in
+    the working directory (its default). Process-global while active; restores the previous
+    handler."""
+    messages: list[str] = []
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(messages.append)
+    try:
+        yield messages
+    finally:
+        mujoco.set_mju_user_warning(previous)
+
+
 class Plant:
     """The team plant for one configuration; build once, simulate many episodes.
 
@@ -147,8 +163,7 @@ class Plant:
         stride = int(round(ratio))
         if stride < 1 or abs(ratio - stride) > 1e-6 * max(1.0, ratio):
             raise ConfigError(
-                f"trace_dt_s={trace_dt} must be a positive multiple of timestep_s="
-                f"{self.timestep_s}"
+                f"trace_dt_s={trace_dt} must be a positive multiple of timestep_s={self.timestep_s}"
             )
         return stride
 
@@ -189,27 +204,30 @@ class Plant:
         sens_buf = np.empty((1, chunk, nsens))
         s0 = self._initial_state[None, :].copy()
         j0 = 0
-        for start in range(0, n, chunk):
-            k = min(chunk, n - start)
-            if k == chunk:
-                ctrl, st, sd = ctrl_buf, state_buf, sens_buf
-            else:
-                ctrl = np.zeros((1, k, nu))
-                st, sd = np.empty((1, k, ns)), np.empty((1, k, nsens))
-            np.multiply(u[start : start + k].reshape(k, n_prop), prop, out=ctrl[0, :, :n_prop])
-            self._rollout.rollout(
-                [m], [self._data], s0, ctrl, state=st, sensordata=sd, nstep=k, skip_checks=True
-            )
-            self._guard(st[0], start)
-            # samples at steps start, start + stride, ...: state before the step, force during it
-            idx = np.arange(0, k, stride)
-            nj = idx.size
-            samples[j0] = s0[0]
-            if nj > 1:
-                samples[j0 + 1 : j0 + nj] = st[0, idx[1:] - 1]
-            force[j0 : j0 + nj] = sd[0, idx].reshape(nj, nr, 2)
-            j0 += nj
-            s0[0] = st[0, k - 1]
+        with _captured_mujoco_warnings() as warnings:
+            for start in range(0, n, chunk):
+                k = min(chunk, n - start)
+                if k == chunk:
+                    ctrl, st, sd = ctrl_buf, state_buf, sens_buf
+                else:
+                    ctrl = np.zeros((1, k, nu))
+                    st, sd = np.empty((1, k, ns)), np.empty((1, k, nsens))
+                np.multiply(u[start : start + k].reshape(k, n_prop), prop, out=ctrl[0, :, :n_prop])
+                self._rollout.rollout(
+                    [m], [self._data], s0, ctrl, state=st, sensordata=sd, nstep=k, skip_checks=True
+                )
+                self._guard(st[0], start)
+                # samples at steps start, start + stride, ...: state before, force during
+                idx = np.arange(0, k, stride)
+                nj = idx.size
+                samples[j0] = s0[0]
+                if nj > 1:
+                    samples[j0 + 1 : j0 + nj] = st[0, idx[1:] - 1]
+                force[j0 : j0 + nj] = sd[0, idx].reshape(nj, nr, 2)
+                j0 += nj
+                s0[0] = st[0, k - 1]
+        if warnings:  # the guard did not fire, yet MuJoCo reported trouble
+            raise PlantDiverged(f"plant diverged: MuJoCo warning: {warnings[0]}")
         return self._trace(samples, force, stride)
 
     def _guard(self, states: np.ndarray, start: int) -> None:
@@ -219,7 +237,6 @@ class Plant:
         dt = self.timestep_s
         expect_t = (start + 1 + np.arange(k)) * dt
         q = states[:, self._q_sl]
-        v = states[:, self._v_sl]
         finite = np.isfinite(states).all(axis=1)
         # MuJoCo resets the data on a huge/NaN acceleration: time stops advancing then
         clock_ok = np.abs(states[:, self._t_ix] - expect_t) <= 1e-6 * dt + 1e-9 * expect_t
