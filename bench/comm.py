@@ -33,8 +33,10 @@ def main() -> None:
     a = ap.parse_args()
     fast = episodes_per_s(a.scenario, a.episodes, reference=False)
     ref = episodes_per_s(a.scenario, max(5, a.episodes // 40), reference=True)
-    print(f"{a.scenario} comm-only, 200 s, N=4: compiled {fast:,.0f} episodes/s, "
-          f"plain reference {ref:,.1f} episodes/s, ratio {fast / ref:,.0f}x")
+    print(
+        f"{a.scenario} comm-only, 200 s, N=4: compiled {fast:,.0f} episodes/s, "
+        f"plain reference {ref:,.1f} episodes/s, ratio {fast / ref:,.0f}x"
+    )
 
 
 if __name__ == "__main__":

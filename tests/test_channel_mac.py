@@ -45,7 +45,13 @@ def test_base_delay_and_phase():
     assert base_delay_s(2.0, 0.5, 0.015, 0.04, 0.10) == pytest.approx(0.1)
     starts = np.array([0.0, 60.0, 120.0])
     assert [phase_index(t, starts) for t in (0.0, 59.999, 60.0, 119.9, 120.0, 500.0)] == [
-        0, 0, 1, 1, 2, 2]
+        0,
+        0,
+        1,
+        1,
+        2,
+        2,
+    ]
 
 
 def test_csma_backoff_exact():

@@ -8,21 +8,61 @@ import pytest
 
 from carrynet.cli import main
 
-JSON_KEYS = ("scenario profile n_robots seed packets_attempted packets_delivered packets_erased "
-             "packets_late packets_dropped loss_rate mean_delay_s p95_delay_s mean_ts_s J_D "
-             "J_rate C_loss C_delay C_comm J_combined airtime_s jain gini cov").split()
+JSON_KEYS = [
+    "scenario",
+    "profile",
+    "n_robots",
+    "seed",
+    "packets_attempted",
+    "packets_delivered",
+    "packets_erased",
+    "packets_late",
+    "packets_dropped",
+    "loss_rate",
+    "mean_delay_s",
+    "p95_delay_s",
+    "mean_ts_s",
+    "J_D",
+    "J_rate",
+    "C_loss",
+    "C_delay",
+    "C_comm",
+    "J_combined",
+    "airtime_s",
+    "jain",
+    "gini",
+    "cov",
+]
 
 
 def test_run_comm_only_json(tmp_path, capsys):
     out = tmp_path / "s.json"
-    assert main(["run", "S2", "--comm-only", "--seed", "3", "--json", str(out),
-                 "--set", "sampling.kp=1.8", "--packets", str(tmp_path / "p.parquet"),
-                 "--trace", str(tmp_path / "t.parquet")]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "S2",
+                "--comm-only",
+                "--seed",
+                "3",
+                "--json",
+                str(out),
+                "--set",
+                "sampling.kp=1.8",
+                "--packets",
+                str(tmp_path / "p.parquet"),
+                "--trace",
+                str(tmp_path / "t.parquet"),
+            ]
+        )
+        == 0
+    )
     summary = json.loads(out.read_text())
     assert set(JSON_KEYS) <= set(summary)
     assert (summary["scenario"], summary["seed"], summary["n_robots"]) == ("S2", 3, 4)
     assert summary["loss_rate"] == pytest.approx(
-        1 - summary["packets_delivered"] / summary["packets_attempted"])
+        1 - summary["packets_delivered"] / summary["packets_attempted"]
+    )
     assert len(summary["airtime_s"]) == 4
     import pandas as pd
 
@@ -31,20 +71,27 @@ def test_run_comm_only_json(tmp_path, capsys):
     assert "loss_rate" in capsys.readouterr().out
 
 
-@pytest.mark.parametrize("args, fragment", [
-    (["run", "S9", "--comm-only"], "unknown scenario 'S9'"),
-    (["run", "S2", "--comm-only", "--set", "sampling.kp=abc"], "sampling.kp: expected a number"),
-    (["run", "S2", "--comm-only", "--set", "sampling.nope=1"], "unknown setting"),
-    (["run", "S2", "--comm-only", "--robots", "1"], "n_robots=1 is out of range"),
-    (["run", "S2", "--comm-only", "--profile", "stormy"], "channel.profile='stormy'"),
-    (["run", "S2", "--comm-only", "--set", "kp"], "--set expects key=value"),
-    (["run", "S2", "--bogus"], "No such option"),
-    (["run", "S2", "--seed", "x"], "--seed"),
-    (["run", "S2", "--config", "/nonexistent.toml", "--comm-only"], "config file not found"),
-])
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["run", "S9", "--comm-only"], "unknown scenario 'S9'"),
+        (
+            ["run", "S2", "--comm-only", "--set", "sampling.kp=abc"],
+            "sampling.kp: expected a finite number",
+        ),
+        (["run", "S2", "--comm-only", "--set", "sampling.nope=1"], "unknown setting"),
+        (["run", "S2", "--comm-only", "--robots", "1"], "n_robots=1 is out of range"),
+        (["run", "S2", "--comm-only", "--profile", "stormy"], "channel.profile='stormy'"),
+        (["run", "S2", "--comm-only", "--set", "kp"], "--set expects key=value"),
+        (["run", "S2", "--bogus"], "No such option"),
+        (["run", "S2", "--seed", "x"], "--seed"),
+        (["run", "S2", "--config", "/nonexistent.toml", "--comm-only"], "config file not found"),
+    ],
+)
 def test_bad_input_is_one_line_exit_2(args, fragment):
-    proc = subprocess.run([sys.executable, "-m", "carrynet.cli", *args], capture_output=True,
-                          text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "carrynet.cli", *args], capture_output=True, text=True, timeout=120
+    )
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1, proc.stderr

@@ -31,26 +31,35 @@ def test_profiles_are_the_table():
     nominal = RunConfig().channel.phases
     assert [p.start_s for p in nominal] == [0.0, 60.0, 120.0]
     assert [(p.jitter_lo_s, p.jitter_hi_s, p.exp_mean_s, p.extra_loss) for p in nominal] == [
-        (0.0, 0.02, 0.015, 0.0), (0.04, 0.10, 0.040, 0.20), (0.0, 0.02, 0.015, 0.02)]
+        (0.0, 0.02, 0.015, 0.0),
+        (0.04, 0.10, 0.040, 0.20),
+        (0.0, 0.02, 0.015, 0.02),
+    ]
     harsh = RunConfig().with_overrides({"channel.profile": "harsh"}).channel.phases
     assert [(p.jitter_lo_s, p.jitter_hi_s, p.exp_mean_s, p.extra_loss) for p in harsh] == [
-        (0.02, 0.06, 0.03, 0.05), (0.08, 0.20, 0.08, 0.35), (0.02, 0.06, 0.03, 0.10)]
+        (0.02, 0.06, 0.03, 0.05),
+        (0.08, 0.20, 0.08, 0.35),
+        (0.02, 0.06, 0.03, 0.10),
+    ]
 
 
-@pytest.mark.parametrize("overrides, message", [
-    ({"sampling.kp": -1.0}, "sampling.kp=-1.0 is out of range"),
-    ({"sampling.kq": 1.0}, "unknown setting 'sampling.kq'"),
-    ({"bogus.kp": 1.0}, "unknown setting 'bogus.kp'"),
-    ({"sampling.k_frames": 1.5}, "sampling.k_frames: expected an integer"),
-    ({"channel.p_loss": 1.5}, "channel.p_loss=1.5 is out of range: allowed [0.0, 1.0]"),
-    ({"channel.d_max_s": "fast"}, "channel.d_max_s: expected a number"),
-    ({"channel.profile": "stormy"}, "channel.profile='stormy' is not one of"),
-    ({"channel.queue_model": "mm1"}, "channel.queue_model='mm1' is not one of paper, md1"),
-    ({"n_robots": 1}, "n_robots=1 is out of range"),
-    ({"mac": "aloha"}, "mac='aloha' is not one of tdma, csma"),
-    ({"sampling.t_min_s": 0.2}, "must not exceed"),
-    ({"leadership.static_leader": 4}, "must be below n_robots=4"),
-])
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        ({"sampling.kp": -1.0}, "sampling.kp=-1.0 is out of range"),
+        ({"sampling.kq": 1.0}, "unknown setting 'sampling.kq'"),
+        ({"bogus.kp": 1.0}, "unknown setting 'bogus.kp'"),
+        ({"sampling.k_frames": 1.5}, "sampling.k_frames: expected an integer"),
+        ({"channel.p_loss": 1.5}, "channel.p_loss=1.5 is out of range: allowed [0.0, 1.0]"),
+        ({"channel.d_max_s": "fast"}, "channel.d_max_s: expected a finite number"),
+        ({"channel.profile": "stormy"}, "channel.profile='stormy' is not one of"),
+        ({"channel.queue_model": "mm1"}, "channel.queue_model='mm1' is not one of paper, md1"),
+        ({"n_robots": 1}, "n_robots=1 is out of range"),
+        ({"mac": "aloha"}, "mac='aloha' is not one of tdma, csma"),
+        ({"sampling.t_min_s": 0.2}, "must not exceed"),
+        ({"leadership.static_leader": 4}, "must be below n_robots=4"),
+    ],
+)
 def test_bad_values_name_field_value_and_range(overrides, message):
     with pytest.raises(ConfigError) as exc:
         RunConfig().with_overrides(overrides)

@@ -12,31 +12,53 @@ from carrynet.network_reference import run_reference
 from carrynet.profiles import Phase
 from carrynet.sampling import make_policy
 
-FIELDS = ("gen_time_s", "sender", "tx_time_s", "delay_s", "status", "ts_time_s", "ts_s",
-          "dhat_time_s", "dhat_s")
+FIELDS = (
+    "gen_time_s",
+    "sender",
+    "tx_time_s",
+    "delay_s",
+    "status",
+    "ts_time_s",
+    "ts_s",
+    "dhat_time_s",
+    "dhat_s",
+)
 
 
 def _tiny(mac, leader):
     """N=2 (frame 2*4 + 1 = 9 ms), 100 ms horizon, T_s = 30 ms, one constant-jitter phase:
     D_base = 0.01 E + 0.01 with E the exponential draw."""
-    cfg = RunConfig(n_robots=2, mac=mac).with_overrides({
-        "mission.n_segments": 1, "mission.segment_s": 0.1, "sampling.t_fixed_s": 0.03,
-        "channel.d_max_s": 0.1, "leadership.static_leader": leader, "csma.max_stages": 2})
+    cfg = RunConfig(n_robots=2, mac=mac).with_overrides(
+        {
+            "mission.n_segments": 1,
+            "mission.segment_s": 0.1,
+            "sampling.t_fixed_s": 0.03,
+            "channel.d_max_s": 0.1,
+            "leadership.static_leader": leader,
+            "csma.max_stages": 2,
+        }
+    )
     return cfg.with_phases([Phase(0.0, 0.01, 0.01, 0.01, 0.0)])
 
 
 def _both(cfg, draws):
     pol = make_policy(cfg)
     leaders = np.full(1, cfg.leadership.static_leader)
-    return (_run_kernel(cfg, pol, draws, leaders),
-            run_reference(cfg, make_policy(cfg), draws, leaders))
+    return (
+        _run_kernel(cfg, pol, draws, leaders),
+        run_reference(cfg, make_policy(cfg), draws, leaders),
+    )
 
 
 def test_exact_tdma_log():
     cfg = _tiny("tdma", leader=1)
-    draws = ChannelDraws(exp_std=np.array([1.0, 2.0, 0.5, 10.0, 0, 0]),
-                         jitter_u=np.zeros(6), erase_u=np.array([0.5, 0.01, 0.5, 0.5, 0, 0]),
-                         busy_u=np.zeros((6, 3)), backoff_u=np.zeros((6, 3)))
+    draws = ChannelDraws(
+        exp_std=np.array([1.0, 2.0, 0.5, 10.0, 0, 0]),
+        jitter_u=np.zeros(6),
+        erase_u=np.array([0.5, 0.01, 0.5, 0.5, 0, 0]),
+        busy_u=np.zeros((6, 3)),
+        backoff_u=np.zeros((6, 3)),
+    )
     for log in _both(cfg, draws):
         # packets at 0, 30, 60, 90 ms from robot 1 (slot offset 4 ms, frame 9 ms):
         #   0 ms -> k=ceil(-4/9)=0 -> 4 ms;   30 -> ceil(26/9)=3 -> 31 ms;
@@ -47,8 +69,10 @@ def test_exact_tdma_log():
         # D_q = rho T_f/(1-rho), rho = 0.009/0.03 = 0.3: 0.3*0.009/0.7 = 0.00385714
         # D_base = 0.01 E + 0.01 = 0.02, 0.03, 0.015, 0.11
         dq = 0.3 * 0.009 / 0.7
-        np.testing.assert_allclose(log.delay_s, [0.004 + 0.02 + dq, 0.001 + 0.03 + dq,
-                                                 0.007 + 0.015 + dq, 0.004 + 0.11 + dq])
+        np.testing.assert_allclose(
+            log.delay_s,
+            [0.004 + 0.02 + dq, 0.001 + 0.03 + dq, 0.007 + 0.015 + dq, 0.004 + 0.11 + dq],
+        )
         # erasure u = 0.01 < p = 0.05 erases packet 1; packet 3: D = 0.1179 > D_max 0.1, late
         assert log.status.tolist() == [0, 1, 0, 2]
         # D_hat: packet 0 arrives at 0.0278571 (first sample), packet 2 at 0.0858571:
@@ -63,9 +87,13 @@ def test_exact_csma_log():
     cfg = _tiny("csma", leader=0)
     busy = np.array([[0.5, 0, 0], [0.1, 0.5, 0], [0.1, 0.2, 0.1], [0.1, 0.2, 0.9]] + [[0] * 3] * 2)
     backoff = np.array([[0, 0, 0], [0.7, 0, 0], [0.5, 0.5, 0.5], [0.99, 0.5, 0]] + [[0] * 3] * 2)
-    draws = ChannelDraws(exp_std=np.ones(6), jitter_u=np.zeros(6),
-                         erase_u=np.array([0.5, 0.5, 0.5, 0.05, 0, 0]), busy_u=busy,
-                         backoff_u=backoff)
+    draws = ChannelDraws(
+        exp_std=np.ones(6),
+        jitter_u=np.zeros(6),
+        erase_u=np.array([0.5, 0.5, 0.5, 0.05, 0, 0]),
+        busy_u=busy,
+        backoff_u=backoff,
+    )
     for log in _both(cfg, draws):
         # access: idle -> 0; busy (1 slot) idle -> 2 ms; busy x3 -> dropped;
         # busy (floor(0.99*2)=1), busy (floor(0.5*4)=2), idle -> 3 slots = 6 ms
@@ -82,9 +110,17 @@ def test_exact_csma_log():
     assert m["mean_delay_s"] == pytest.approx((0.02 + 0.022 + 0.026) / 3)
 
 
-CASES = [("S0", {}), ("S1", {}), ("S2", {}), ("Baseline", {}), ("S2-RR", {}),
-         ("S1", {"channel.queue_model": "md1"}), ("S2", {"channel.profile": "harsh"}),
-         ("S2", {"n_robots": 8}), ("Baseline", {"channel.profile": "harsh"})]
+CASES = [
+    ("S0", {}),
+    ("S1", {}),
+    ("S2", {}),
+    ("Baseline", {}),
+    ("S2-RR", {}),
+    ("S1", {"channel.queue_model": "md1"}),
+    ("S2", {"channel.profile": "harsh"}),
+    ("S2", {"n_robots": 8}),
+    ("Baseline", {"channel.profile": "harsh"}),
+]
 
 
 @pytest.mark.parametrize("name, ov", CASES)
@@ -128,8 +164,12 @@ def _expected_s0_loss(cfg):
         ph = [p for p in cfg.channel.phases if p.start_s <= t * 1e-9][-1]
         p_e = min(1.0, cfg.channel.p_loss + ph.extra_loss)
         wait = (next_slot_ns(int(t), 0, to_ns(cfg.tdma.slot_s), to_ns(tf)) - t) * 1e-9
-        c = cfg.channel.d_max_s - wait - dq - (ph.jitter_lo_s + (ph.jitter_hi_s
-                                                               - ph.jitter_lo_s) * u)
+        c = (
+            cfg.channel.d_max_s
+            - wait
+            - dq
+            - (ph.jitter_lo_s + (ph.jitter_hi_s - ph.jitter_lo_s) * u)
+        )
         p_late = np.mean(np.where(c < 0, 1.0, np.exp(-np.maximum(c, 0) / ph.exp_mean_s)))
         probs.append(p_e + (1 - p_e) * p_late)
     return float(np.mean(probs))
@@ -140,8 +180,9 @@ def test_s0_loss_matches_the_models_expectation():
     expected = _expected_s0_loss(cfg)
     # rough hand check: 60 s at 0.05, 60 s at ~0.40 (0.25 erasure + late tail), 80 s at ~0.07
     assert 0.15 < expected < 0.18
-    losses = [comm_metrics(simulate_network(cfg.replace(seed=s)), cfg)["loss_rate"]
-              for s in range(150)]
+    losses = [
+        comm_metrics(simulate_network(cfg.replace(seed=s)), cfg)["loss_rate"] for s in range(150)
+    ]
     se = np.std(losses, ddof=1) / np.sqrt(len(losses))
     assert abs(np.mean(losses) - expected) < 4 * se
 

@@ -4,8 +4,7 @@ import numpy as np
 import pytest
 
 from carrynet.config import RunConfig
-from carrynet.sampling import (DelayAwareFFPI, align_period_s, feedforward_period_s,
-                               make_policy)
+from carrynet.sampling import DelayAwareFFPI, align_period_s, feedforward_period_s, make_policy
 
 
 def test_feedforward_for_the_defaults():

@@ -72,8 +72,12 @@ def run_config(cfg: RunConfig, *, comm_only: bool = False) -> RunResult:
     wall0 = time.perf_counter()
     log = simulate_network(cfg)
     summary: dict[str, Any] = {
-        "scenario": cfg.scenario, "profile": cfg.channel.profile, "n_robots": cfg.n_robots,
-        "seed": cfg.seed, "mac": cfg.mac, "comm_only": comm_only,
+        "scenario": cfg.scenario,
+        "profile": cfg.channel.profile,
+        "n_robots": cfg.n_robots,
+        "seed": cfg.seed,
+        "mac": cfg.mac,
+        "comm_only": comm_only,
         "carrynet_version": __version__,
     }
     summary.update(comm_metrics(log, cfg))
@@ -85,8 +89,7 @@ def run_config(cfg: RunConfig, *, comm_only: bool = False) -> RunResult:
         t_steps = np.arange(plant.n_steps) * plant.timestep_s
         u_steps, _ = robot_commands(log, cfg, t_steps)
         pt = plant.simulate(u_steps, cfg.sim.trace_dt_s)
-        summary.update(control_metrics(pt.time_s, pt.force_n, pt.pos_err_m, pt.vel_err_m_s,
-                                       cfg))
+        summary.update(control_metrics(pt.time_s, pt.force_n, pt.pos_err_m, pt.vel_err_m_s, cfg))
         trace = pd.DataFrame(_plant_trace(log, cfg, pt))
         summary["sim_time_s"] = cfg.horizon_s
     summary["wall_s"] = time.perf_counter() - wall0
@@ -111,10 +114,16 @@ def _plant_trace(log: PacketLog, cfg: RunConfig, pt) -> dict[str, np.ndarray]:
     return cols
 
 
-def run(scenario: str | RunConfig = "S2", *, profile: str | None = None,
-        n_robots: int | None = None, seed: int | None = None,
-        overrides: dict[str, Any] | None = None, config_file: str | Path | None = None,
-        comm_only: bool = False) -> RunResult:
+def run(
+    scenario: str | RunConfig = "S2",
+    *,
+    profile: str | None = None,
+    n_robots: int | None = None,
+    seed: int | None = None,
+    overrides: dict[str, Any] | None = None,
+    config_file: str | Path | None = None,
+    comm_only: bool = False,
+) -> RunResult:
     """Run a named scenario (or a :class:`RunConfig`) once.
 
     >>> res = run("S2", profile="harsh", seed=1, comm_only=True)  # doctest: +SKIP
@@ -123,6 +132,12 @@ def run(scenario: str | RunConfig = "S2", *, profile: str | None = None,
     if isinstance(scenario, RunConfig):
         cfg = scenario.with_overrides(overrides)
     else:
-        cfg = scenario_config(scenario, n_robots=n_robots, profile=profile, seed=seed,
-                              overrides=overrides, config_file=config_file)
+        cfg = scenario_config(
+            scenario,
+            n_robots=n_robots,
+            profile=profile,
+            seed=seed,
+            overrides=overrides,
+            config_file=config_file,
+        )
     return run_config(cfg, comm_only=comm_only)

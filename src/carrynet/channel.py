@@ -37,8 +37,9 @@ def phase_index(t_s: float, phase_start_s) -> int:
     return k
 
 
-def base_delay_s(exp_std: float, jitter_u: float, exp_mean_s: float, jitter_lo_s: float,
-                 jitter_hi_s: float) -> float:
+def base_delay_s(
+    exp_std: float, jitter_u: float, exp_mean_s: float, jitter_lo_s: float, jitter_hi_s: float
+) -> float:
     """``D_base = theta * E + j0 + (j1 - j0) U`` from a standard exponential ``E`` and a
     uniform ``U`` on [0, 1) (the raw draws are shared by all scenarios of one seed)."""
     return exp_mean_s * exp_std + (jitter_lo_s + (jitter_hi_s - jitter_lo_s) * jitter_u)

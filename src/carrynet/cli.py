@@ -20,16 +20,21 @@ from carrynet import __version__
 from carrynet.errors import CarrynetError, ConfigError, SimulationError
 
 app = typer.Typer(
-    name="carrynet", add_completion=False, no_args_is_help=True, rich_markup_mode=None,
+    name="carrynet",
+    add_completion=False,
+    no_args_is_help=True,
+    rich_markup_mode=None,
     pretty_exceptions_enable=False,
     help="Communications-control co-design for cooperative multi-robot transport.\n\n"
-         "Examples:\n\n"
-         "  carrynet run S2 --profile harsh --seed 3\n\n"
-         "  carrynet run S0 --comm-only --set channel.p_loss=0.1 --json out.json\n\n"
-         "  carrynet config show S2\n\n"
-         "  carrynet reproduce --seeds 10 --out results")
-config_app = typer.Typer(help="Show or write resolved configurations.", no_args_is_help=True,
-                         rich_markup_mode=None)
+    "Examples:\n\n"
+    "  carrynet run S2 --profile harsh --seed 3\n\n"
+    "  carrynet run S0 --comm-only --set channel.p_loss=0.1 --json out.json\n\n"
+    "  carrynet config show S2\n\n"
+    "  carrynet reproduce --seeds 10 --out results",
+)
+config_app = typer.Typer(
+    help="Show or write resolved configurations.", no_args_is_help=True, rich_markup_mode=None
+)
 app.add_typer(config_app, name="config")
 err = Console(stderr=True, highlight=False)
 out = Console(highlight=False)
@@ -44,9 +49,11 @@ def _version(value: bool) -> None:
 
 
 @app.callback()
-def _main(version: Annotated[bool, typer.Option("--version", callback=_version,
-                                                is_eager=True, help="Show the version.")]
-          = False) -> None:
+def _main(
+    version: Annotated[
+        bool, typer.Option("--version", callback=_version, is_eager=True, help="Show the version.")
+    ] = False,
+) -> None:
     """Communications-control co-design for cooperative multi-robot transport."""
 
 
@@ -56,15 +63,19 @@ def parse_sets(sets: list[str] | None) -> dict[str, Any]:
     return dict(parse_override(s) for s in (sets or []))
 
 
-ProfileOpt = Annotated[str | None, typer.Option("--profile", "-p",
-                                                help="Channel profile: nominal, harsh, or a "
-                                                     "registered name.")]
+ProfileOpt = Annotated[
+    str | None,
+    typer.Option("--profile", "-p", help="Channel profile: nominal, harsh, or a registered name."),
+]
 RobotsOpt = Annotated[int | None, typer.Option("--robots", "-n", help="Team size N >= 2.")]
-SetOpt = Annotated[list[str] | None, typer.Option("--set", help="Override: key=value, e.g. "
-                                                  "sampling.kp=1.8 (repeatable).")]
+SetOpt = Annotated[
+    list[str] | None,
+    typer.Option("--set", help="Override: key=value, e.g. sampling.kp=1.8 (repeatable)."),
+]
 ConfigOpt = Annotated[Path | None, typer.Option("--config", help="TOML file of settings.")]
-CommOnlyOpt = Annotated[bool, typer.Option("--comm-only", help="Communication layer only, no "
-                                           "physics (fast).")]
+CommOnlyOpt = Annotated[
+    bool, typer.Option("--comm-only", help="Communication layer only, no physics (fast).")
+]
 
 
 def _fmt(v: Any) -> str:
@@ -90,8 +101,7 @@ def _json_clean(v: Any) -> Any:
 
 
 def write_json(obj: dict[str, Any], path: str) -> None:
-    text = json.dumps({k: _json_clean(v) for k, v in obj.items()}, indent=2,
-                      default=_json_default)
+    text = json.dumps({k: _json_clean(v) for k, v in obj.items()}, indent=2, default=_json_default)
     if path == "-":
         sys.stdout.write(text + "\n")
     else:
@@ -107,12 +117,16 @@ def run(
     sets: SetOpt = None,
     config: ConfigOpt = None,
     comm_only: CommOnlyOpt = False,
-    json_out: Annotated[str | None, typer.Option("--json", help="Write the summary as JSON "
-                                                 "to FILE ('-' for stdout).")] = None,
-    trace: Annotated[Path | None, typer.Option("--trace", help="Write the trace to "
-                                               "FILE.parquet.")] = None,
-    packets: Annotated[Path | None, typer.Option("--packets", help="Write the packet log to "
-                                                 "FILE.parquet.")] = None,
+    json_out: Annotated[
+        str | None,
+        typer.Option("--json", help="Write the summary as JSON to FILE ('-' for stdout)."),
+    ] = None,
+    trace: Annotated[
+        Path | None, typer.Option("--trace", help="Write the trace to FILE.parquet.")
+    ] = None,
+    packets: Annotated[
+        Path | None, typer.Option("--packets", help="Write the packet log to FILE.parquet.")
+    ] = None,
 ) -> None:
     """Run one scenario and print its summary.
 
@@ -121,8 +135,15 @@ def run(
     from carrynet.api import run as api_run
 
     with err.status(f"running {scenario}", spinner="dots") if err.is_terminal else _null():
-        res = api_run(scenario, profile=profile, n_robots=robots, seed=seed,
-                      overrides=parse_sets(sets), config_file=config, comm_only=comm_only)
+        res = api_run(
+            scenario,
+            profile=profile,
+            n_robots=robots,
+            seed=seed,
+            overrides=parse_sets(sets),
+            config_file=config,
+            comm_only=comm_only,
+        )
     if trace is not None:
         res.trace.to_parquet(trace, index=False)
     if packets is not None:
@@ -130,8 +151,10 @@ def run(
     if json_out is not None:
         write_json(res.summary, json_out)
     if json_out != "-":
-        table = Table(title=f"carrynet {res.config.scenario} · {res.config.channel.profile} · "
-                            f"N={res.config.n_robots} · seed {res.config.seed}")
+        table = Table(
+            title=f"carrynet {res.config.scenario} · {res.config.channel.profile} · "
+            f"N={res.config.n_robots} · seed {res.config.seed}"
+        )
         table.add_column("metric")
         table.add_column("value", justify="right")
         for k, v in res.summary.items():
@@ -161,8 +184,14 @@ def config_show(
     """Print the fully resolved configuration of a scenario as TOML."""
     from carrynet.experiments.scenarios import scenario_config
 
-    cfg = scenario_config(scenario, n_robots=robots, profile=profile, seed=seed,
-                          overrides=parse_sets(sets), config_file=config)
+    cfg = scenario_config(
+        scenario,
+        n_robots=robots,
+        profile=profile,
+        seed=seed,
+        overrides=parse_sets(sets),
+        config_file=config,
+    )
     sys.stdout.write(cfg.to_toml())
 
 
@@ -214,8 +243,11 @@ def main(argv: list[str] | None = None) -> int:
             err.print(exc.format_message(), markup=False)
             return 2
         if hasattr(exc, "format_message") and getattr(exc, "exit_code", None) == 2:
-            err.print(f"carrynet: error: {exc.format_message()} (see --help)", markup=False,
-                      soft_wrap=True)
+            err.print(
+                f"carrynet: error: {exc.format_message()} (see --help)",
+                markup=False,
+                soft_wrap=True,
+            )
             return 2
         raise
     return rc if isinstance(rc, int) else 0

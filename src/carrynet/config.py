@@ -24,11 +24,20 @@ from carrynet.errors import ConfigError
 from carrynet.profiles import PROFILES, Phase, profile_phases
 
 
-def _f(default: Any, lo: float | None = None, hi: float | None = None, *, lo_open: bool = False,
-       choices: tuple[str, ...] | None = None, doc: str = "") -> Any:
+def _f(
+    default: Any,
+    lo: float | None = None,
+    hi: float | None = None,
+    *,
+    lo_open: bool = False,
+    choices: tuple[str, ...] | None = None,
+    doc: str = "",
+) -> Any:
     """A dataclass field with its allowed range (closed unless ``lo_open``) or choices."""
-    return field(default=default, metadata={"lo": lo, "hi": hi, "lo_open": lo_open,
-                                            "choices": choices, "doc": doc})
+    return field(
+        default=default,
+        metadata={"lo": lo, "hi": hi, "lo_open": lo_open, "choices": choices, "doc": doc},
+    )
 
 
 class _Section:
@@ -46,28 +55,34 @@ def _type_name(tp: Any) -> str:
     return getattr(tp, "__name__", str(tp))
 
 
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+_TYPE_CHECKS: dict[Any, tuple[Any, str]] = {
+    float: (_is_number, "a finite number"),
+    int: (lambda v: isinstance(v, int) and not isinstance(v, bool), "an integer"),
+    bool: (lambda v: isinstance(v, bool), "true or false"),
+    str: (lambda v: isinstance(v, str), "a string"),
+}
+
+
 def _check_value(name: str, value: Any, tp: Any, meta: Any) -> None:
-    if tp is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{name}: expected a number, got {value!r}")
-        if not math.isfinite(value):
-            raise ConfigError(f"{name}: expected a finite number, got {value!r}")
-    elif tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{name}: expected an integer, got {value!r}")
-    elif tp is bool:
-        if not isinstance(value, bool):
-            raise ConfigError(f"{name}: expected true or false, got {value!r}")
-    elif tp is str:
-        if not isinstance(value, str):
-            raise ConfigError(f"{name}: expected a string, got {value!r}")
+    if tp in _TYPE_CHECKS:
+        ok, what = _TYPE_CHECKS[tp]
+        if not ok(value):
+            raise ConfigError(f"{name}: expected {what}, got {value!r}")
     lo, hi = meta.get("lo"), meta.get("hi")
     if lo is not None and (value <= lo if meta.get("lo_open") else value < lo):
-        raise ConfigError(f"{name}={value!r} is out of range: allowed "
-                          f"{'(' if meta.get('lo_open') else '['}{lo}, {hi if hi is not None else 'inf'}]")
+        raise ConfigError(
+            f"{name}={value!r} is out of range: allowed "
+            f"{'(' if meta.get('lo_open') else '['}{lo}, {hi if hi is not None else 'inf'}]"
+        )
     if hi is not None and value > hi:
-        raise ConfigError(f"{name}={value!r} is out of range: allowed "
-                          f"{'(' if meta.get('lo_open') else '['}{lo}, {hi}]")
+        raise ConfigError(
+            f"{name}={value!r} is out of range: allowed "
+            f"{'(' if meta.get('lo_open') else '['}{lo}, {hi}]"
+        )
     choices = meta.get("choices")
     if choices is not None and value not in choices:
         raise ConfigError(f"{name}={value!r} is not one of {', '.join(choices)}")
@@ -101,12 +116,14 @@ class PlantConfig(_Section):
     box_side_m: float = _f(1.0, 0.0, None, lo_open=True, doc="[A1] footprint side at N=4")
     box_height_m: float = _f(0.1, 0.0, None, lo_open=True)
     attach_offset_m: float = _f(0.4, 0.0, None, lo_open=True, doc="|r_i^b| per axis at N=4")
-    robot_spacing_m: float = _f(0.8, 0.0, None, lo_open=True,
-                                doc="chord between neighbouring robots for N > 4")
+    robot_spacing_m: float = _f(
+        0.8, 0.0, None, lo_open=True, doc="chord between neighbouring robots for N > 4"
+    )
     drag_n_s_per_m_kg: float = _f(6.0, 0.0, None, doc="[A3] linear drag per kg of mass")
     timestep_s: float = _f(0.001, 0.0, 0.1, lo_open=True)
-    max_formation_error_m: float = _f(0.25, 0.0, None, lo_open=True,
-                                      doc="divergence guard on |x_i - x_i^des|")
+    max_formation_error_m: float = _f(
+        0.25, 0.0, None, lo_open=True, doc="divergence guard on |x_i - x_i^des|"
+    )
 
 
 @dataclass(frozen=True)
@@ -149,8 +166,10 @@ class ChannelConfig(_Section):
         super().__post_init__()
         if not self.phases:
             if self.profile not in PROFILES:
-                raise ConfigError(f"channel.profile={self.profile!r} is not one of "
-                                  f"{', '.join(sorted(PROFILES))} (or give channel.phases)")
+                raise ConfigError(
+                    f"channel.profile={self.profile!r} is not one of "
+                    f"{', '.join(sorted(PROFILES))} (or give channel.phases)"
+                )
             object.__setattr__(self, "phases", profile_phases(self.profile))
         starts = [p.start_s for p in self.phases]
         if starts[0] != 0.0 or any(b <= a for a, b in zip(starts, starts[1:], strict=False)):
@@ -181,8 +200,9 @@ class SamplingConfig(_Section):
     def __post_init__(self) -> None:
         super().__post_init__()
         if self.t_min_s > self.t_max_s:
-            raise ConfigError(f"sampling.t_min_s={self.t_min_s} must not exceed "
-                              f"sampling.t_max_s={self.t_max_s}")
+            raise ConfigError(
+                f"sampling.t_min_s={self.t_min_s} must not exceed sampling.t_max_s={self.t_max_s}"
+            )
 
 
 @dataclass(frozen=True)
@@ -256,8 +276,10 @@ class RunConfig:
         _check_value("mac", self.mac, str, {"choices": ("tdma", "csma")})
         _check_value("scenario", self.scenario, str, {})
         if self.leadership.static_leader >= self.n_robots:
-            raise ConfigError(f"leadership.static_leader={self.leadership.static_leader} must be "
-                              f"below n_robots={self.n_robots}")
+            raise ConfigError(
+                f"leadership.static_leader={self.leadership.static_leader} must be "
+                f"below n_robots={self.n_robots}"
+            )
 
     # ---- derived values -------------------------------------------------------------------
     @property
@@ -312,8 +334,10 @@ def _set_dotted(data: dict[str, Any], key: str, value: Any) -> None:
     parts = key.split(".")
     if len(parts) == 1:
         if key not in _TOP_LEVEL:
-            raise ConfigError(f"unknown setting {key!r}; top-level settings are "
-                              f"{', '.join(_TOP_LEVEL)}, sections are {', '.join(SECTIONS)}")
+            raise ConfigError(
+                f"unknown setting {key!r}; top-level settings are "
+                f"{', '.join(_TOP_LEVEL)}, sections are {', '.join(SECTIONS)}"
+            )
         data[key] = value
         return
     if len(parts) != 2 or parts[0] not in SECTIONS:
@@ -340,8 +364,9 @@ def _section_from_dict(sec_name: str, data: Any) -> Any:
     known = {f.name for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - known)
     if unknown:
-        raise ConfigError(f"unknown setting {sec_name}.{unknown[0]}; "
-                          f"{sec_name} has {', '.join(sorted(known))}")
+        raise ConfigError(
+            f"unknown setting {sec_name}.{unknown[0]}; {sec_name} has {', '.join(sorted(known))}"
+        )
     kwargs = {}
     for k, v in data.items():
         if sec_name == "channel" and k == "phases":
@@ -364,11 +389,19 @@ def _phases_from_list(items: Any) -> tuple[Phase, ...]:
         known = {f.name for f in dataclasses.fields(Phase)}
         unknown = sorted(set(item) - known)
         if unknown:
-            raise ConfigError(f"unknown setting channel.phases[{i}].{unknown[0]}; a phase has "
-                              f"{', '.join(sorted(known))}")
+            raise ConfigError(
+                f"unknown setting channel.phases[{i}].{unknown[0]}; a phase has "
+                f"{', '.join(sorted(known))}"
+            )
         try:
-            out.append(Phase(**{k: float(v) if isinstance(v, int) and not isinstance(v, bool)
-                                else v for k, v in item.items()}))
+            out.append(
+                Phase(
+                    **{
+                        k: float(v) if isinstance(v, int) and not isinstance(v, bool) else v
+                        for k, v in item.items()
+                    }
+                )
+            )
         except TypeError as exc:
             raise ConfigError(f"channel.phases[{i}]: {exc}") from None
     return tuple(out)
@@ -380,8 +413,10 @@ def from_dict(data: dict[str, Any]) -> RunConfig:
         raise ConfigError(f"configuration must be a table, got {data!r}")
     unknown = sorted(set(data) - set(_TOP_LEVEL) - set(SECTIONS))
     if unknown:
-        raise ConfigError(f"unknown setting {unknown[0]!r}; top-level settings are "
-                          f"{', '.join(_TOP_LEVEL)}, sections are {', '.join(SECTIONS)}")
+        raise ConfigError(
+            f"unknown setting {unknown[0]!r}; top-level settings are "
+            f"{', '.join(_TOP_LEVEL)}, sections are {', '.join(SECTIONS)}"
+        )
     kwargs: dict[str, Any] = {k: data[k] for k in _TOP_LEVEL if k in data}
     for sec in SECTIONS:
         if sec in data:

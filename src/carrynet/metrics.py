@@ -14,8 +14,7 @@ from carrynet.network import PacketLog
 from carrynet.network_kernel import DELIVERED, DROPPED, ERASED, LATE
 
 
-def step_mean(t_s: np.ndarray, v: np.ndarray, t0: float, t1: float,
-              before: float = 0.0) -> float:
+def step_mean(t_s: np.ndarray, v: np.ndarray, t0: float, t1: float, before: float = 0.0) -> float:
     """Time average over ``[t0, t1)`` of the step function that takes ``v[k]`` from ``t_s[k]``
     (sorted) until ``t_s[k+1]``, and ``before`` ahead of ``t_s[0]``."""
     if t1 <= t0:
@@ -67,9 +66,15 @@ def comm_metrics(log: PacketLog, cfg: RunConfig) -> dict[str, float | int | list
     sel = _in_window(log, t0, t1)
     st = log.status[sel]
     n_total = int(st.size)
-    counts = {name: int(np.sum(st == code)) for name, code in
-              (("delivered", DELIVERED), ("erased", ERASED), ("late", LATE),
-               ("dropped", DROPPED))}
+    counts = {
+        name: int(np.sum(st == code))
+        for name, code in (
+            ("delivered", DELIVERED),
+            ("erased", ERASED),
+            ("late", LATE),
+            ("dropped", DROPPED),
+        )
+    }
     n_lost = counts["erased"] + counts["late"] + counts["dropped"]
     d = log.delay_s[sel][st != DROPPED]
     mean_d = float(np.mean(d)) if d.size else float("nan")
@@ -77,8 +82,9 @@ def comm_metrics(log: PacketLog, cfg: RunConfig) -> dict[str, float | int | list
     loss_rate = n_lost / n_total if n_total else float("nan")
     viol = np.maximum(0.0, log.dhat_s - m.d_star_s) ** 2
     j_d = m.w_d * step_mean(log.dhat_time_s, viol, t0, t1)
-    j_rate = m.w_rate * step_mean(log.ts_time_s, cfg.frame_s / log.ts_s, t0, t1,
-                                  before=cfg.frame_s / log.ts_s[0])
+    j_rate = m.w_rate * step_mean(
+        log.ts_time_s, cfg.frame_s / log.ts_s, t0, t1, before=cfg.frame_s / log.ts_s[0]
+    )
     c_loss = m.alpha * loss_rate
     c_delay = m.beta * mean_d
     air = airtime_s(log, cfg.n_robots, cfg.tdma.slot_s, t0, t1)
@@ -118,8 +124,9 @@ def lyapunov(pos_err_m: np.ndarray, vel_err_m_s: np.ndarray) -> np.ndarray:
     return np.sum(pos_err_m**2, axis=(1, 2)) + np.sum(vel_err_m_s**2, axis=(1, 2))
 
 
-def segment_peaks(time_s: np.ndarray, x: np.ndarray, segment_s: float,
-                  n_segments: int) -> np.ndarray:
+def segment_peaks(
+    time_s: np.ndarray, x: np.ndarray, segment_s: float, n_segments: int
+) -> np.ndarray:
     """Peak of ``x`` within each mission segment: ``(n_segments,)`` (nan for an empty one)."""
     seg = np.minimum((time_s / segment_s + 1e-9).astype(np.int64), n_segments - 1)
     out = np.full(n_segments, np.nan)
@@ -127,8 +134,13 @@ def segment_peaks(time_s: np.ndarray, x: np.ndarray, segment_s: float,
     return out
 
 
-def control_metrics(time_s: np.ndarray, force_n: np.ndarray, pos_err_m: np.ndarray,
-                    vel_err_m_s: np.ndarray, cfg: RunConfig) -> dict[str, float | list[float]]:
+def control_metrics(
+    time_s: np.ndarray,
+    force_n: np.ndarray,
+    pos_err_m: np.ndarray,
+    vel_err_m_s: np.ndarray,
+    cfg: RunConfig,
+) -> dict[str, float | list[float]]:
     """``J_imb`` mean and per-segment peaks (raw and normalised by their mean), ``V_ss`` mean
     and max after the first ``ss_fraction`` of the window, slope of the per-segment V peaks
     (least-squares line against segment index, in V per segment)."""
@@ -141,8 +153,9 @@ def control_metrics(time_s: np.ndarray, force_n: np.ndarray, pos_err_m: np.ndarr
     peaks = segment_peaks(t, j_imb, ms.segment_s, ms.n_segments)
     v_peaks = segment_peaks(t, v, ms.segment_s, ms.n_segments)
     ok = np.isfinite(v_peaks)
-    slope = (float(np.polyfit(np.nonzero(ok)[0], v_peaks[ok], 1)[0]) if ok.sum() >= 2
-             else float("nan"))
+    slope = (
+        float(np.polyfit(np.nonzero(ok)[0], v_peaks[ok], 1)[0]) if ok.sum() >= 2 else float("nan")
+    )
     ss = t >= t0 + cfg.metrics.ss_fraction * (t1 - t0)
     peak_mean = float(np.nanmean(peaks))
     return {

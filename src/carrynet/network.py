@@ -100,15 +100,17 @@ class PacketLog:
 
     def to_frame(self) -> pd.DataFrame:
         """One row per packet, units in the column names."""
-        return pd.DataFrame({
-            "packet": np.arange(self.n_packets),
-            "gen_time_s": self.gen_time_s,
-            "sender": self.sender,
-            "tx_time_s": self.tx_time_s,
-            "delay_s": self.delay_s,
-            "arrival_time_s": self.arrival_time_s,
-            "status": pd.Categorical.from_codes(self.status.astype(np.int64), STATUS_NAMES),
-        })
+        return pd.DataFrame(
+            {
+                "packet": np.arange(self.n_packets),
+                "gen_time_s": self.gen_time_s,
+                "sender": self.sender,
+                "tx_time_s": self.tx_time_s,
+                "delay_s": self.delay_s,
+                "arrival_time_s": self.arrival_time_s,
+                "status": pd.Categorical.from_codes(self.status.astype(np.int64), STATUS_NAMES),
+            }
+        )
 
 
 def packet_capacity(cfg: RunConfig, policy: object) -> int:
@@ -117,8 +119,9 @@ def packet_capacity(cfg: RunConfig, policy: object) -> int:
         min_period = cfg.sampling.t_fixed_s
     elif isinstance(policy, DelayAwareFFPI):
         s = cfg.sampling
-        min_period = min(s.t_fixed_s, align_period_s(s.t_min_s, cfg.tdma.slot_s, s.t_min_s,
-                                                       s.t_max_s))
+        min_period = min(
+            s.t_fixed_s, align_period_s(s.t_min_s, cfg.tdma.slot_s, s.t_min_s, s.t_max_s)
+        )
     else:
         min_period = getattr(policy, "min_period_s", cfg.tdma.slot_s)
     return math.floor(cfg.horizon_s / min_period * (1 + 1e-9)) + 2
@@ -134,8 +137,9 @@ def simulate_network(cfg: RunConfig, *, force_reference: bool = False) -> Packet
     policy = make_policy(cfg)
     cap = packet_capacity(cfg, policy)
     draws = ChannelDraws.draw(cfg, cap)
-    leaders = leader_schedule(cfg.leadership, cfg.n_robots, cfg.horizon_s,
-                              stream(cfg.seed, "leadership"))
+    leaders = leader_schedule(
+        cfg.leadership, cfg.n_robots, cfg.horizon_s, stream(cfg.seed, "leadership")
+    )
     builtin = type(policy) in (FixedPeriod, DelayAwareFFPI) and cfg.mac in ("tdma", "csma")
     if force_reference or not builtin:
         from carrynet.network_reference import run_reference
@@ -144,8 +148,9 @@ def simulate_network(cfg: RunConfig, *, force_reference: bool = False) -> Packet
     return _run_kernel(cfg, policy, draws, leaders)
 
 
-def _run_kernel(cfg: RunConfig, policy: object, draws: ChannelDraws,
-                leaders: np.ndarray) -> PacketLog:
+def _run_kernel(
+    cfg: RunConfig, policy: object, draws: ChannelDraws, leaders: np.ndarray
+) -> PacketLog:
     s = cfg.sampling
     adaptive = isinstance(policy, DelayAwareFFPI)
     ip = np.zeros(nk.I_LEN, np.int64)
@@ -180,12 +185,32 @@ def _run_kernel(cfg: RunConfig, policy: object, draws: ChannelDraws,
     fp[nk.F_BOSLOT] = cfg.csma.backoff_slot_s
     fp[nk.F_TS0] = policy.initial_period_s()
     ph = phase_table(cfg)
-    (n, gen_ns, sender, tx_s, delay_s, status, n_ts, ts_t, ts_v, n_dh, dh_t,
-     dh_v) = nk.run_episode(ip, fp, ph.start_s, ph.jitter_lo_s, ph.jitter_hi_s, ph.exp_mean_s,
-                            ph.p_erase, leaders, draws.exp_std, draws.jitter_u, draws.erase_u,
-                            draws.busy_u, draws.backoff_u)
+    (n, gen_ns, sender, tx_s, delay_s, status, n_ts, ts_t, ts_v, n_dh, dh_t, dh_v) = nk.run_episode(
+        ip,
+        fp,
+        ph.start_s,
+        ph.jitter_lo_s,
+        ph.jitter_hi_s,
+        ph.exp_mean_s,
+        ph.p_erase,
+        leaders,
+        draws.exp_std,
+        draws.jitter_u,
+        draws.erase_u,
+        draws.busy_u,
+        draws.backoff_u,
+    )
     return PacketLog(
-        gen_time_s=gen_ns[:n] * 1e-9, sender=sender[:n], tx_time_s=tx_s[:n],
-        delay_s=delay_s[:n], status=status[:n], ts_time_s=ts_t[:n_ts], ts_s=ts_v[:n_ts],
-        dhat_time_s=dh_t[:n_dh], dhat_s=dh_v[:n_dh], leaders=leaders,
-        t_rot_s=cfg.leadership.t_rot_s, horizon_s=cfg.horizon_s)
+        gen_time_s=gen_ns[:n] * 1e-9,
+        sender=sender[:n],
+        tx_time_s=tx_s[:n],
+        delay_s=delay_s[:n],
+        status=status[:n],
+        ts_time_s=ts_t[:n_ts],
+        ts_s=ts_v[:n_ts],
+        dhat_time_s=dh_t[:n_dh],
+        dhat_s=dh_v[:n_dh],
+        leaders=leaders,
+        t_rot_s=cfg.leadership.t_rot_s,
+        horizon_s=cfg.horizon_s,
+    )

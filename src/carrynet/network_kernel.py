@@ -27,11 +27,42 @@ from carrynet.sampling import align_period_s_nb, ewma_nb, ffpi_update_nb
 DELIVERED, ERASED, LATE, DROPPED = 0, 1, 2, 3
 
 # Integer parameter slots.
-I_HORIZON_NS, I_FRAME_NS, I_SLOT_NS, I_TROT_NS, I_MAC, I_QUEUE, I_SAMPLING, I_TS0_NS, \
-    I_TICK_NS, I_W0, I_STAGES, I_LEN = range(12)
+(
+    I_HORIZON_NS,
+    I_FRAME_NS,
+    I_SLOT_NS,
+    I_TROT_NS,
+    I_MAC,
+    I_QUEUE,
+    I_SAMPLING,
+    I_TS0_NS,
+    I_TICK_NS,
+    I_W0,
+    I_STAGES,
+    I_LEN,
+) = range(12)
 # Float parameter slots.
-F_DMAX, F_FRAME, F_SLOT, F_ALPHA, F_TFF, F_TICK, F_TARGET, F_DEADBAND, F_KP, F_KI, F_GAMMA, \
-    F_BUP, F_BDOWN, F_TMIN, F_TMAX, F_PBUSY, F_BOSLOT, F_TS0, F_LEN = range(19)
+(
+    F_DMAX,
+    F_FRAME,
+    F_SLOT,
+    F_ALPHA,
+    F_TFF,
+    F_TICK,
+    F_TARGET,
+    F_DEADBAND,
+    F_KP,
+    F_KI,
+    F_GAMMA,
+    F_BUP,
+    F_BDOWN,
+    F_TMIN,
+    F_TMAX,
+    F_PBUSY,
+    F_BOSLOT,
+    F_TS0,
+    F_LEN,
+) = range(19)
 MAC_TDMA, MAC_CSMA = 0, 1
 
 
@@ -46,8 +77,21 @@ def _earliest(pend_t, pend_j, n):
 
 
 @njit(cache=True)
-def run_episode(ip, fp, phase_start, jit_lo, jit_hi, exp_mean, p_erase, leaders,
-                exp_std, jitter_u, erase_u, busy_u, backoff_u):
+def run_episode(
+    ip,
+    fp,
+    phase_start,
+    jit_lo,
+    jit_hi,
+    exp_mean,
+    p_erase,
+    leaders,
+    exp_std,
+    jitter_u,
+    erase_u,
+    busy_u,
+    backoff_u,
+):
     """Run one episode. Shapes: phase arrays ``(n_phases,)``, ``leaders (n_epochs,)``, draws
     ``(P,)`` and CSMA draws ``(P, max_stages + 1)`` (``P`` = packet capacity).
 
@@ -111,9 +155,21 @@ def run_episode(ip, fp, phase_start, jit_lo, jit_hi, exp_mean, p_erase, leaders,
             elif next_tick_ns <= limit_ns:
                 if not np.isnan(dhat):
                     filt_s, integ = ffpi_update_nb(
-                        filt_s, integ, dhat, fp[F_TFF], fp[F_TICK], fp[F_TARGET],
-                        fp[F_DEADBAND], fp[F_KP], fp[F_KI], fp[F_GAMMA], fp[F_BUP],
-                        fp[F_BDOWN], fp[F_TMIN], fp[F_TMAX])
+                        filt_s,
+                        integ,
+                        dhat,
+                        fp[F_TFF],
+                        fp[F_TICK],
+                        fp[F_TARGET],
+                        fp[F_DEADBAND],
+                        fp[F_KP],
+                        fp[F_KI],
+                        fp[F_GAMMA],
+                        fp[F_BUP],
+                        fp[F_BDOWN],
+                        fp[F_TMIN],
+                        fp[F_TMAX],
+                    )
                     period_s = align_period_s_nb(filt_s, fp[F_SLOT], fp[F_TMIN], fp[F_TMAX])
                     period_ns = np.int64(np.round(period_s * 1e9))
                 ts_t[n_ts] = next_tick_ns * 1e-9
@@ -139,8 +195,9 @@ def run_episode(ip, fp, phase_start, jit_lo, jit_hi, exp_mean, p_erase, leaders,
             tx_s[n] = tx_ns * 1e-9
             st = DELIVERED
         else:
-            acc, dropped = access_nb(busy_u[n], backoff_u[n], fp[F_PBUSY], ip[I_W0],
-                                     ip[I_STAGES], fp[F_BOSLOT])
+            acc, dropped = access_nb(
+                busy_u[n], backoff_u[n], fp[F_PBUSY], ip[I_W0], ip[I_STAGES], fp[F_BOSLOT]
+            )
             if dropped:
                 d = np.nan
                 tx_s[n] = np.nan

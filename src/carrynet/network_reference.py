@@ -72,17 +72,29 @@ def run_reference(cfg: RunConfig, policy, draws: ChannelDraws, leaders: np.ndarr
         t_s = t_ns * 1e-9
         lead = int(leaders[min(t_ns // trot_ns, len(leaders) - 1)])
         k = phase_index(t_s, ph.start_s)
-        base = base_delay_s(draws.exp_std[j], draws.jitter_u[j], ph.exp_mean_s[k],
-                            ph.jitter_lo_s[k], ph.jitter_hi_s[k])
+        base = base_delay_s(
+            draws.exp_std[j],
+            draws.jitter_u[j],
+            ph.exp_mean_s[k],
+            ph.jitter_lo_s[k],
+            ph.jitter_hi_s[k],
+        )
         if cfg.mac == "tdma":
             tx_ns = next_slot_ns(t_ns, lead, slot_ns, frame_ns)
             d = (tx_ns - t_ns) * 1e-9 + base + queue_delay_s(cfg.frame_s, period_s, qmodel)
             tx, status = tx_ns * 1e-9, DELIVERED
         else:
-            acc, dropped = access(draws.busy_u[j], draws.backoff_u[j], cfg.csma.p_busy,
-                                  cfg.csma.w0, cfg.csma.max_stages, cfg.csma.backoff_slot_s)
-            d, tx, status = (math.nan, math.nan, DROPPED) if dropped else (acc + base,
-                                                                           t_s + acc, DELIVERED)
+            acc, dropped = access(
+                draws.busy_u[j],
+                draws.backoff_u[j],
+                cfg.csma.p_busy,
+                cfg.csma.w0,
+                cfg.csma.max_stages,
+                cfg.csma.backoff_slot_s,
+            )
+            d, tx, status = (
+                (math.nan, math.nan, DROPPED) if dropped else (acc + base, t_s + acc, DELIVERED)
+            )
         if status != DROPPED:
             if draws.erase_u[j] < ph.p_erase[k]:
                 status = ERASED
@@ -97,8 +109,16 @@ def run_reference(cfg: RunConfig, policy, draws: ChannelDraws, leaders: np.ndarr
 
     gen, snd, tx, dl, st = (np.array(c) for c in zip(*rows, strict=True))
     return PacketLog(
-        gen_time_s=gen.astype(np.int64) * 1e-9, sender=snd.astype(np.int64),
-        tx_time_s=tx.astype(np.float64), delay_s=dl.astype(np.float64),
-        status=st.astype(np.int8), ts_time_s=np.array(ts_t), ts_s=np.array(ts_v),
-        dhat_time_s=np.array(dh_t), dhat_s=np.array(dh_v), leaders=leaders,
-        t_rot_s=cfg.leadership.t_rot_s, horizon_s=cfg.horizon_s)
+        gen_time_s=gen.astype(np.int64) * 1e-9,
+        sender=snd.astype(np.int64),
+        tx_time_s=tx.astype(np.float64),
+        delay_s=dl.astype(np.float64),
+        status=st.astype(np.int8),
+        ts_time_s=np.array(ts_t),
+        ts_s=np.array(ts_v),
+        dhat_time_s=np.array(dh_t),
+        dhat_s=np.array(dh_v),
+        leaders=leaders,
+        t_rot_s=cfg.leadership.t_rot_s,
+        horizon_s=cfg.horizon_s,
+    )

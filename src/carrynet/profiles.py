@@ -35,11 +35,14 @@ class Phase:
             if v < 0:
                 raise ConfigError(f"channel.phases.{attr}={v!r} is out of range: allowed [0, inf]")
         if self.jitter_hi_s < self.jitter_lo_s:
-            raise ConfigError(f"channel.phases: jitter_hi_s={self.jitter_hi_s} is below "
-                              f"jitter_lo_s={self.jitter_lo_s}")
+            raise ConfigError(
+                f"channel.phases: jitter_hi_s={self.jitter_hi_s} is below "
+                f"jitter_lo_s={self.jitter_lo_s}"
+            )
         if self.extra_loss > 1:
-            raise ConfigError(f"channel.phases.extra_loss={self.extra_loss} is out of range: "
-                              "allowed [0, 1]")
+            raise ConfigError(
+                f"channel.phases.extra_loss={self.extra_loss} is out of range: allowed [0, 1]"
+            )
 
 
 PROFILES: dict[str, tuple[Phase, ...]] = {
@@ -78,8 +81,9 @@ class PhaseTable:
     p_erase: np.ndarray
 
     @classmethod
-    def from_phases(cls, phases: tuple[Phase, ...], p_loss: float,
-                    p_extra_independent: float = 0.0) -> PhaseTable:
+    def from_phases(
+        cls, phases: tuple[Phase, ...], p_loss: float, p_extra_independent: float = 0.0
+    ) -> PhaseTable:
         """``p_erase = min(1, p_loss + extra)``, then combined with an independent loss
         ``p_extra_independent`` (the CSMA collision, [A7]) as ``1 - (1-p)(1-p_coll)``."""
         p = np.minimum(1.0, p_loss + np.array([ph.extra_loss for ph in phases]))

@@ -32,8 +32,9 @@ def ewma(dhat_s: float, delay_s: float, alpha_l: float) -> float:
     return alpha_l * dhat_s + (1.0 - alpha_l) * delay_s
 
 
-def feedforward_period_s(frame_s: float, target_s: float, b_floor_s: float, eps_s: float,
-                         queue_model: int) -> float:
+def feedforward_period_s(
+    frame_s: float, target_s: float, b_floor_s: float, eps_s: float, queue_model: int
+) -> float:
     """``T_ff = T_f / rho*`` where ``rho*`` inverts the queueing law at
     ``W_q* = max(eps, L* - B_floor)``: paper ``rho* = W/(T_f + W)``, M/D/1 ``2W/(T_f + 2W)``."""
     wq = max(eps_s, target_s - b_floor_s)
@@ -52,10 +53,22 @@ def align_period_s(period_s: float, slot_s: float, t_min_s: float, t_max_s: floa
     return k * slot_s
 
 
-def ffpi_update(filt_s: float, integ: float, dhat_s: float, t_ff_s: float, dt_u_s: float,
-                target_s: float, deadband_s: float, kp: float, ki: float, gamma: float,
-                beta_up: float, beta_down: float, t_min_s: float,
-                t_max_s: float) -> tuple[float, float]:
+def ffpi_update(
+    filt_s: float,
+    integ: float,
+    dhat_s: float,
+    t_ff_s: float,
+    dt_u_s: float,
+    target_s: float,
+    deadband_s: float,
+    kp: float,
+    ki: float,
+    gamma: float,
+    beta_up: float,
+    beta_down: float,
+    t_min_s: float,
+    t_max_s: float,
+) -> tuple[float, float]:
     """One controller update ([A8] steps 2a-2d). Returns the new unrounded filter state and
     integral; the applied period is ``align_period_s(filter state)``.
 
@@ -113,8 +126,9 @@ class DelayAwareFFPI:
         self.s = s
         self.slot_s = cfg.tdma.slot_s
         self.tick_s = s.k_frames * cfg.frame_s
-        self.t_ff_s = feedforward_period_s(cfg.frame_s, s.target_s, s.b_floor_s, s.eps_s,
-                                           QUEUE_MODELS[cfg.channel.queue_model])
+        self.t_ff_s = feedforward_period_s(
+            cfg.frame_s, s.target_s, s.b_floor_s, s.eps_s, QUEUE_MODELS[cfg.channel.queue_model]
+        )
         self.filt_s = s.t_fixed_s
         self.period_s = s.t_fixed_s
         self.integ = 0.0
@@ -131,8 +145,21 @@ class DelayAwareFFPI:
             return self.period_s
         s = self.s
         self.filt_s, self.integ = ffpi_update(
-            self.filt_s, self.integ, self.dhat_s, self.t_ff_s, self.tick_s, s.target_s,
-            s.deadband_s, s.kp, s.ki, s.gamma, s.beta_up, s.beta_down, s.t_min_s, s.t_max_s)
+            self.filt_s,
+            self.integ,
+            self.dhat_s,
+            self.t_ff_s,
+            self.tick_s,
+            s.target_s,
+            s.deadband_s,
+            s.kp,
+            s.ki,
+            s.gamma,
+            s.beta_up,
+            s.beta_down,
+            s.t_min_s,
+            s.t_max_s,
+        )
         self.period_s = align_period_s(self.filt_s, self.slot_s, s.t_min_s, s.t_max_s)
         return self.period_s
 
@@ -153,5 +180,7 @@ def make_policy(cfg: RunConfig):
     try:
         return SAMPLING_POLICIES[cfg.sampling.policy](cfg)
     except KeyError:
-        raise ConfigError(f"sampling.policy={cfg.sampling.policy!r} is not one of "
-                          f"{', '.join(sorted(SAMPLING_POLICIES))}") from None
+        raise ConfigError(
+            f"sampling.policy={cfg.sampling.policy!r} is not one of "
+            f"{', '.join(sorted(SAMPLING_POLICIES))}"
+        ) from None

@@ -27,8 +27,9 @@ def newest_generation_s(log: PacketLog, robot: int, t_s: np.ndarray) -> np.ndarr
     (``-inf`` before any): delivered packets at their arrival, its own at generation."""
     delivered = log.status == DELIVERED
     own = (log.sender == robot) & (log.status != DROPPED)
-    avail = np.concatenate((log.gen_time_s[delivered] + log.delay_s[delivered],
-                            log.gen_time_s[own]))
+    avail = np.concatenate(
+        (log.gen_time_s[delivered] + log.delay_s[delivered], log.gen_time_s[own])
+    )
     gen = np.concatenate((log.gen_time_s[delivered], log.gen_time_s[own]))
     order = np.argsort(avail, kind="stable")
     avail, newest = avail[order], np.maximum.accumulate(gen[order]) if gen.size else gen
@@ -39,8 +40,9 @@ def newest_generation_s(log: PacketLog, robot: int, t_s: np.ndarray) -> np.ndarr
     return out
 
 
-def robot_commands(log: PacketLog, cfg: RunConfig, t_s: np.ndarray) -> tuple[np.ndarray,
-                                                                           np.ndarray]:
+def robot_commands(
+    log: PacketLog, cfg: RunConfig, t_s: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Command each robot applies at each time, and its age.
 
     Returns ``u (T, N, 2)`` (unit vectors or zero) and ``age_s (T, N)`` (``t - t_gen`` of the

@@ -13,8 +13,9 @@ import math
 from numba import njit
 
 
-def access(busy_u, backoff_u, p_busy: float, w0: int, max_stages: int,
-           backoff_slot_s: float) -> tuple[float, bool]:
+def access(
+    busy_u, backoff_u, p_busy: float, w0: int, max_stages: int, backoff_slot_s: float
+) -> tuple[float, bool]:
     """Access delay of one packet from its raw draws.
 
     busy_u, backoff_u: (max_stages + 1,) uniforms on [0, 1). Stage ``k`` is busy iff
