@@ -63,6 +63,27 @@ def parse_sets(sets: list[str] | None) -> dict[str, Any]:
     return dict(parse_override(s) for s in (sets or []))
 
 
+def resolve(
+    scenario: str,
+    profile: str | None,
+    robots: int | None,
+    seed: int | None,
+    sets: list[str] | None,
+    config: Path | None,
+):
+    """The resolved :class:`RunConfig` of the common command-line options."""
+    from carrynet.experiments.scenarios import scenario_config
+
+    return scenario_config(
+        scenario,
+        n_robots=robots,
+        profile=profile,
+        seed=seed,
+        overrides=parse_sets(sets),
+        config_file=config,
+    )
+
+
 ProfileOpt = Annotated[
     str | None,
     typer.Option("--profile", "-p", help="Channel profile: nominal, harsh, or a registered name."),
@@ -132,18 +153,11 @@ def run(
 
     Example: carrynet run S2 --profile harsh --robots 8 --seed 2 --json s2.json
     """
-    from carrynet.api import run as api_run
+    from carrynet.api import run_config
 
+    cfg = resolve(scenario, profile, robots, seed, sets, config)
     with err.status(f"running {scenario}", spinner="dots") if err.is_terminal else _null():
-        res = api_run(
-            scenario,
-            profile=profile,
-            n_robots=robots,
-            seed=seed,
-            overrides=parse_sets(sets),
-            config_file=config,
-            comm_only=comm_only,
-        )
+        res = run_config(cfg, comm_only=comm_only)
     if trace is not None:
         res.trace.to_parquet(trace, index=False)
     if packets is not None:
@@ -182,17 +196,7 @@ def config_show(
     config: ConfigOpt = None,
 ) -> None:
     """Print the fully resolved configuration of a scenario as TOML."""
-    from carrynet.experiments.scenarios import scenario_config
-
-    cfg = scenario_config(
-        scenario,
-        n_robots=robots,
-        profile=profile,
-        seed=seed,
-        overrides=parse_sets(sets),
-        config_file=config,
-    )
-    sys.stdout.write(cfg.to_toml())
+    sys.stdout.write(resolve(scenario, profile, robots, seed, sets, config).to_toml())
 
 
 def _register_subcommands() -> None:
