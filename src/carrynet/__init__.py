@@ -9,5 +9,15 @@ __version__ = "0.1.0"
 from carrynet.api import RunResult, run, run_config  # noqa: E402
 from carrynet.config import RunConfig  # noqa: E402
 from carrynet.experiments.scenarios import scenario_config  # noqa: E402
+from carrynet.experiments.study import reproduce, sweep  # noqa: E402
 
-__all__ = ["RunConfig", "RunResult", "__version__", "run", "run_config", "scenario_config"]
+__all__ = [
+    "RunConfig",
+    "RunResult",
+    "__version__",
+    "reproduce",
+    "run",
+    "run_config",
+    "scenario_config",
+    "sweep",
+]

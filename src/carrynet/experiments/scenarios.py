@@ -28,17 +28,36 @@ class Scenario:
 
 
 _ALL = [
-    Scenario("S0", 1, "fixed T_s = 0.060 s, static leader (robot 1), TDMA",
-             {"mac": "tdma", "sampling.policy": "fixed", "leadership.policy": "static"}),
-    Scenario("S1", 1, "delay-aware FF+PI T_s, static leader, TDMA",
-             {"mac": "tdma", "sampling.policy": "delay_aware", "leadership.policy": "static"}),
-    Scenario("S2", 1, "delay-aware FF+PI T_s, random leader every 10 s in its own slot, TDMA",
-             {"mac": "tdma", "sampling.policy": "delay_aware", "leadership.policy": "random"}),
-    Scenario("Baseline", 1, "fixed T_s = 0.060 s, static leader, CSMA with exponential backoff",
-             {"mac": "csma", "sampling.policy": "fixed", "leadership.policy": "static"}),
-    Scenario("S2-RR", 1, "S2 with deterministic round-robin rotation (the paper's proposed fix)",
-             {"mac": "tdma", "sampling.policy": "delay_aware",
-              "leadership.policy": "round_robin"}),
+    Scenario(
+        "S0",
+        1,
+        "fixed T_s = 0.060 s, static leader (robot 1), TDMA",
+        {"mac": "tdma", "sampling.policy": "fixed", "leadership.policy": "static"},
+    ),
+    Scenario(
+        "S1",
+        1,
+        "delay-aware FF+PI T_s, static leader, TDMA",
+        {"mac": "tdma", "sampling.policy": "delay_aware", "leadership.policy": "static"},
+    ),
+    Scenario(
+        "S2",
+        1,
+        "delay-aware FF+PI T_s, random leader every 10 s in its own slot, TDMA",
+        {"mac": "tdma", "sampling.policy": "delay_aware", "leadership.policy": "random"},
+    ),
+    Scenario(
+        "Baseline",
+        1,
+        "fixed T_s = 0.060 s, static leader, CSMA with exponential backoff",
+        {"mac": "csma", "sampling.policy": "fixed", "leadership.policy": "static"},
+    ),
+    Scenario(
+        "S2-RR",
+        1,
+        "S2 with deterministic round-robin rotation (the paper's proposed fix)",
+        {"mac": "tdma", "sampling.policy": "delay_aware", "leadership.policy": "round_robin"},
+    ),
 ]
 SCENARIOS: dict[str, Scenario] = {}
 for _s in _ALL:
@@ -56,9 +75,15 @@ def get_scenario(name: str) -> Scenario:
         raise ConfigError(f"unknown scenario {name!r}; choose one of {', '.join(names)}") from None
 
 
-def scenario_config(name: str, *, n_robots: int | None = None, profile: str | None = None,
-                    seed: int | None = None, overrides: dict[str, Any] | None = None,
-                    config_file: str | Path | None = None) -> RunConfig:
+def scenario_config(
+    name: str,
+    *,
+    n_robots: int | None = None,
+    profile: str | None = None,
+    seed: int | None = None,
+    overrides: dict[str, Any] | None = None,
+    config_file: str | Path | None = None,
+) -> RunConfig:
     """Resolve a scenario: defaults <- config file <- scenario <- explicit arguments <-
     overrides (later wins)."""
     sc = get_scenario(name)

@@ -1,0 +1,221 @@
+"""Where runs execute: in-process, a local process pool, or a Dask cluster.
+
+The unit of work is :func:`execute_run` ``(config dict, comm_only, out_dir) -> small record``:
+it runs one configuration, writes the run's files to the store itself (results stream to
+disk, nothing big travels back) and returns ``{run_id, status, error, wall_s}``. A run that
+raises is recorded as failed with its error message; it never stops the others.
+
+Executors (``--executor``):
+
+- ``local``: :class:`concurrent.futures.ProcessPoolExecutor` with ``jobs`` processes
+  (``jobs=1`` runs in this process, which also sees policies registered at run time);
+- ``dask``: a :class:`dask.distributed.LocalCluster` (processes, ``n_workers=jobs``,
+  ``threads_per_worker=1``);
+- ``dask://HOST:PORT`` or ``tcp://HOST:PORT``: a running scheduler (``dask scheduler``); its
+  workers must see ``out_dir`` at the same path (a shared file system).
+
+Results do not depend on the executor or the number of workers: every random stream is
+derived from the seed inside the configuration.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import sys
+import time
+import traceback
+from collections.abc import Callable, Iterable, Iterator
+from typing import Any
+
+from carrynet import __version__
+from carrynet.errors import ConfigError
+from carrynet.experiments.store import Store, json_clean, run_key
+
+Task = tuple[dict[str, Any], bool, str]
+
+
+def execute_run(config: dict[str, Any], comm_only: bool, out_dir: str) -> dict[str, Any]:
+    """Run one configuration and store it; returns ``{run_id, status, error, wall_s}``.
+
+    Any exception of the run (bad configuration found at run time, a diverging plant) gives a
+    record with ``status="failed"`` and ``error="<ExceptionType>: <message>"``.
+    """
+    from carrynet.api import run_config
+    from carrynet.config import from_dict
+
+    store = Store(out_dir)
+    run_id = run_key(config, comm_only)
+    started = time.time()
+    record: dict[str, Any] = {
+        "run_id": run_id,
+        "comm_only": bool(comm_only),
+        "carrynet_version": __version__,
+        "config": config,
+        "host": socket.gethostname(),
+        "pid": os.getpid(),
+        "started_unix_s": started,
+    }
+    trace = packets = None
+    try:
+        res = run_config(from_dict(config), comm_only=comm_only)
+        summary, trace, packets = res.summary, res.trace, res.packets
+        record.update(status="ok", error=None, summary=json_clean(summary))
+    except Exception as exc:  # noqa: BLE001 - every failure is recorded, the study goes on
+        msg = str(exc).splitlines()[0] if str(exc) else ""
+        record.update(
+            status="failed",
+            error=f"{type(exc).__name__}: {msg}",
+            summary={},
+            traceback=traceback.format_exc(limit=20),
+        )
+    record["wall_s"] = time.time() - started
+    store.write_run(record, trace, packets)
+    return {
+        "run_id": run_id,
+        "status": record["status"],
+        "error": record["error"],
+        "wall_s": record["wall_s"],
+    }
+
+
+class Executor:
+    """Runs tasks and yields ``(task index, result or exception)`` as they finish."""
+
+    name = "executor"
+
+    def __enter__(self) -> Executor:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Release workers."""
+
+    def run(
+        self, fn: Callable[..., dict[str, Any]], tasks: Iterable[Task]
+    ) -> Iterator[tuple[int, dict[str, Any] | BaseException]]:
+        raise NotImplementedError
+
+
+class InlineExecutor(Executor):
+    """Runs tasks one by one in this process (``--jobs 1``)."""
+
+    name = "inline"
+
+    def run(self, fn, tasks):
+        for i, task in enumerate(tasks):
+            try:
+                yield i, fn(*task)
+            except Exception as exc:  # noqa: BLE001 - e.g. the store's disk is full
+                yield i, exc
+
+
+def _die_with_parent() -> None:
+    """Pool worker initializer: on Linux ask the kernel to SIGKILL this worker when the parent
+    dies (a SIGKILLed study leaves no orphan still writing to the store)."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG = 1
+    except (OSError, AttributeError):
+        pass
+
+
+class ProcessPoolRunner(Executor):
+    """A local :class:`ProcessPoolExecutor` with ``jobs`` worker processes."""
+
+    name = "local"
+
+    def __init__(self, jobs: int):
+        from concurrent.futures import ProcessPoolExecutor
+
+        self.jobs = jobs
+        self.pool = ProcessPoolExecutor(max_workers=jobs, initializer=_die_with_parent)
+
+    def run(self, fn, tasks):
+        from concurrent.futures import as_completed
+
+        futures = {self.pool.submit(fn, *task): i for i, task in enumerate(tasks)}
+        try:
+            for fut in as_completed(futures):
+                exc = fut.exception()
+                yield futures[fut], (exc if exc is not None else fut.result())
+        finally:
+            for fut in futures:
+                fut.cancel()
+
+    def close(self) -> None:
+        self.pool.shutdown(wait=True, cancel_futures=True)
+
+
+class DaskRunner(Executor):
+    """A Dask client: on a new ``LocalCluster`` or connected to ``address``."""
+
+    name = "dask"
+
+    def __init__(self, jobs: int, address: str | None = None):
+        from dask.distributed import Client, LocalCluster
+
+        self.cluster = None
+        if address is None:
+            self.cluster = LocalCluster(
+                n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=None
+            )
+            self.client = Client(self.cluster)
+        else:
+            try:
+                self.client = Client(address, timeout="10s")
+            except OSError as exc:
+                raise ConfigError(
+                    f"cannot connect to the Dask scheduler at {address}: {exc}"
+                ) from None
+
+    def run(self, fn, tasks):
+        from dask.distributed import as_completed
+
+        futures = {}
+        for i, task in enumerate(tasks):
+            # pure=False: never let Dask deduplicate or cache; the store does that.
+            fut = self.client.submit(fn, *task, pure=False)
+            futures[fut] = i
+        try:
+            for fut in as_completed(futures):
+                if fut.status == "error":
+                    yield futures[fut], fut.exception()
+                else:
+                    yield futures[fut], fut.result()
+        finally:
+            self.client.cancel(list(futures))
+
+    def close(self) -> None:
+        self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
+
+
+def describe_executor(spec: str, jobs: int) -> str:
+    """Human-readable executor name for the manifest."""
+    return f"{spec} (jobs={jobs})" if spec in ("local", "dask") else spec
+
+
+def make_executor(spec: str, jobs: int | None = None) -> Executor:
+    """``local`` | ``dask`` | ``dask://HOST:PORT`` | ``tcp://HOST:PORT`` -> an Executor."""
+    jobs = jobs or os.cpu_count() or 1
+    if jobs < 1:
+        raise ConfigError(f"--jobs must be at least 1, got {jobs}")
+    if spec == "local":
+        return InlineExecutor() if jobs == 1 else ProcessPoolRunner(jobs)
+    if spec == "dask":
+        return DaskRunner(jobs)
+    if spec.startswith("dask://"):
+        return DaskRunner(jobs, "tcp://" + spec[len("dask://") :])
+    if spec.startswith("tcp://"):
+        return DaskRunner(jobs, spec)
+    raise ConfigError(
+        f"unknown executor {spec!r}; use local, dask, dask://HOST:PORT or tcp://HOST:PORT"
+    )

@@ -1,0 +1,320 @@
+"""A study: experiments x seeds -> runs through an executor -> the result store's tables.
+
+:func:`reproduce` runs the paper's experiment set (:mod:`carrynet.experiments.definitions`),
+:func:`sweep` a cartesian grid over one scenario; both return a :class:`StudyResult` with
+``runs`` (one row per (experiment, cell, seed)) and ``summary`` (tidy statistics) and leave
+the store described in :mod:`carrynet.experiments.store` in ``out_dir``.
+
+Resume: a run whose record ``runs/<run_id>.json`` is complete is not run again, so rerunning
+an interrupted command finishes the rest; ``runs.parquet`` and ``summary.parquet`` are always
+rebuilt from the records.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import math
+import os
+import platform
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import pandas as pd
+
+from carrynet import __version__
+from carrynet.config import MissionConfig
+from carrynet.errors import ConfigError
+from carrynet.experiments.definitions import (
+    Cell,
+    Experiment,
+    grid_experiment,
+    select_experiments,
+)
+from carrynet.experiments.executors import describe_executor, execute_run, make_executor
+from carrynet.experiments.store import (
+    Store,
+    atomic_write_json,
+    atomic_write_parquet,
+    run_key,
+)
+from carrynet.experiments.tables import build_runs_table, build_summary_table
+
+DEFAULT_SEEDS = 10
+
+
+class Progress(Protocol):
+    """What a study reports while it runs (the CLI draws a rich progress bar)."""
+
+    def start(self, total: int, already_done: int) -> None: ...
+
+    def advance(self, ok: bool) -> None: ...
+
+    def stop(self) -> None: ...
+
+
+@dataclass(frozen=True)
+class PlannedRun:
+    """One (experiment, cell, seed) of a study with its resolved configuration and run id."""
+
+    experiment: str
+    cell: Cell
+    seed: int
+    run_id: str
+    config: dict[str, Any] = field(repr=False)
+
+
+@dataclass
+class StudyResult:
+    """The tables of a finished study and where they are."""
+
+    out_dir: Path
+    runs: pd.DataFrame
+    summary: pd.DataFrame
+    manifest: dict[str, Any]
+
+    @property
+    def n_failed(self) -> int:
+        """Rows with status failed."""
+        return int((self.runs["status"] != "ok").sum()) if len(self.runs) else 0
+
+
+def horizon_overrides(horizon_s: float | None) -> dict[str, Any]:
+    """``--horizon-s T`` -> ``{"mission.n_segments": T / segment_s}`` (T a positive multiple
+    of the 10 s segment)."""
+    if horizon_s is None:
+        return {}
+    seg_s = MissionConfig().segment_s
+    n = horizon_s / seg_s
+    if not (horizon_s > 0 and math.isfinite(n) and abs(n - round(n)) < 1e-9 and round(n) >= 1):
+        raise ConfigError(
+            f"--horizon-s must be a positive multiple of {seg_s:g} s, got {horizon_s:g}"
+        )
+    return {"mission.n_segments": int(round(n))}
+
+
+def plan(
+    experiments: list[Experiment],
+    seeds: int,
+    *,
+    comm_only: bool,
+    overrides: dict[str, Any] | None = None,
+) -> list[PlannedRun]:
+    """Every (experiment, cell, seed) with its resolved configuration; seeds ``0..R-1`` are
+    shared by all cells (common random numbers). A configuration error raises ConfigError."""
+    if seeds < 1:
+        raise ConfigError(f"--seeds must be at least 1, got {seeds}")
+    rows = []
+    for exp in experiments:
+        for cell in exp.cells:
+            for seed in range(seeds):
+                try:
+                    cfg = cell.config(seed, overrides).to_dict()
+                except ConfigError as exc:
+                    raise ConfigError(f"{exp.name} {cell.name}: {exc}") from None
+                rows.append(PlannedRun(exp.name, cell, seed, run_key(cfg, comm_only), cfg))
+    return rows
+
+
+def run_study(
+    experiments: list[Experiment],
+    *,
+    seeds: int = DEFAULT_SEEDS,
+    out_dir: str | Path = "results",
+    executor: str = "local",
+    jobs: int | None = None,
+    comm_only: bool = False,
+    overrides: dict[str, Any] | None = None,
+    retry_failed: bool = False,
+    progress: Progress | None = None,
+    command: list[str] | dict[str, Any] | None = None,
+    manifest_extra: dict[str, Any] | None = None,
+) -> StudyResult:
+    """Run ``experiments`` x seeds into the store at ``out_dir`` and build its tables.
+
+    Runs already complete in the store are skipped (``retry_failed`` reruns failed ones);
+    identical configurations run once. A failed run is recorded and the study goes on.
+    """
+    rows = plan(experiments, seeds, comm_only=comm_only, overrides=overrides)
+    store = Store(out_dir)
+    store.create()
+    store.clean_temp()
+    unique: dict[str, dict[str, Any]] = {}
+    for r in rows:
+        unique.setdefault(r.run_id, r.config)
+    todo = [rid for rid in unique if not store.is_done(rid, retry_failed=retry_failed)]
+    started = _now()
+    manifest = {
+        "carrynet_version": __version__,
+        "mujoco_version": _mujoco_version(),
+        "python": sys.version.split()[0],
+        "platform": platform.platform(),
+        "command": command if command is not None else list(sys.argv),
+        "started": started,
+        "finished": None,
+        "status": "running",
+        "seeds": list(range(seeds)),
+        "executor": describe_executor(executor, jobs or os.cpu_count() or 1),
+        "jobs": jobs or os.cpu_count() or 1,
+        "comm_only": comm_only,
+        "overrides": overrides or {},
+        "experiments": {
+            e.name: {
+                "description": e.description,
+                "cells": [c.name for c in e.cells],
+                "reference": {c.name: c.ref_cell for c in e.cells},
+            }
+            for e in experiments
+        },
+        "n_rows": len(rows),
+        "n_unique_runs": len(unique),
+        "n_resumed": len(unique) - len(todo),
+        "n_executed": len(todo),
+        **(manifest_extra or {}),
+    }
+    atomic_write_json(store.root / "manifest.json", manifest)
+    lost: dict[str, str] = {}
+    wall0 = time.perf_counter()
+    if progress is not None:
+        progress.start(len(unique), len(unique) - len(todo))
+    try:
+        if todo:
+            tasks = [(unique[rid], comm_only, str(store.root)) for rid in todo]
+            with make_executor(executor, jobs) as ex:
+                for i, res in ex.run(execute_run, tasks):
+                    if isinstance(res, BaseException):
+                        # the worker died or the store failed: no record, a rerun retries it
+                        lost[todo[i]] = f"{type(res).__name__}: {res}".splitlines()[0]
+                        ok = False
+                    else:
+                        ok = res["status"] == "ok"
+                    if progress is not None:
+                        progress.advance(ok)
+    finally:
+        if progress is not None:
+            progress.stop()
+    runs = build_runs_table(store, rows, lost)
+    summary = build_summary_table(runs, experiments)
+    atomic_write_parquet(store.root / "runs.parquet", runs)
+    atomic_write_parquet(store.root / "summary.parquet", summary)
+    manifest.update(
+        finished=_now(),
+        status="complete",
+        wall_s=time.perf_counter() - wall0,
+        n_failed=int((runs["status"] != "ok").sum()),
+    )
+    atomic_write_json(store.root / "manifest.json", manifest)
+    return StudyResult(store.root, runs, summary, manifest)
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
+
+
+def _mujoco_version() -> str | None:
+    try:
+        import mujoco
+    except ImportError:  # pragma: no cover - mujoco is a dependency
+        return None
+    return mujoco.__version__
+
+
+def _maybe_report(out_dir: Path, report: bool) -> None:
+    if not report:
+        return
+    try:
+        from carrynet.report.build import build_report
+    except ImportError:
+        return
+    build_report(out_dir)
+
+
+def reproduce(
+    out_dir: str | Path = "results",
+    *,
+    seeds: int = DEFAULT_SEEDS,
+    executor: str = "local",
+    jobs: int | None = None,
+    comm_only: bool = False,
+    only: list[str] | None = None,
+    horizon_s: float | None = None,
+    retry_failed: bool = False,
+    report: bool = True,
+    progress: Progress | None = None,
+    command: list[str] | dict[str, Any] | None = None,
+) -> StudyResult:
+    """Run the paper's experiments (all, or those in ``only``) for seeds ``0..seeds-1``.
+
+    >>> res = reproduce("results", seeds=2, comm_only=True, only=["main"])  # doctest: +SKIP
+    >>> res.summary.query("metric == 'J_combined'")  # doctest: +SKIP
+
+    ``horizon_s`` shortens the mission (``mission.n_segments = horizon_s / 10``); ``report``
+    builds the report with ``carrynet.report.build.build_report`` when that exists.
+    """
+    exps = select_experiments(only)
+    res = run_study(
+        exps,
+        seeds=seeds,
+        out_dir=out_dir,
+        executor=executor,
+        jobs=jobs,
+        comm_only=comm_only,
+        overrides=horizon_overrides(horizon_s),
+        retry_failed=retry_failed,
+        progress=progress,
+        command=command,
+        manifest_extra={"study": "reproduce", "horizon_s": horizon_s},
+    )
+    _maybe_report(res.out_dir, report)
+    return res
+
+
+def sweep(
+    scenario: str,
+    grid: dict[str, list[Any]],
+    *,
+    seeds: int = DEFAULT_SEEDS,
+    profile: str | None = None,
+    n_robots: int | None = None,
+    out_dir: str | Path = "sweep",
+    executor: str = "local",
+    jobs: int | None = None,
+    comm_only: bool = False,
+    horizon_s: float | None = None,
+    overrides: dict[str, Any] | None = None,
+    retry_failed: bool = False,
+    progress: Progress | None = None,
+    command: list[str] | dict[str, Any] | None = None,
+) -> StudyResult:
+    """Full cartesian ``grid`` (dotted key -> values) over ``scenario``, experiment "sweep";
+    ``overrides`` apply to every cell, under the grid values.
+
+    >>> sweep("S2", {"sampling.kp": [0.6, 1.2], "channel.p_loss": [0.02, 0.1]},
+    ...       seeds=3, comm_only=True)  # doctest: +SKIP
+    """
+    exp = grid_experiment(
+        scenario,
+        grid,
+        profile=profile or "nominal",
+        n_robots=n_robots or 4,
+        base_overrides=overrides,
+    )
+    return run_study(
+        [exp],
+        seeds=seeds,
+        out_dir=out_dir,
+        executor=executor,
+        jobs=jobs,
+        comm_only=comm_only,
+        overrides=horizon_overrides(horizon_s),
+        retry_failed=retry_failed,
+        progress=progress,
+        command=command,
+        manifest_extra={
+            "study": "sweep",
+            "horizon_s": horizon_s,
+            "grid": {k: list(v) for k, v in grid.items()},
+        },
+    )
