@@ -1,0 +1,213 @@
+"""Build the report of a result store: ``DIR/report/`` (figures as PNG + PDF, tables as Markdown +
+CSV), ``DIR/report.html`` (self-contained, images embedded) and ``DIR/report.md``.
+
+The report reads the store only; it never simulates.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import math
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from carrynet import __version__
+from carrynet.report import figures, tables
+from carrynet.report.claims import DIFFERS, MISSING, REPRODUCED, VERDICT_RULE
+from carrynet.report.store import Store
+
+
+def _progress_stderr(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def build_report(out_dir: str | Path, *, progress: Callable[[str], None] | None = None) -> Path:
+    """Write the report of the store in ``out_dir``; returns the path of ``report.html``."""
+    say = progress or (lambda _m: None)
+    t0 = time.perf_counter()
+    store = Store(out_dir)
+    root = store.root
+    fig_dir, tab_dir = root / "report" / "figures", root / "report" / "tables"
+    figs: list[dict[str, Any]] = []
+    for spec in figures.FIGURES:
+        t = time.perf_counter()
+        entry: dict[str, Any] = {"spec": spec, "png": None, "pdf": None, "missing": None}
+        try:
+            fig = figures.render(spec, store)
+            entry["png"], entry["pdf"] = figures.save(fig, fig_dir, spec.name)
+            entry["size_px"] = tuple(int(round(v)) for v in fig.get_size_inches() * fig.dpi)
+        except figures.NotAvailable as exc:
+            entry["missing"] = str(exc)
+        figs.append(entry)
+        say(f"figure {spec.name}: {entry['missing'] or 'ok'} ({time.perf_counter() - t:.2f} s)")
+    tabs: list[dict[str, Any]] = []
+    for name, title, fn in tables.TABLES:
+        df = fn(store)
+        md, csv = tables.write(df, tab_dir, name)
+        tabs.append({"name": name, "title": title, "df": df, "md": md, "csv": csv})
+        say(f"table {name}: {len(df)} rows")
+    claims = next(t["df"] for t in tabs if t["name"] == "claims")
+    meta = {
+        "store": str(root),
+        "version": __version__,
+        "n_runs": len(store.runs),
+        "plant": store.has_plant,
+        "manifest": store.manifest,
+        "built_s": time.perf_counter() - t0,
+    }
+    (root / "report.md").write_text(_markdown(figs, tabs, claims, meta, root))
+    out = root / "report.html"
+    out.write_text(_html(figs, tabs, claims, meta))
+    say(f"report: {out} ({time.perf_counter() - t0:.1f} s)")
+    return out
+
+
+def _counts(claims: pd.DataFrame) -> str:
+    v = claims["verdict"].value_counts()
+    return (
+        f"{len(claims)} claims: {int(v.get(REPRODUCED, 0))} reproduced, "
+        f"{int(v.get(DIFFERS, 0))} differ, {int(v.get(MISSING, 0))} not available"
+    )
+
+
+def _seeds(meta: dict[str, Any], store_runs: int) -> str:
+    seeds = meta["manifest"].get("seeds")
+    if isinstance(seeds, list):
+        return f"{len(seeds)} seeds"
+    return f"{store_runs} runs"
+
+
+# ---- Markdown ----------------------------------------------------------------------------------
+def _markdown(figs, tabs, claims, meta, root: Path) -> str:
+    lines = [
+        "# carrynet report",
+        "",
+        f"Store `{meta['store']}` · carrynet {meta['version']} · {meta['n_runs']} runs · "
+        f"{'with' if meta['plant'] else 'without'} plant · built in "
+        f"{meta['built_s']:.1f} s",
+        "",
+        "## Claims of the paper",
+        "",
+        f"**Verdict rule.** {VERDICT_RULE}",
+        "",
+        _counts(claims),
+        "",
+        tables.to_markdown(claims),
+        "",
+        "## Figures",
+        "",
+    ]
+    for f in figs:
+        spec = f["spec"]
+        lines.append(f"### {spec.title} ({spec.paper_ref})")
+        lines.append("")
+        if f["missing"]:
+            lines.append(f"*{f['missing']}*")
+        else:
+            rel = f["png"].relative_to(root).as_posix()
+            pdf = f["pdf"].relative_to(root).as_posix()
+            lines.append(f"![{spec.title}]({rel})")
+            lines.append("")
+            lines.append(f"{_caption(spec)} ([PDF]({pdf}))")
+        lines.append("")
+    lines += ["## Tables", ""]
+    for t in tabs:
+        if t["name"] == "claims":
+            continue
+        lines += [f"### {t['title']}", "", tables.to_markdown(t["df"]), ""]
+    return "\n".join(lines)
+
+
+def _caption(spec: figures.FigureSpec) -> str:
+    doc = (spec.fn.__doc__ or "").strip().splitlines()[0]
+    return doc
+
+
+# ---- HTML --------------------------------------------------------------------------------------
+_CSS = """
+body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;max-width:1600px;
+margin:1em auto;padding:0 1em;color:#222}
+h1{font-size:1.6em} h2{border-bottom:1px solid #ccc;padding-bottom:.2em;margin-top:1.6em}
+table{border-collapse:collapse;font-size:12px;margin:.5em 0}
+th,td{border:1px solid #ddd;padding:3px 6px;text-align:left;vertical-align:top}
+th{background:#f3f3f3} tr.reproduced td.verdict{background:#dff0d8}
+tr.differs td.verdict{background:#f8e0c8} tr.missing td.verdict{background:#eee}
+figure{margin:1em 0} figure img{max-width:100%;height:auto;border:1px solid #eee}
+figcaption{font-size:13px;color:#444} .na{color:#a00;font-style:italic}
+.meta{color:#555;font-size:13px}
+"""
+
+
+def _table_html(df: pd.DataFrame, verdict_col: str | None = None) -> str:
+    def cell(v: Any) -> str:
+        if isinstance(v, float):
+            v = "-" if math.isnan(v) else f"{v:.4g}"
+        return html.escape(str(v))
+
+    head = "".join(f"<th>{html.escape(str(c))}</th>" for c in df.columns)
+    rows = []
+    for rec in df.to_dict("records"):
+        cls = ""
+        if verdict_col:
+            v = rec.get(verdict_col, "")
+            cls = {REPRODUCED: "reproduced", DIFFERS: "differs"}.get(v, "missing")
+        tds = "".join(
+            f'<td class="{"verdict" if c == verdict_col else ""}">{cell(x)}</td>'
+            for c, x in rec.items()
+        )
+        rows.append(f'<tr class="{cls}">{tds}</tr>')
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{''.join(rows)}</tbody></table>"
+
+
+def _html(figs, tabs, claims, meta) -> str:
+    parts = [
+        "<!DOCTYPE html>",
+        '<html lang="en"><head><meta charset="utf-8">',
+        "<title>carrynet report</title>",
+        f"<style>{_CSS}</style></head><body>",
+        "<h1>carrynet report</h1>",
+        f'<p class="meta">Store <code>{html.escape(meta["store"])}</code> · carrynet '
+        f"{html.escape(meta['version'])} · {meta['n_runs']} runs · "
+        f"{'with' if meta['plant'] else 'without'} plant (MuJoCo) · built in "
+        f"{meta['built_s']:.1f} s</p>",
+        '<h2 id="claims">Claims of the paper</h2>',
+        f"<p><b>Verdict rule.</b> {html.escape(VERDICT_RULE)}</p>",
+        f"<p>{html.escape(_counts(claims))}</p>",
+        _table_html(claims, "verdict"),
+        '<h2 id="figures">Figures</h2>',
+    ]
+    for f in figs:
+        spec = f["spec"]
+        title = html.escape(f"{spec.title} ({spec.paper_ref})")
+        if f["missing"]:
+            parts.append(
+                f'<figure id="fig-{spec.name}"><figcaption><b>{title}</b>: '
+                f'<span class="na">{html.escape(f["missing"])}</span></figcaption>'
+                "</figure>"
+            )
+            continue
+        data = base64.b64encode(f["png"].read_bytes()).decode("ascii")
+        w, h = f["size_px"]
+        rel_pdf = f"report/figures/{f['pdf'].name}"
+        parts.append(
+            f'<figure id="fig-{spec.name}"><img alt="{html.escape(spec.title)}" '
+            f'width="{w}" height="{h}" src="data:image/png;base64,{data}">'
+            f"<figcaption><b>{title}</b>. {html.escape(_caption(spec))} "
+            f'(<a href="{rel_pdf}">PDF</a>)</figcaption></figure>'
+        )
+    parts.append('<h2 id="tables">Tables</h2>')
+    for t in tabs:
+        if t["name"] == "claims":
+            continue
+        parts += [f"<h3>{html.escape(t['title'])}</h3>", _table_html(t["df"])]
+    parts.append("</body></html>")
+    return "\n".join(parts) + "\n"
+
+
+__all__ = ["build_report", "_progress_stderr"]

@@ -1,0 +1,74 @@
+"""``carrynet report DIR`` and ``carrynet render SCENARIO``, registered on the main typer app
+(:func:`register`). Manners as in :mod:`carrynet.cli`: errors raise and are mapped by
+``carrynet.cli.main`` (ConfigError -> one line, exit 2), progress goes to stderr."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+
+def _err(msg: str) -> None:
+    typer.echo(msg, err=True)
+
+
+def report(
+    directory: Annotated[
+        Path, typer.Argument(help="Result store written by `carrynet reproduce`.")
+    ],
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress on stderr.")] = False,
+) -> None:
+    """Build the report of a result store: DIR/report.html, DIR/report.md, DIR/report/.
+
+    Example: carrynet report results
+    """
+    from carrynet.report.build import build_report
+
+    path = build_report(directory, progress=None if quiet else _err)
+    typer.echo(str(path))
+
+
+def render(
+    scenario: Annotated[str, typer.Argument(help="S0, S1, S2, Baseline or S2-RR.")],
+    seed: Annotated[int, typer.Option("--seed", "-s", help="Run seed.")] = 0,
+    out: Annotated[Path, typer.Option("--out", "-o", help="FILE.mp4 or FILE.gif.")] = Path(
+        "carrynet.mp4"
+    ),
+    seconds: Annotated[
+        float | None,
+        typer.Option(
+            "--seconds",
+            "-t",
+            help="Length of the video in simulated seconds (default: the whole mission).",
+        ),
+    ] = None,
+    profile: Annotated[str | None, typer.Option("--profile", "-p", help="Channel profile.")] = None,
+    robots: Annotated[int | None, typer.Option("--robots", "-n", help="Team size N.")] = None,
+    fps: Annotated[int, typer.Option("--fps", help="Frames per second.")] = 25,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress on stderr.")] = False,
+) -> None:
+    """Simulate one run and render it offscreen to a video (leader in orange).
+
+    Example: carrynet render S2 --seed 1 --seconds 20 --out s2.mp4
+    """
+    from carrynet.report.render import render_video
+
+    path = render_video(
+        scenario,
+        seed=seed,
+        out=out,
+        seconds=seconds,
+        profile=profile,
+        n_robots=robots,
+        fps=fps,
+        progress=None if quiet else _err,
+    )
+    typer.echo(str(path))
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``report`` and ``render`` to the carrynet command line."""
+    app.command("report")(report)
+    app.command("render")(render)

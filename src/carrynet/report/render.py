@@ -1,0 +1,249 @@
+"""Offscreen video of one run: ``carrynet render S2 --seed 1 --out s2.mp4``.
+
+Runs a real simulation (:func:`carrynet.api.run_config`), then poses a MuJoCo model of the
+team frame by frame from the trace (payload pose, robot positions, leader per 10 ms) and renders
+it headless (``MUJOCO_GL=egl`` unless set). The current leader is drawn in orange, the time,
+channel phase and leader are written on each frame. MP4 goes through imageio-ffmpeg, GIF
+through Pillow.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable
+from pathlib import Path
+
+# must be set before mujoco is first imported
+os.environ.setdefault("MUJOCO_GL", "egl")
+if os.environ["MUJOCO_GL"] == "osmesa":
+    os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
+
+import json  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from carrynet.errors import ConfigError, SimulationError  # noqa: E402
+
+LEADER_RGBA = (0.90, 0.45, 0.0, 1.0)
+FOLLOWER_RGBA = (0.2, 0.4, 0.8, 0.8)
+
+
+def _phase_name(phases, t_s: float) -> str:
+    name = ""
+    for k, ph in enumerate(phases):
+        if t_s >= ph.start_s:
+            name = ph.name or f"phase {k + 1}"
+    return name
+
+
+def _writer(out: Path, fps: int):
+    """A ``(append(frame), close())`` pair for ``.mp4`` or ``.gif``."""
+    suffix = out.suffix.lower()
+    if suffix == ".mp4":
+        import imageio.v2 as iio
+        import imageio_ffmpeg
+
+        os.environ.setdefault("IMAGEIO_FFMPEG_EXE", imageio_ffmpeg.get_ffmpeg_exe())
+        w = iio.get_writer(
+            out,
+            format="FFMPEG",
+            mode="I",
+            fps=fps,
+            codec="libx264",
+            pixelformat="yuv420p",
+            macro_block_size=16,
+            quality=7,
+        )
+        return w.append_data, w.close
+    if suffix == ".gif":
+        from PIL import Image
+
+        frames: list = []
+
+        def close() -> None:
+            if not frames:
+                raise SimulationError("no frames to write")
+            pal = [f.convert("P", palette=Image.Palette.ADAPTIVE, colors=128) for f in frames]
+            pal[0].save(
+                out,
+                save_all=True,
+                append_images=pal[1:],
+                duration=max(10, int(round(1000 / fps / 10)) * 10),
+                loop=0,
+                optimize=False,
+                disposal=1,
+            )
+
+        return (lambda a: frames.append(Image.fromarray(a))), close
+    raise ConfigError(f"--out must end in .mp4 or .gif, got {out.name!r}")
+
+
+class _NoContext(Exception):
+    pass
+
+
+def render_video(scenario: str = "S2", **kw) -> Path:
+    """Simulate ``scenario`` and write a video of its first ``seconds`` (default: all);
+    see :func:`_render_here` for the arguments.
+
+    When this process has no offscreen GL context (mujoco was imported before ``MUJOCO_GL``
+    was set, or EGL fails), the render runs in a fresh interpreter with ``MUJOCO_GL=egl``,
+    then ``osmesa``.
+    """
+    try:
+        return _render_here(scenario, **kw)
+    except _NoContext as first:
+        say = kw.get("progress") or (lambda _m: None)
+        args = {k: (str(v) if isinstance(v, Path) else v) for k, v in kw.items() if k != "progress"}
+        payload = json.dumps({"scenario": scenario, **args})
+        last = str(first)
+        for backend in ("egl", "osmesa"):
+            say(f"rendering in a subprocess with MUJOCO_GL={backend}")
+            env = dict(os.environ, MUJOCO_GL=backend)
+            if backend == "osmesa":
+                env["PYOPENGL_PLATFORM"] = "osmesa"
+            else:
+                env.pop("PYOPENGL_PLATFORM", None)
+            proc = subprocess.run(
+                [sys.executable, "-m", "carrynet.report.render", payload],
+                env=env,
+                capture_output=True,
+                text=True,
+            )
+            if proc.returncode == 0:
+                return Path(proc.stdout.strip().splitlines()[-1])
+            last = (proc.stderr.strip().splitlines() or ["?"])[-1]
+        raise SimulationError(
+            f"offscreen rendering failed (egl and osmesa): {last}; "
+            "for osmesa: apt-get install libosmesa6"
+        ) from first
+
+
+def _render_here(
+    scenario: str = "S2",
+    *,
+    seed: int = 0,
+    out: str | Path = "carrynet.mp4",
+    seconds: float | None = None,
+    profile: str | None = None,
+    n_robots: int | None = None,
+    fps: int = 25,
+    width: int = 640,
+    height: int = 480,
+    progress: Callable[[str], None] | None = None,
+) -> Path:
+    """Simulate ``scenario`` and write a video of its first ``seconds`` (default: all).
+
+    The video has ``round(seconds * fps)`` frames; frame k shows the state at ``t = k / fps``.
+    """
+    import mujoco
+    from PIL import Image, ImageDraw, ImageFont
+
+    from carrynet.api import run_config
+    from carrynet.experiments.scenarios import scenario_config
+    from carrynet.physics.model import build_model
+
+    say = progress or (lambda _m: None)
+    out = Path(out)
+    if fps < 1 or fps > 120:
+        raise ConfigError(f"--fps must be in [1, 120], got {fps}")
+    if width % 16 or height % 16:
+        raise ConfigError("width and height must be multiples of 16")
+    cfg = scenario_config(scenario, n_robots=n_robots, profile=profile, seed=seed)
+    horizon = cfg.horizon_s
+    if seconds is not None:
+        if not (seconds > 0):
+            raise ConfigError(f"--seconds must be positive, got {seconds}")
+        seconds = min(float(seconds), horizon)
+        n_seg = max(1, math.ceil(seconds / cfg.mission.segment_s - 1e-9))
+        cfg = cfg.with_overrides({"mission.n_segments": n_seg})  # simulate only what is shown
+    else:
+        seconds = horizon
+    if out.suffix.lower() not in (".mp4", ".gif"):
+        raise ConfigError(f"--out must end in .mp4 or .gif, got {out.name!r}")
+    if getattr(mujoco, "GLContext", None) is not None and not str(
+        mujoco.GLContext.__module__
+    ).endswith(("egl", "osmesa")):
+        # mujoco was imported before MUJOCO_GL was set: no headless context in this process
+        raise _NoContext(f"mujoco uses {mujoco.GLContext.__module__}")
+    say(
+        f"simulating {cfg.scenario} ({cfg.channel.profile}, N={cfg.n_robots}, seed {seed}, "
+        f"{cfg.horizon_s:g} s)"
+    )
+    res = run_config(cfg)
+    tr = res.trace
+    if "payload_x_m" not in tr:
+        raise SimulationError("the run has no plant trace to render")
+    t_tr = tr["time_s"].to_numpy()
+    n = cfg.n_robots
+    pose = np.column_stack([tr["payload_x_m"], tr["payload_y_m"], tr["payload_yaw_rad"]])
+    robots = np.stack(
+        [np.column_stack([tr[f"r{i}_x_m"], tr[f"r{i}_y_m"]]) for i in range(n)], axis=1
+    )
+    leader = tr["leader"].to_numpy(dtype=int)
+
+    model = build_model(cfg.plant, n)  # our own model: safe to recolour per frame
+    model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
+    model.vis.global_.offheight = max(model.vis.global_.offheight, height)
+    data = mujoco.MjData(model)
+    robot_geoms = []
+    for i in range(n):
+        bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"robot{i}")
+        robot_geoms.append(np.flatnonzero(model.geom_bodyid == bid))
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    cam.elevation, cam.azimuth = -55.0, 90.0
+    shown = pose[: min(pose.shape[0], int(seconds / max(t_tr[1] - t_tr[0], 1e-9)) + 1)]
+    lo, hi = shown[:, :2].min(axis=0), shown[:, :2].max(axis=0)
+    centre = (lo + hi) / 2.0  # fixed camera over the path shown, so the motion is visible
+    cam.lookat[:] = (centre[0], centre[1], 0.0)
+    cam.distance = 3.5 + 0.25 * n + 1.3 * float(np.max(hi - lo))
+    model.vis.headlight.ambient[:] = (0.45, 0.45, 0.45)
+    model.vis.headlight.diffuse[:] = (0.6, 0.6, 0.6)
+    try:
+        renderer = mujoco.Renderer(model, height=height, width=width)
+    except Exception as exc:  # no GL context in this process (mujoco imported earlier)
+        raise _NoContext(str(exc)) from exc
+    append, close = _writer(out, fps)
+    n_frames = int(round(seconds * fps))
+    try:
+        font = ImageFont.load_default(size=max(12, height // 28))
+    except TypeError:  # Pillow < 10.1
+        font = ImageFont.load_default()
+    phases = cfg.channel.phases
+    try:
+        for k in range(n_frames):
+            t = k / fps
+            j = min(int(np.searchsorted(t_tr, t - 1e-9)), t_tr.size - 1)
+            qpos = np.concatenate([pose[j], robots[j].ravel()])
+            data.qpos[: qpos.size] = qpos
+            mujoco.mj_kinematics(model, data)
+            for i, g in enumerate(robot_geoms):
+                model.geom_rgba[g] = LEADER_RGBA if i == leader[j] else FOLLOWER_RGBA
+            renderer.update_scene(data, camera=cam)
+            img = Image.fromarray(renderer.render())
+            draw = ImageDraw.Draw(img)
+            label = (
+                f"{cfg.scenario} | {cfg.channel.profile} | t = {t:6.2f} s | phase: "
+                f"{_phase_name(phases, t)} | leader: robot {leader[j] + 1}"
+            )
+            draw.rectangle(
+                [0, 0, width, font.size + 10 if hasattr(font, "size") else 22], fill=(255, 255, 255)
+            )
+            draw.text((8, 4), label, fill=(0, 0, 0), font=font)
+            append(np.asarray(img))
+            if k % max(1, n_frames // 10) == 0:
+                say(f"frame {k + 1}/{n_frames}")
+    finally:
+        renderer.close()
+        close()
+    say(f"wrote {out} ({n_frames} frames at {fps} fps)")
+    return out
+
+
+if __name__ == "__main__":  # the subprocess of render_video
+    _kw = json.loads(sys.argv[1])
+    print(_render_here(_kw.pop("scenario"), **_kw))

@@ -1,0 +1,59 @@
+"""Open report.html in headless Chromium: it loads, and every <img> decodes (naturalWidth>0).
+Skipped when ``/usr/bin/chromium`` is absent."""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+CHROMIUM = shutil.which("chromium") or (
+    "/usr/bin/chromium" if Path("/usr/bin/chromium").exists() else None
+)
+pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="chromium not installed")
+
+_PROBE = """<script>
+window.addEventListener('load', function () {
+  var imgs = Array.from(document.images);
+  var bad = imgs.filter(function (i) { return !(i.complete && i.naturalWidth > 0); });
+  var d = document.createElement('pre');
+  d.id = 'probe';
+  d.textContent = 'IMAGES=' + imgs.length + ' BROKEN=' + bad.length;
+  document.body.appendChild(d);
+});
+</script></body>"""
+
+
+def test_report_html_in_chromium(store_dir, tmp_path):
+    from carrynet.report.build import build_report
+
+    root = tmp_path / "store"
+    shutil.copytree(store_dir, root)
+    html = build_report(root)
+    probe = tmp_path / "probe.html"
+    probe.write_text(html.read_text().replace("</body>", _PROBE))
+    proc = subprocess.run(
+        [
+            CHROMIUM,
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-background-networking",
+            "--virtual-time-budget=5000",
+            "--dump-dom",
+            probe.as_uri(),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    m = re.search(r"IMAGES=(\d+) BROKEN=(\d+)", proc.stdout)
+    assert m, proc.stdout[-2000:]
+    from carrynet.report.figures import FIGURES
+
+    assert int(m.group(1)) == len(FIGURES)
+    assert int(m.group(2)) == 0
