@@ -1,0 +1,83 @@
+"""The report's figures: each a function ``Store -> Figure`` that reads the result store only.
+
+The paper's figures (§V, labels in :data:`FIGURES`) plus a few beyond it (payload path,
+cumulative airtime, delay per phase, scalability with round-robin). Time series are the mean
+over seeds with a 95 % t-band; bars carry the 95 % intervals of ``summary.parquet``. A figure
+whose data the store lacks raises :class:`NotAvailable` (for example the plant figures of a
+communication-only store).
+
+Modules: :mod:`.timeseries` (over mission time), :mod:`.bars` (per-scenario statistics),
+:mod:`.distributions` (box plots, violins), :mod:`.sweeps` (sensitivity, scalability) and
+:mod:`.common` (what they share, rendering and saving).
+"""
+
+from __future__ import annotations
+
+from carrynet.report.figures.bars import (
+    fig_ccomm_breakdown,
+    fig_fairness,
+    fig_harsh,
+    fig_overall,
+    fig_stability,
+    fig_tx,
+)
+from carrynet.report.figures.common import COMM_ONLY, FigureSpec, NotAvailable, render, save
+from carrynet.report.figures.distributions import fig_delay_phase, fig_imb_box
+from carrynet.report.figures.sweeps import SENSITIVITY_PANELS, fig_scalability, fig_sensitivity
+from carrynet.report.figures.timeseries import (
+    fig_airtime,
+    fig_ccomm_time,
+    fig_dhat,
+    fig_jimb,
+    fig_path,
+    fig_ts,
+)
+
+FIGURES: tuple[FigureSpec, ...] = (
+    FigureSpec("ts_time", "Sampling period T_s(t)", "Fig. ts-time (§V-A)", fig_ts),
+    FigureSpec("delay", "Delay estimate D_hat(t)", "Fig. delay (§V-B)", fig_dhat),
+    FigureSpec("force_imb", "Force imbalance J_imb(t)", "Fig. force-imb (§V-B)", fig_jimb),
+    FigureSpec("imb_boxplot", "Normalised imbalance peaks", "Fig. imb-boxplot (§V-B)", fig_imb_box),
+    FigureSpec(
+        "comm_cost_breakdown", "C_comm breakdown", "Fig. comm-cost (a) (§V-C)", fig_ccomm_breakdown
+    ),
+    FigureSpec("comm_cost_time", "C_comm over time", "Fig. comm-cost (b) (§V-C)", fig_ccomm_time),
+    FigureSpec("tx_counts", "Leader transmissions", "Fig. tx-counts (§V-D)", fig_tx),
+    FigureSpec("fairness", "Airtime fairness", "Fig. fairness-metrics (§V-D)", fig_fairness),
+    FigureSpec("overall", "J_combined and loss rate", "Fig. overall-metrics (§V-E)", fig_overall),
+    FigureSpec("harsh", "Nominal vs harsh", "Fig. harsh-comparison (§V-H)", fig_harsh),
+    FigureSpec("sensitivity", "Sensitivity of S2", "Fig. sensitivity (§V-I)", fig_sensitivity),
+    FigureSpec("stability", "Stability V_ss", "Fig. stability (§V-J)", fig_stability),
+    FigureSpec("payload_path", "Payload path", "beyond the paper", fig_path),
+    FigureSpec("airtime", "Cumulative airtime per robot", "beyond the paper", fig_airtime),
+    FigureSpec("delay_phase", "Delay per channel phase", "beyond the paper", fig_delay_phase),
+    FigureSpec(
+        "scalability", "Scalability (S2 vs S2-RR)", "Table scalability (§V-G)", fig_scalability
+    ),
+)
+
+__all__ = [
+    "COMM_ONLY",
+    "FIGURES",
+    "SENSITIVITY_PANELS",
+    "FigureSpec",
+    "NotAvailable",
+    "fig_airtime",
+    "fig_ccomm_breakdown",
+    "fig_ccomm_time",
+    "fig_delay_phase",
+    "fig_dhat",
+    "fig_fairness",
+    "fig_harsh",
+    "fig_imb_box",
+    "fig_jimb",
+    "fig_overall",
+    "fig_path",
+    "fig_scalability",
+    "fig_sensitivity",
+    "fig_stability",
+    "fig_ts",
+    "fig_tx",
+    "render",
+    "save",
+]

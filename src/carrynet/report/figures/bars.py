@@ -1,0 +1,243 @@
+"""Bar figures of per-scenario summary statistics with their 95 % intervals: C_comm breakdown,
+leader transmissions, airtime fairness, J_combined and loss, nominal vs harsh, stability."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from carrynet.report import style
+from carrynet.report.figures.common import (
+    COMM_ONLY,
+    Interval,
+    NotAvailable,
+    bar_ci,
+    legend_below,
+    main_nominal,
+    need,
+    new_figure,
+    require_plant,
+    scenarios,
+    stat,
+    yerr,
+)
+from carrynet.report.store import Store, mean_ci
+
+PROFILES = ("nominal", "harsh")
+
+
+def _bars(
+    ax,
+    store: Store,
+    metric: str,
+    names: list[str],
+    experiment: str = "main",
+    profile: str = "nominal",
+    scale: float = 1.0,
+    annotate: str = "{:.3f}",
+) -> int:
+    """One bar per scenario with its 95 % interval; returns how many bars had data."""
+    n = 0
+    for x, sc in enumerate(names):
+        m, lo, hi = stat(store, metric, experiment, scenario=sc, profile=profile)
+        if not math.isfinite(m):
+            continue
+        iv = (m * scale, lo * scale, hi * scale)
+        bar_ci(ax, x, iv, annotate, capsize=3, dy=6, fontsize=7, **style.bar_kw(sc))
+        n += 1
+    ax.set_xticks(range(len(names)), names)
+    ax.set_xlabel("scenario")
+    return n
+
+
+def _grouped(
+    ax,
+    groups: list[str],
+    series: list[tuple[str, list[Interval], dict]],
+    annotate: str = "{:.3f}",
+) -> None:
+    """Grouped bars: ``series`` = (label, [(mean, lo, hi) per group], bar kwargs)."""
+    k = len(series)
+    width = 0.8 / max(k, 1)
+    for j, (label, vals, kw) in enumerate(series):
+        xs = np.arange(len(groups)) + (j - (k - 1) / 2) * width
+        for x, iv in zip(xs, vals, strict=True):
+            if not math.isfinite(iv[0]):
+                continue
+            bar_ci(ax, x, iv, annotate, capsize=2, dy=5, fontsize=6, width=width, **kw)
+        ax.bar(np.nan, np.nan, label=label, **kw)  # legend entry even if all nan
+    ax.set_xticks(range(len(groups)), groups)
+
+
+def _by_profile(
+    store: Store, metric: str, scs: list[str], scale: float = 1.0
+) -> list[tuple[str, list[Interval], dict]]:
+    """``_grouped`` series of ``metric`` (times ``scale``) per scenario, one per profile."""
+    series = []
+    for prof in PROFILES:
+        vals = [
+            tuple(v * scale for v in stat(store, metric, "main", scenario=s, profile=prof))
+            for s in scs
+        ]
+        kw = {
+            "color": "0.25" if prof == "nominal" else "#D55E00",
+            "hatch": style.PROFILE_HATCH[prof],
+            "edgecolor": "white",
+        }
+        series.append((prof, vals, kw))
+    return series
+
+
+def _nominal(store: Store, metric: str, scenario: str) -> Interval:
+    return stat(store, metric, "main", scenario=scenario, profile="nominal")
+
+
+def _derived(store: Store, experiment: str, profile: str, scenario: str, fn) -> tuple:
+    df = store.select(experiment, profile=profile, scenario=scenario)
+    if df.empty:
+        return math.nan, math.nan, math.nan
+    return mean_ci(fn(df).to_numpy(dtype=np.float64))
+
+
+def fig_ccomm_breakdown(store: Store) -> Figure:
+    """(e) Fig. comm-cost:breakdown: C_comm = C_loss + C_delay, stacked."""
+    scs = scenarios(main_nominal(store))
+    fig, (ax,) = new_figure()
+    for x, sc in enumerate(scs):
+        cl = _nominal(store, "C_loss", sc)
+        cd = _nominal(store, "C_delay", sc)
+        cc = _nominal(store, "C_comm", sc)
+        s = style.scenario_style(sc)
+        ax.bar(
+            x,
+            cl[0],
+            color=s.color,
+            edgecolor="white",
+            hatch=s.hatch,
+            label="$C_{loss}$ (solid)" if x == 0 else None,
+        )
+        ax.bar(
+            x,
+            cd[0],
+            bottom=cl[0],
+            color=s.color,
+            alpha=0.45,
+            edgecolor="white",
+            hatch="..",
+            label="$C_{delay}$ (light, dotted)" if x == 0 else None,
+        )
+        ax.errorbar(x, cc[0], yerr=yerr(*cc), color="0.15", capsize=3, lw=1)
+        ax.annotate(
+            f"{cc[0]:.3f}", (x, cc[0]), textcoords="offset points", xytext=(8, 4), fontsize=7
+        )
+    ax.set_xticks(range(len(scs)), scs)
+    ax.set_xlabel("scenario")
+    ax.set_ylabel("communication cost (-)")
+    ax.set_title(r"$C_{comm} = C_{loss} + C_{delay}$ (error bar: 95 % CI of $C_{comm}$)")
+    ax.legend(loc="upper left")
+    return fig
+
+
+def fig_tx(store: Store) -> Figure:
+    """(g) Fig. tx-counts: leader transmissions attempted and lost per scenario."""
+    scs = scenarios(main_nominal(store))
+    att = [_nominal(store, "packets_attempted", s) for s in scs]
+    lost = [
+        _derived(
+            store, "main", "nominal", s, lambda d: d["packets_attempted"] - d["packets_delivered"]
+        )
+        for s in scs
+    ]
+    fig, (ax,) = new_figure()
+    _grouped(
+        ax,
+        scs,
+        [
+            ("attempted", att, {"color": "0.35", "edgecolor": "white"}),
+            (
+                "lost (erased + late + dropped)",
+                lost,
+                {"color": "#D55E00", "hatch": "//", "edgecolor": "white"},
+            ),
+        ],
+        annotate="{:.0f}",
+    )
+    ax.set_xlabel("scenario")
+    ax.set_ylabel("leader packets per run (count)")
+    ax.set_title("Leader transmissions (mean over seeds, 95 % CI)")
+    ax.legend(loc="upper right")
+    return fig
+
+
+def fig_fairness(store: Store) -> Figure:
+    """(h) Fig. fairness-metrics: Jain, Gini and CoV of airtime per scenario."""
+    scs = scenarios(main_nominal(store))
+    fig, (ax,) = new_figure()
+    mets = [("jain", "Jain $\\mathcal{J}$"), ("gini", "Gini $G$"), ("cov", "CoV")]
+    series = []
+    for sc in scs:
+        vals = [_nominal(store, m, sc) for m, _ in mets]
+        series.append((sc, vals, style.bar_kw(sc)))
+    _grouped(ax, [lab for _, lab in mets], series, annotate="{:.2f}")
+    ax.set_xlabel("airtime fairness metric")
+    ax.set_ylabel("value (-)")
+    ax.set_title("Airtime fairness (main, nominal)")
+    legend_below(fig, ax)
+    return fig
+
+
+def fig_overall(store: Store) -> Figure:
+    """(i) Fig. overall-metrics: J_combined and packet loss rate per scenario."""
+    scs = scenarios(main_nominal(store))
+    fig, (a1, a2) = new_figure(style.WIDE_IN, ncols=2)
+    _bars(a1, store, "J_combined", scs)
+    a1.set_ylabel(r"$J_{combined} = J_D + J_{rate} + C_{comm}$ (-)")
+    a1.set_title("Combined objective")
+    _bars(a2, store, "loss_rate", scs, scale=100, annotate="{:.1f}")
+    a2.set_ylabel("packet loss rate (%)")
+    a2.set_title("Leader packet loss")
+    return fig
+
+
+def fig_harsh(store: Store) -> Figure:
+    """(j) Fig. harsh-comparison: nominal vs harsh loss and J_combined."""
+    scs = scenarios(need(store.select("main"), "main"))
+    fig, (a1, a2) = new_figure(style.WIDE_IN, ncols=2)
+    for ax, metric, scale, lab in (
+        (a1, "loss_rate", 100, "packet loss rate (%)"),
+        (a2, "J_combined", 1, "$J_{combined}$ (-)"),
+    ):
+        series = _by_profile(store, metric, scs, scale)
+        _grouped(ax, scs, series, annotate="{:.1f}" if scale == 100 else "{:.3f}")
+        ax.set_xlabel("scenario")
+        ax.set_ylabel(lab)
+        ax.legend(title="channel profile", loc="upper left", fontsize=7)
+    a1.set_title("Packet loss: nominal vs harsh")
+    a2.set_title("Combined objective: nominal vs harsh")
+    return fig
+
+
+def fig_stability(store: Store) -> Figure:
+    """(l) Fig. stability: V_ss,mean and V_ss,max, nominal and harsh."""
+    require_plant(store)
+    scs = scenarios(need(store.select("main"), "main"))
+    fig, (a1, a2) = new_figure(style.WIDE_IN, ncols=2)
+    any_data = False
+    for ax, metric, lab in ((a1, "V_ss_mean", r"$V_{ss,mean}$"), (a2, "V_ss_max", r"$V_{ss,max}$")):
+        series = _by_profile(store, metric, scs)
+        any_data |= any(math.isfinite(v[0]) for _, vals, _ in series for v in vals)
+        _grouped(ax, scs, series, annotate="{:.2g}")
+        ax.set_xlabel("scenario")
+        ax.set_ylabel(f"{lab} (m$^2$ + m$^2$/s$^2$)")
+        ax.set_title(f"Steady-state formation-error energy {lab}")
+        ax.legend(
+            title="channel profile (absent: comm-only)",
+            loc="upper left",
+            fontsize=7,
+            title_fontsize=7,
+        )
+    if not any_data:
+        raise NotAvailable(COMM_ONLY)
+    return fig
