@@ -69,6 +69,8 @@ def _binned(store: Store, ids, column: str, bin_s: float, how: str = "mean"):
 
 def _plot_series(ax, t, values, name: str) -> None:
     mean, lo, hi = band(values)
+    if np.nanmin(values) >= 0:  # a non-negative quantity: the band stops at zero
+        lo = np.maximum(lo, 0.0)
     kw = style.line_kw(name)
     ax.plot(t, mean, **kw)
     if values.shape[0] > 1:
@@ -146,6 +148,7 @@ def fig_jimb(store: Store) -> Figure:
         plant=True,
     )
     fig.axes[0].set_yscale("symlog", linthresh=1.0)
+    fig.axes[0].set_ylim(bottom=0.0)
     return fig
 
 
