@@ -20,6 +20,7 @@ def shuffled_cycles(n_epochs, n_robots, cfg, rng):
 
 
 for policy in ("random", "shuffled_cycles", "round_robin"):
-    res = carrynet.run("S2", n_robots=12, seed=1, comm_only=True,
-                       overrides={"leadership.policy": policy})
+    res = carrynet.run(
+        "S2", n_robots=12, seed=1, comm_only=True, overrides={"leadership.policy": policy}
+    )
     print(f"{policy}: Jain {res.summary['jain']:.3f}, Gini {res.summary['gini']:.3f}")

@@ -42,5 +42,7 @@ res = carrynet.run("S1", seed=1, comm_only=True, overrides={"sampling.policy": "
 ref = carrynet.run("S1", seed=1, comm_only=True)
 for name, r in (("AIMD", res), ("FF+PI", ref)):
     s = r.summary
-    print(f"{name}: loss {s['loss_rate']:.3f}, mean T_s {s['mean_ts_s']:.4f} s, "
-          f"J_combined {s['J_combined']:.4f}")
+    print(
+        f"{name}: loss {s['loss_rate']:.3f}, mean T_s {s['mean_ts_s']:.4f} s, "
+        f"J_combined {s['J_combined']:.4f}"
+    )

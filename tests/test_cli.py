@@ -108,9 +108,23 @@ def test_version_and_config_show(capsys):
 
 def test_diverging_plant_is_a_one_line_run_failure():
     proc = subprocess.run(
-        [sys.executable, "-m", "carrynet.cli", "run", "S0", "--set", "plant.timestep_s=0.02",
-         "--set", "sim.trace_dt_s=0.02", "--set", "mission.n_segments=1"],
-        capture_output=True, text=True, timeout=120)
+        [
+            sys.executable,
+            "-m",
+            "carrynet.cli",
+            "run",
+            "S0",
+            "--set",
+            "plant.timestep_s=0.02",
+            "--set",
+            "sim.trace_dt_s=0.02",
+            "--set",
+            "mission.n_segments=1",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 1
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "plant diverged at t=" in lines[0] and "robot" in lines[0]

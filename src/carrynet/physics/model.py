@@ -1,8 +1,8 @@
 """Geometry of the payload-and-robots team and the MuJoCo model that carries it.
 
-DESIGN §1.1 and ``docs/model.md (section 6)``. Everything is planar: the payload has slide x, slide y and a
-yaw hinge; every robot has slide x and slide y. Joint ``ref`` values equal the initial body
-positions, so ``qpos`` is in world coordinates (m, rad). No geom collides (``contype =
+DESIGN §1.1 and ``docs/model.md`` (section 6). Everything is planar: the payload has slide x,
+slide y and a yaw hinge; every robot has slide x and slide y. Joint ``ref`` values equal the
+initial body positions, so ``qpos`` is in world coordinates (m, rad). No geom collides (``contype =
 conaffinity = 0``); gravity plays no role.
 
 ``qpos`` / ``qvel`` layout (``nq = nv = 3 + 2 N``)::

@@ -3,7 +3,7 @@
 The only code outside :mod:`carrynet.physics.reference` that touches ``MjData``. All coupling
 forces are MuJoCo-native actuators (see :mod:`carrynet.physics.model`), so a whole chunk of
 physics steps runs inside ``mujoco.rollout`` with no Python per step; only every
-``stride``-th state is kept. ``docs/model.md (section 6)`` has the equations and the numbers.
+``stride``-th state is kept. ``docs/model.md`` (section 6) has the equations and the numbers.
 
 Timing convention: step ``k`` covers ``[k dt, (k+1) dt)``; command ``u_steps[k]`` is applied
 during it. Trace sample ``j`` is the state at ``t_j = j * stride * dt`` together with the force
