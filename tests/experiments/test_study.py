@@ -22,6 +22,8 @@ from carrynet.experiments.study import sweep
 from carrynet.experiments.tables import metric_columns
 
 QUICK = ["--comm-only", "--horizon-s", "20", "--seeds", "2", "--no-report"]
+# the reduced study: main + sens_kp, quick
+REDUCED = ["reproduce", *QUICK, "--only", "main", "--only", "sens_kp"]
 # wall-clock time is the one metric that legitimately differs between identical runs
 NONDETERMINISTIC = ["wall_s"]
 
@@ -38,24 +40,16 @@ def _no_temp_files(out: Path) -> bool:
     return not [p for p in out.rglob("*") if p.name.endswith(".tmp")]
 
 
+def _reduced(out: Path, *options: str) -> int:
+    """``carrynet reproduce`` of the reduced study into ``out``; its exit status."""
+    return main([*REDUCED, *options, "--out", str(out)])
+
+
 @pytest.fixture(scope="module")
 def reduced_study(tmp_path_factory) -> Path:
     """main + sens_kp, 2 seeds, 20 s, through ``carrynet reproduce`` on the local pool."""
     out = tmp_path_factory.mktemp("local")
-    rc = main(
-        [
-            "reproduce",
-            *QUICK,
-            "--only",
-            "main",
-            "--only",
-            "sens_kp",
-            "--jobs",
-            "2",
-            "--out",
-            str(out),
-        ]
-    )
+    rc = _reduced(out, "--jobs", "2")
     assert rc == 0
     return out
 
@@ -104,20 +98,7 @@ def test_reproduce_writes_every_file(reduced_study):
 
 def test_rerun_skips_finished_runs(reduced_study, tmp_path):
     before = {p.name: p.stat().st_mtime_ns for p in (reduced_study / "runs").iterdir()}
-    rc = main(
-        [
-            "reproduce",
-            *QUICK,
-            "--only",
-            "main",
-            "--only",
-            "sens_kp",
-            "--jobs",
-            "2",
-            "--out",
-            str(reduced_study),
-        ]
-    )
+    rc = _reduced(reduced_study, "--jobs", "2")
     assert rc == 0
     after = {p.name: p.stat().st_mtime_ns for p in (reduced_study / "runs").iterdir()}
     assert before == after
@@ -137,39 +118,13 @@ def test_dask_cluster_gives_identical_results(reduced_study, tmp_path):
         protocol="tcp",
     ) as cluster:
         port = cluster.scheduler_address.rsplit(":", 1)[1]
-        rc = main(
-            [
-                "reproduce",
-                *QUICK,
-                "--only",
-                "main",
-                "--only",
-                "sens_kp",
-                "--executor",
-                f"dask://127.0.0.1:{port}",
-                "--out",
-                str(tmp_path),
-            ]
-        )
+        rc = _reduced(tmp_path, "--executor", f"dask://127.0.0.1:{port}")
     assert rc == 0
     pd.testing.assert_frame_equal(_metrics(tmp_path), _metrics(reduced_study))
 
 
 def test_inline_executor_gives_identical_results(reduced_study, tmp_path):
-    rc = main(
-        [
-            "reproduce",
-            *QUICK,
-            "--only",
-            "main",
-            "--only",
-            "sens_kp",
-            "--jobs",
-            "1",
-            "--out",
-            str(tmp_path),
-        ]
-    )
+    rc = _reduced(tmp_path, "--jobs", "1")
     assert rc == 0
     pd.testing.assert_frame_equal(_metrics(tmp_path), _metrics(reduced_study))
 

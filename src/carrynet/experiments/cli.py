@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -23,11 +24,10 @@ from rich.progress import (
     TimeRemainingColumn,
 )
 
+from carrynet.cliutil import err, fail, say
 from carrynet.errors import ConfigError
 from carrynet.experiments.definitions import EXPERIMENT_NAMES
-from carrynet.experiments.study import DEFAULT_SEEDS, StudyResult
-
-err = Console(stderr=True, highlight=False)
+from carrynet.experiments.study import DEFAULT_SEEDS, StudyResult, maybe_report
 
 SeedsOpt = Annotated[
     int,
@@ -100,46 +100,54 @@ class RichProgress:
 
 def _finish(res: StudyResult, wall0: float) -> None:
     n_unique = res.manifest["n_unique_runs"]
-    err.print(
+    say(
         f"carrynet: {len(res.runs)} rows ({n_unique} distinct runs, "
         f"{res.manifest['n_resumed']} resumed), {res.n_failed} failed, "
-        f"{time.perf_counter() - wall0:.1f} s -> {res.out_dir}",
-        markup=False,
-        soft_wrap=True,
+        f"{time.perf_counter() - wall0:.1f} s -> {res.out_dir}"
     )
     if res.n_failed:
         failed = res.runs[res.runs["status"] != "ok"]
         first = failed.iloc[0]
-        err.print(
+        fail(
             f"carrynet: run failed: {first['experiment']} {first['cell']} seed "
             f"{first['seed']}: {first['error']} (see runs.parquet for all "
-            f"{len(failed)})",
-            markup=False,
-            soft_wrap=True,
+            f"{len(failed)})"
         )
-        raise typer.Exit(1)
 
 
 def _report(out_dir: Path, report: bool) -> None:
-    if not report:
-        return
     try:
-        from carrynet.report.build import build_report
-    except ImportError:
-        return
-    try:
-        build_report(out_dir)
+        maybe_report(out_dir, report)
     except Exception as exc:  # noqa: BLE001 - the results are written; say so in one line
-        err.print(
-            f"carrynet: report failed: {type(exc).__name__}: {exc}", markup=False, soft_wrap=True
-        )
-        raise typer.Exit(1) from None
+        fail(f"carrynet: report failed: {type(exc).__name__}: {exc}")
 
 
 def _command(ctx: typer.Context) -> dict[str, Any]:
     """The command as run: ``argv`` of this process and the parsed options."""
     opts = {k: (str(v) if isinstance(v, Path) else v) for k, v in ctx.params.items()}
     return {"argv": list(sys.argv), "command": ctx.command_path, "options": opts}
+
+
+# the options reproduce and sweep share, named as the study functions take them: _run reads
+# them from ctx.params, so the commands declare them but do not pass them on
+_STUDY_OPTIONS = ("seeds", "executor", "jobs", "comm_only", "horizon_s", "retry_failed")
+
+
+def _run(
+    ctx: typer.Context,
+    study: Callable[..., StudyResult],
+    *args: Any,
+    with_report: bool = False,
+    **kwargs: Any,
+) -> None:
+    """``study(*args, **kwargs)`` with the command's shared options (:data:`_STUDY_OPTIONS`,
+    read from ``ctx``), a progress bar on stderr and the command recorded in the manifest;
+    then the report when ``with_report`` and the closing line (exit 1 when a run failed)."""
+    wall0 = time.perf_counter()
+    options = {k: ctx.params[k] for k in _STUDY_OPTIONS}
+    res = study(*args, **options, **kwargs, progress=RichProgress(err), command=_command(ctx))
+    _report(res.out_dir, with_report)
+    _finish(res, wall0)
 
 
 def parse_grid(items: list[str] | None) -> dict[str, list[Any]]:
@@ -203,22 +211,8 @@ def register(app: typer.Typer) -> None:
         """
         from carrynet.experiments.study import reproduce as run_reproduce
 
-        wall0 = time.perf_counter()
-        res = run_reproduce(
-            out,
-            seeds=seeds,
-            executor=executor,
-            jobs=jobs,
-            comm_only=comm_only,
-            only=only,
-            horizon_s=horizon_s,
-            retry_failed=retry_failed,
-            report=False,
-            progress=RichProgress(err),
-            command=_command(ctx),
-        )
-        _report(res.out_dir, not no_report)
-        _finish(res, wall0)
+        # the report is built here, not by the study, so that its failure is one line
+        _run(ctx, run_reproduce, out, only=only, report=False, with_report=not no_report)
 
     @app.command()
     def sweep(
@@ -258,21 +252,13 @@ def register(app: typer.Typer) -> None:
         from carrynet.cli import parse_sets
         from carrynet.experiments.study import sweep as run_sweep
 
-        wall0 = time.perf_counter()
-        res = run_sweep(
+        _run(
+            ctx,
+            run_sweep,
             scenario,
             parse_grid(grid),
-            seeds=seeds,
             profile=profile,
             n_robots=robots,
             out_dir=out,
-            executor=executor,
-            jobs=jobs,
-            comm_only=comm_only,
-            horizon_s=horizon_s,
             overrides=parse_sets(sets),
-            retry_failed=retry_failed,
-            progress=RichProgress(err),
-            command=_command(ctx),
         )
-        _finish(res, wall0)

@@ -221,7 +221,8 @@ def _mujoco_version() -> str | None:
     return mujoco.__version__
 
 
-def _maybe_report(out_dir: Path, report: bool) -> None:
+def maybe_report(out_dir: Path, report: bool) -> None:
+    """Build the report of ``out_dir`` when ``report`` and ``carrynet.report`` is installed."""
     if not report:
         return
     try:
@@ -229,6 +230,24 @@ def _maybe_report(out_dir: Path, report: bool) -> None:
     except ImportError:
         return
     build_report(out_dir)
+
+
+def _named_study(
+    study: str,
+    experiments: list[Experiment],
+    *,
+    horizon_s: float | None,
+    manifest_extra: dict[str, Any] | None = None,
+    **options: Any,
+) -> StudyResult:
+    """:func:`run_study` for :func:`reproduce` and :func:`sweep`: the mission shortened to
+    ``horizon_s``, the study's name and ``horizon_s`` recorded in the manifest."""
+    return run_study(
+        experiments,
+        overrides=horizon_overrides(horizon_s),
+        manifest_extra={"study": study, "horizon_s": horizon_s, **(manifest_extra or {})},
+        **options,
+    )
 
 
 def reproduce(
@@ -253,21 +272,20 @@ def reproduce(
     ``horizon_s`` shortens the mission (``mission.n_segments = horizon_s / 10``); ``report``
     builds the report with ``carrynet.report.build.build_report`` when that exists.
     """
-    exps = select_experiments(only)
-    res = run_study(
-        exps,
+    res = _named_study(
+        "reproduce",
+        select_experiments(only),
+        horizon_s=horizon_s,
         seeds=seeds,
         out_dir=out_dir,
         executor=executor,
         jobs=jobs,
         comm_only=comm_only,
-        overrides=horizon_overrides(horizon_s),
         retry_failed=retry_failed,
         progress=progress,
         command=command,
-        manifest_extra={"study": "reproduce", "horizon_s": horizon_s},
     )
-    _maybe_report(res.out_dir, report)
+    maybe_report(res.out_dir, report)
     return res
 
 
@@ -301,20 +319,17 @@ def sweep(
         n_robots=n_robots or 4,
         base_overrides=overrides,
     )
-    return run_study(
+    return _named_study(
+        "sweep",
         [exp],
+        horizon_s=horizon_s,
+        manifest_extra={"grid": {k: list(v) for k, v in grid.items()}},
         seeds=seeds,
         out_dir=out_dir,
         executor=executor,
         jobs=jobs,
         comm_only=comm_only,
-        overrides=horizon_overrides(horizon_s),
         retry_failed=retry_failed,
         progress=progress,
         command=command,
-        manifest_extra={
-            "study": "sweep",
-            "horizon_s": horizon_s,
-            "grid": {k: list(v) for k, v in grid.items()},
-        },
     )

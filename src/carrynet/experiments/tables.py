@@ -16,18 +16,22 @@ from carrynet.experiments.store import Store
 if TYPE_CHECKING:
     from carrynet.experiments.study import PlannedRun
 
-ID_COLUMNS = (
-    "experiment",
-    "cell",
-    "scenario",
-    "profile",
-    "n_robots",
-    "param",
-    "param_value",
-    "seed",
-    "run_id",
-    "status",
-    "error",
+# what labels a cell, first in both tables
+_CELL_COLUMNS = ("experiment", "cell", "scenario", "profile", "n_robots", "param", "param_value")
+ID_COLUMNS = (*_CELL_COLUMNS, "seed", "run_id", "status", "error")
+SUMMARY_COLUMNS = (
+    *_CELL_COLUMNS,
+    "metric",
+    "n",
+    "mean",
+    "std",
+    "ci95_lo",
+    "ci95_hi",
+    "ref_cell",
+    "diff_n",
+    "diff_mean",
+    "diff_ci95_lo",
+    "diff_ci95_hi",
 )
 # summary keys that are run labels (already id columns) or bookkeeping, not metrics
 _LABEL_KEYS = {"scenario", "profile", "n_robots", "seed", "comm_only", "carrynet_version"}
@@ -131,26 +135,7 @@ def metric_columns(runs: pd.DataFrame) -> list[str]:
 def build_summary_table(runs: pd.DataFrame, experiments: list[Experiment]) -> pd.DataFrame:
     """``summary.parquet`` (tidy): per (experiment, cell, metric) over the ok runs: n, mean,
     std, 95 % t interval, and the paired difference (by seed) against ``ref_cell``."""
-    cols = [
-        "experiment",
-        "cell",
-        "scenario",
-        "profile",
-        "n_robots",
-        "param",
-        "param_value",
-        "metric",
-        "n",
-        "mean",
-        "std",
-        "ci95_lo",
-        "ci95_hi",
-        "ref_cell",
-        "diff_n",
-        "diff_mean",
-        "diff_ci95_lo",
-        "diff_ci95_hi",
-    ]
+    cols = list(SUMMARY_COLUMNS)
     if runs.empty:
         return pd.DataFrame(columns=cols)
     metrics = metric_columns(runs)

@@ -1,6 +1,7 @@
 """``carrynet report DIR`` and ``carrynet render SCENARIO``, registered on the main typer app
 (:func:`register`). Manners as in :mod:`carrynet.cli`: errors raise and are mapped by
-``carrynet.cli.main`` (ConfigError -> one line, exit 2), progress goes to stderr."""
+``carrynet.cli.main`` (ConfigError -> one line, exit 2), progress goes to stderr
+(:func:`carrynet.cliutil.say`)."""
 
 from __future__ import annotations
 
@@ -9,16 +10,16 @@ from typing import Annotated
 
 import typer
 
+from carrynet.cliutil import say
 
-def _err(msg: str) -> None:
-    typer.echo(msg, err=True)
+QuietOpt = Annotated[bool, typer.Option("--quiet", "-q", help="No progress on stderr.")]
 
 
 def report(
     directory: Annotated[
         Path, typer.Argument(help="Result store written by `carrynet reproduce`.")
     ],
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress on stderr.")] = False,
+    quiet: QuietOpt = False,
 ) -> None:
     """Build the report of a result store: DIR/report.html, DIR/report.md, DIR/report/.
 
@@ -26,7 +27,7 @@ def report(
     """
     from carrynet.report.build import build_report
 
-    path = build_report(directory, progress=None if quiet else _err)
+    path = build_report(directory, progress=None if quiet else say)
     typer.echo(str(path))
 
 
@@ -47,7 +48,7 @@ def render(
     profile: Annotated[str | None, typer.Option("--profile", "-p", help="Channel profile.")] = None,
     robots: Annotated[int | None, typer.Option("--robots", "-n", help="Team size N.")] = None,
     fps: Annotated[int, typer.Option("--fps", help="Frames per second.")] = 25,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress on stderr.")] = False,
+    quiet: QuietOpt = False,
 ) -> None:
     """Simulate one run and render it offscreen to a video (leader in orange).
 
@@ -63,7 +64,7 @@ def render(
         profile=profile,
         n_robots=robots,
         fps=fps,
-        progress=None if quiet else _err,
+        progress=None if quiet else say,
     )
     typer.echo(str(path))
 
