@@ -17,6 +17,7 @@ from rich.console import Console
 from rich.table import Table
 
 from carrynet import __version__
+from carrynet.cliutil import err, say
 from carrynet.errors import CarrynetError, ConfigError, SimulationError
 
 app = typer.Typer(
@@ -36,7 +37,6 @@ config_app = typer.Typer(
     help="Show or write resolved configurations.", no_args_is_help=True, rich_markup_mode=None
 )
 app.add_typer(config_app, name="config")
-err = Console(stderr=True, highlight=False)
 out = Console(highlight=False)
 
 
@@ -217,41 +217,35 @@ def _register_subcommands() -> None:
 _register_subcommands()
 
 
+# Exceptions that are the user's to fix or a run's to report: (type, message prefix, status).
+_ERRORS: tuple[tuple[type[BaseException], str, int], ...] = (
+    (ConfigError, "error", 2),
+    (SimulationError, "run failed", 1),
+    (CarrynetError, "error", 1),
+    (OSError, "error", 1),
+)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: maps errors to one-line messages and exit statuses 1 and 2."""
     try:
         rc = app(args=argv, prog_name="carrynet", standalone_mode=False)
     except typer.Exit as exc:
         return exc.exit_code
-    except typer.Abort:
-        err.print("carrynet: interrupted", markup=False)
+    except (typer.Abort, KeyboardInterrupt):
+        say("carrynet: interrupted")
         return 130
-    except ConfigError as exc:
-        err.print(f"carrynet: error: {exc}", markup=False, soft_wrap=True)
-        return 2
-    except SimulationError as exc:
-        err.print(f"carrynet: run failed: {exc}", markup=False, soft_wrap=True)
-        return 1
-    except CarrynetError as exc:
-        err.print(f"carrynet: error: {exc}", markup=False, soft_wrap=True)
-        return 1
-    except KeyboardInterrupt:
-        err.print("carrynet: interrupted", markup=False)
-        return 130
-    except OSError as exc:
-        err.print(f"carrynet: error: {exc}", markup=False, soft_wrap=True)
-        return 1
     except Exception as exc:
+        for kind, prefix, status in _ERRORS:
+            if isinstance(exc, kind):
+                say(f"carrynet: {prefix}: {exc}")
+                return status
         # click's usage errors (typer vendors click, so match by shape, not by class)
         if type(exc).__name__ == "NoArgsIsHelpError":
-            err.print(exc.format_message(), markup=False)
+            say(exc.format_message())
             return 2
         if hasattr(exc, "format_message") and getattr(exc, "exit_code", None) == 2:
-            err.print(
-                f"carrynet: error: {exc.format_message()} (see --help)",
-                markup=False,
-                soft_wrap=True,
-            )
+            say(f"carrynet: error: {exc.format_message()} (see --help)")
             return 2
         raise
     return rc if isinstance(rc, int) else 0
