@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import pickle
 
 import mujoco
@@ -215,12 +217,21 @@ def test_bad_input_shape() -> None:
         plant.simulate(np.zeros((10, 4, 2)))
 
 
-def test_timestep_convergence() -> None:
-    """dt = 1 ms vs 0.5 ms over a 10 s two-segment mission with a stale follower: the payload
-    paths agree to 1e-4 m (measured 2e-5 m; first-order, halves with dt) and V to 2 %."""
+FULL = os.environ.get("CARRYNET_FULL") == "1"
+# The long form (docs/model.md section 6: 40 s, four segments, N = 4, 8, 12) runs with
+# CARRYNET_FULL=1; CI runs the reduced form (10 s, two segments, N = 4).
+CONVERGENCE_CASES = [(4, 4, 10.0), (8, 4, 10.0), (12, 4, 10.0)] if FULL else [(4, 2, 5.0)]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("n_robots, n_segments, segment_s", CONVERGENCE_CASES)
+def test_timestep_convergence(n_robots: int, n_segments: int, segment_s: float) -> None:
+    """dt = 1 ms vs 0.5 ms with a stale follower: the payload paths agree to 1e-4 m
+    (measured 2e-5 m over 10 s and 4.6e-5 to 6.6e-5 m over 40 s; first order, halves with dt)
+    and V to 2 %."""
     traces = {}
     for dt in (1e-3, 5e-4):
-        cfg = _cfg(n_segments=2, segment_s=5.0, timestep_s=dt)
+        cfg = _cfg(n_segments=n_segments, segment_s=segment_s, n_robots=n_robots, timestep_s=dt)
         u = delayed_commands(mission_commands(cfg), 1, int(round(0.5 / dt)))
         traces[dt] = Plant(cfg).simulate(u)
     a, b = traces[1e-3], traces[5e-4]
