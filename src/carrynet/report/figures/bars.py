@@ -69,6 +69,8 @@ def _grouped(
             bar_ci(ax, x, iv, annotate, capsize=2, dy=5, fontsize=6, width=width, **kw)
         ax.bar(np.nan, np.nan, label=label, **kw)  # legend entry even if all nan
     ax.set_xticks(range(len(groups)), groups)
+    lo, hi = ax.get_ylim()
+    ax.set_ylim(lo, hi + 0.12 * (hi - lo))  # headroom for the value labels
 
 
 def _by_profile(
@@ -136,7 +138,9 @@ def fig_ccomm_breakdown(store: Store) -> Figure:
     ax.set_xlabel("scenario")
     ax.set_ylabel("communication cost (-)")
     ax.set_title(r"$C_{comm} = C_{loss} + C_{delay}$ (error bar: 95 % CI of $C_{comm}$)")
-    ax.legend(loc="upper left")
+    lo, hi = ax.get_ylim()
+    ax.set_ylim(lo, hi + 0.12 * (hi - lo))  # headroom for the value labels
+    legend_below(fig, ax)
     return fig
 
 
@@ -213,7 +217,7 @@ def fig_harsh(store: Store) -> Figure:
         _grouped(ax, scs, series, annotate="{:.1f}" if scale == 100 else "{:.3f}")
         ax.set_xlabel("scenario")
         ax.set_ylabel(lab)
-        ax.legend(title="channel profile", loc="upper left", fontsize=7)
+    legend_below(fig, a1)
     a1.set_title("Packet loss: nominal vs harsh")
     a2.set_title("Combined objective: nominal vs harsh")
     return fig
@@ -232,12 +236,7 @@ def fig_stability(store: Store) -> Figure:
         ax.set_xlabel("scenario")
         ax.set_ylabel(f"{lab} (m$^2$ + m$^2$/s$^2$)")
         ax.set_title(f"Steady-state formation-error energy {lab}")
-        ax.legend(
-            title="channel profile (absent: comm-only)",
-            loc="upper left",
-            fontsize=7,
-            title_fontsize=7,
-        )
+    legend_below(fig, a1)
     if not any_data:
         raise NotAvailable(COMM_ONLY)
     return fig
