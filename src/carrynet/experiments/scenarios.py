@@ -31,7 +31,7 @@ _ALL = [
     Scenario(
         "S0",
         1,
-        "fixed T_s = 0.060 s, static leader (robot 1), TDMA",
+        "fixed T_s = 0.060 s, static leader (robot 0, the paper's robot 1), TDMA",
         {"mac": "tdma", "sampling.policy": "fixed", "leadership.policy": "static"},
     ),
     Scenario(

@@ -228,7 +228,7 @@ def _render_here(
             draw = ImageDraw.Draw(img)
             label = (
                 f"{cfg.scenario} | {cfg.channel.profile} | t = {t:6.2f} s | phase: "
-                f"{_phase_name(phases, t)} | leader: robot {leader[j] + 1}"
+                f"{_phase_name(phases, t)} | leader: robot {leader[j]}"
             )
             draw.rectangle(
                 [0, 0, width, font.size + 10 if hasattr(font, "size") else 22], fill=(255, 255, 255)

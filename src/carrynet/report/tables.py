@@ -113,7 +113,7 @@ def scenario_table(store: Store) -> pd.DataFrame:
                     else f"{policy} in [{samp.get('t_min_s')}, {samp.get('t_max_s')}] s"
                 ),
                 "leadership": (
-                    f"static (robot {int(lead.get('static_leader', 0)) + 1})"
+                    f"static (robot {int(lead.get('static_leader', 0))})"
                     if lead.get("policy") == "static"
                     else f"{lead.get('policy')} every {lead.get('t_rot_s')} s"
                 ),

@@ -226,7 +226,7 @@ def fig_airtime(store: Store, bin_s: float = 1.0) -> Figure:
                 arr[:, i, :].mean(axis=0),
                 color=c,
                 ls=dashes[i % len(dashes)],
-                label=f"robot {i + 1}",
+                label=f"robot {i}",
             )
         ax.set_title(sc)
         ax.set_xlabel("time t (s)")
