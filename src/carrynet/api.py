@@ -87,18 +87,22 @@ def run_config(cfg: RunConfig, *, comm_only: bool = False) -> RunResult:
     else:
         plant = _plant(cfg)
         t_steps = np.arange(plant.n_steps) * plant.timestep_s
-        u_steps, _ = robot_commands(log, cfg, t_steps)
+        u_steps, age_steps = robot_commands(log, cfg, t_steps)
         pt = plant.simulate(u_steps, cfg.sim.trace_dt_s)
         summary.update(control_metrics(pt.time_s, pt.force_n, pt.pos_err_m, pt.vel_err_m_s, cfg))
-        trace = pd.DataFrame(_plant_trace(log, cfg, pt))
+        trace = pd.DataFrame(_plant_trace(log, cfg, pt, age_steps, plant.timestep_s))
         summary["sim_time_s"] = cfg.horizon_s
     summary["wall_s"] = time.perf_counter() - wall0
     return RunResult(config=cfg, summary=summary, log=log, trace=trace)
 
 
-def _plant_trace(log: PacketLog, cfg: RunConfig, pt) -> dict[str, np.ndarray]:
+def _plant_trace(
+    log: PacketLog, cfg: RunConfig, pt, age_steps: np.ndarray, timestep_s: float
+) -> dict[str, np.ndarray]:
+    """Trace columns; ``age_steps (n_steps, N)`` is sampled at the trace times (which are
+    physics step starts)."""
     cols = _comm_trace(log, cfg, pt.time_s)
-    _, age = robot_commands(log, cfg, pt.time_s)
+    age = age_steps[np.rint(pt.time_s / timestep_s).astype(np.int64)]
     for k, name in enumerate(("x_m", "y_m", "yaw_rad")):
         cols[f"payload_{name}"] = pt.payload_pose[:, k]
     for k, name in enumerate(("vx_m_s", "vy_m_s", "wz_rad_s")):

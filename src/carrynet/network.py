@@ -49,7 +49,7 @@ class ChannelDraws:
             busy = stream(seed, "csma.busy").random((capacity, stages))
             backoff = stream(seed, "csma.backoff").random((capacity, stages))
         else:
-            busy = backoff = np.zeros((capacity, stages))
+            busy = backoff = np.zeros((capacity, 0))  # TDMA never reads them
         return cls(
             exp_std=stream(seed, "delay.exp").standard_exponential(capacity),
             jitter_u=stream(seed, "delay.jitter").random(capacity),
