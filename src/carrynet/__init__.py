@@ -4,14 +4,15 @@
 >>> res = carrynet.run("S2", profile="harsh", seed=1, comm_only=True)  # doctest: +SKIP
 """
 
-__version__ = "0.1.0"
-
-from carrynet.api import RunResult, run, run_config  # noqa: E402
-from carrynet.config import RunConfig  # noqa: E402
-from carrynet.experiments.scenarios import scenario_config  # noqa: E402
-from carrynet.experiments.study import reproduce, sweep  # noqa: E402
+from carrynet._version import __version__
+from carrynet.api import RunResult, run, run_config
+from carrynet.config import RunConfig
+from carrynet.cosim import Plants
+from carrynet.experiments.study import reproduce, sweep
+from carrynet.scenarios import scenario_config
 
 __all__ = [
+    "Plants",
     "RunConfig",
     "RunResult",
     "__version__",

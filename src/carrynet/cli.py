@@ -16,7 +16,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from carrynet import __version__
+from carrynet._version import __version__
 from carrynet.cliutil import err, say
 from carrynet.errors import CarrynetError, ConfigError, SimulationError
 
@@ -72,7 +72,7 @@ def resolve(
     config: Path | None,
 ):
     """The resolved :class:`RunConfig` of the common command-line options."""
-    from carrynet.experiments.scenarios import scenario_config
+    from carrynet.scenarios import scenario_config
 
     return scenario_config(
         scenario,

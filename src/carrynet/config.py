@@ -12,87 +12,53 @@ Validation is strict: an unknown key, a wrong type or an out-of-range value rais
 from __future__ import annotations
 
 import dataclasses
-import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, get_type_hints
+from typing import Any, ClassVar
 
 import tomli_w
 
+from carrynet import parts
 from carrynet.errors import ConfigError
+from carrynet.params import Params, check_value, coerce
+from carrynet.params import param as _f
 from carrynet.profiles import PROFILES, Phase, profile_phases
 
 
-def _f(
-    default: Any,
-    lo: float | None = None,
-    hi: float | None = None,
-    *,
-    lo_open: bool = False,
-    choices: tuple[str, ...] | None = None,
-    doc: str = "",
-) -> Any:
-    """A dataclass field with its allowed range (closed unless ``lo_open``) or choices."""
-    return field(
-        default=default,
-        metadata={"lo": lo, "hi": hi, "lo_open": lo_open, "choices": choices, "doc": doc},
-    )
+class _Section(Params):
+    """A configuration section: its ``_prefix`` is ``"<section>."``."""
 
 
-class _Section:
-    """Shared validation for the frozen section dataclasses."""
+class _PartSection(_Section):
+    """A section that names a registered part (field ``_name_field``) and holds its
+    parameters (field ``_params_field``), resolved against the part's parameter class."""
+
+    _kind: ClassVar[str] = ""
 
     def __post_init__(self) -> None:
-        hints = get_type_hints(type(self))
-        for f in dataclasses.fields(self):  # type: ignore[arg-type]
-            value = getattr(self, f.name)
-            name = f"{getattr(self, '_section', '')}{f.name}"
-            _check_value(name, value, hints[f.name], f.metadata)
+        super().__post_init__()
+        section, name_field, params_field = parts.CONFIG_KEYS[self._kind]
+        part = parts.lookup(self._kind, getattr(self, name_field))
+        value = getattr(self, params_field)
+        if value is None:
+            value = {}
+        if isinstance(value, Params) and not isinstance(value, part.params):
+            value = value.to_table()
+        object.__setattr__(self, params_field, part.params.from_table(value))
 
-
-def _type_name(tp: Any) -> str:
-    return getattr(tp, "__name__", str(tp))
-
-
-def _is_number(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-
-_TYPE_CHECKS: dict[Any, tuple[Any, str]] = {
-    float: (_is_number, "a finite number"),
-    int: (lambda v: isinstance(v, int) and not isinstance(v, bool), "an integer"),
-    bool: (lambda v: isinstance(v, bool), "true or false"),
-    str: (lambda v: isinstance(v, str), "a string"),
-}
-
-
-def _check_value(name: str, value: Any, tp: Any, meta: Any) -> None:
-    if tp in _TYPE_CHECKS:
-        ok, what = _TYPE_CHECKS[tp]
-        if not ok(value):
-            raise ConfigError(f"{name}: expected {what}, got {value!r}")
-    lo, hi = meta.get("lo"), meta.get("hi")
-    if lo is not None and (value <= lo if meta.get("lo_open") else value < lo):
-        raise ConfigError(
-            f"{name}={value!r} is out of range: allowed "
-            f"{'(' if meta.get('lo_open') else '['}{lo}, {hi if hi is not None else 'inf'}]"
-        )
-    if hi is not None and value > hi:
-        raise ConfigError(
-            f"{name}={value!r} is out of range: allowed "
-            f"{'(' if meta.get('lo_open') else '['}{lo}, {hi}]"
-        )
-    choices = meta.get("choices")
-    if choices is not None and value not in choices:
-        raise ConfigError(f"{name}={value!r} is not one of {', '.join(choices)}")
+    @property
+    def part(self) -> parts.Part:
+        """The registered part this section names."""
+        _, name_field, _ = parts.CONFIG_KEYS[self._kind]
+        return parts.lookup(self._kind, getattr(self, name_field))
 
 
 @dataclass(frozen=True)
 class MissionConfig(_Section):
     """The leader's piecewise-constant motion command, §III-B and [A5]."""
 
-    _section = "mission."
+    _prefix = "mission."
     n_segments: int = _f(20, 1, 100000)
     segment_s: float = _f(10.0, 0.0, None, lo_open=True)
 
@@ -106,7 +72,7 @@ class MissionConfig(_Section):
 class PlantConfig(_Section):
     """MuJoCo plant parameters, DESIGN §1.1 ([A1]-[A3], [A10])."""
 
-    _section = "plant."
+    _prefix = "plant."
     kp_n_per_m: float = _f(2.0e4, 0.0, None, doc="spring stiffness K_p")
     kd_n_s_per_m: float = _f(1.0e3, 0.0, None, doc="spring damping K_d")
     kprop_n: float = _f(120.0, 0.0, None, doc="total propulsion gain K_prop at N=4")
@@ -127,10 +93,11 @@ class PlantConfig(_Section):
 
 
 @dataclass(frozen=True)
-class TdmaConfig(_Section):
-    """TDMA frame, §III-C eq. ``frame_duration``."""
+class FrameConfig(_Section):
+    """The team's TDMA frame, §III-C eq. ``frame_duration``: the slot grid of the TDMA MAC, the
+    controller's update interval (``k_frames`` frames) and the ``T_f`` of ``J_rate``."""
 
-    _section = "tdma."
+    _prefix = "frame."
     slot_s: float = _f(0.004, 0.0, None, lo_open=True)
     guard_s: float = _f(0.001, 0.0, None)
 
@@ -140,27 +107,28 @@ class TdmaConfig(_Section):
 
 
 @dataclass(frozen=True)
-class CsmaConfig(_Section):
-    """CSMA with binary exponential backoff, §IV and [A7]."""
+class MacConfig(_PartSection):
+    """Medium access: a registered MAC (``tdma``, ``csma``, or a user's) and its parameters."""
 
-    _section = "csma."
-    p_busy: float = _f(0.30, 0.0, 1.0)
-    backoff_slot_s: float = _f(0.002, 0.0, None, lo_open=True)
-    max_stages: int = _f(5, 0, 16)
-    w0: int = _f(2, 1, 1024)
-    p_coll: float = _f(0.03, 0.0, 1.0)
+    _prefix = "mac."
+    _kind = "mac"
+    name: str = _f("tdma", doc="registered MAC: tdma, csma, ...")
+    params: Any = None
 
 
 @dataclass(frozen=True)
-class ChannelConfig(_Section):
+class ChannelConfig(_PartSection):
     """Delay, deadline and loss, §III-C; phases are data ([A6] for the delay feedback)."""
 
-    _section = "channel."
+    _prefix = "channel."
+    _kind = "loss"
     profile: str = _f("nominal", doc="preset name, or 'custom' with explicit phases")
     phases: tuple[Phase, ...] = ()
     p_loss: float = _f(0.05, 0.0, 1.0)
     d_max_s: float = _f(0.15, 0.0, None, lo_open=True)
     queue_model: str = _f("paper", choices=("paper", "md1"))
+    loss_model: str = _f("bernoulli", doc="registered loss model: bernoulli, ...")
+    loss_params: Any = None
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -177,25 +145,21 @@ class ChannelConfig(_Section):
 
 
 @dataclass(frozen=True)
-class SamplingConfig(_Section):
-    """Sampling policy: fixed period or the delay-aware FF+PI controller, §III-D and [A8]."""
+class SamplingConfig(_PartSection):
+    """Sampling policy (``fixed``, ``delay_aware`` or a user's), §III-D and [A8], with the
+    settings every policy shares; the policy's own gains are ``sampling.params``."""
 
-    _section = "sampling."
-    policy: str = _f("fixed", doc="registered name: fixed, delay_aware, ...")
-    t_fixed_s: float = _f(0.060, 0.0, None, lo_open=True)
+    _prefix = "sampling."
+    _kind = "sampling"
+    policy: str = _f("fixed", doc="registered sampling policy: fixed, delay_aware, ...")
+    t_fixed_s: float = _f(
+        0.060, 0.0, None, lo_open=True, doc="T_fixed: the fixed period, every policy's first"
+    )
     t_min_s: float = _f(0.022, 0.0, None, lo_open=True)
     t_max_s: float = _f(0.12, 0.0, None, lo_open=True)
-    k_frames: int = _f(6, 1, 10000)
-    alpha_l: float = _f(0.7, 0.0, 1.0)
-    target_s: float = _f(0.06, 0.0, None, lo_open=True, doc="L* = D*")
-    b_floor_s: float = _f(0.012, 0.0, None)
-    eps_s: float = _f(0.001, 0.0, None, lo_open=True)
-    kp: float = _f(1.2, 0.0, None)
-    ki: float = _f(0.18, 0.0, None)
-    gamma: float = _f(0.25, 0.0, 1.0)
-    deadband_s: float = _f(0.005, 0.0, None)
-    beta_up: float = _f(0.30, 0.0, 1.0)
-    beta_down: float = _f(0.85, 0.0, 1.0)
+    k_frames: int = _f(6, 1, 10000, doc="controller update every K frames")
+    alpha_l: float = _f(0.7, 0.0, 1.0, doc="EWMA weight of the network's delay estimate D_hat")
+    params: Any = None
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -206,20 +170,22 @@ class SamplingConfig(_Section):
 
 
 @dataclass(frozen=True)
-class LeadershipConfig(_Section):
-    """Who leads: static, random (the paper's S2, [A9]) or round_robin, §III-E."""
+class LeadershipConfig(_PartSection):
+    """Who leads: static, random (the paper's S2, [A9]), round_robin or a user's, §III-E."""
 
-    _section = "leadership."
-    policy: str = _f("static", doc="registered name: static, random, round_robin, ...")
+    _prefix = "leadership."
+    _kind = "leadership"
+    policy: str = _f("static", doc="registered leadership policy: static, random, ...")
     t_rot_s: float = _f(10.0, 0.0, None, lo_open=True)
     static_leader: int = _f(0, 0, 10000, doc="0-based index of the static leader (robot 1)")
+    params: Any = None
 
 
 @dataclass(frozen=True)
 class MetricsConfig(_Section):
     """Weights of the objective and the evaluation window, §III-F."""
 
-    _section = "metrics."
+    _prefix = "metrics."
     w_d: float = _f(1.2, 0.0, None)
     w_rate: float = _f(0.08, 0.0, None)
     alpha: float = _f(0.15, 0.0, None)
@@ -234,22 +200,29 @@ class MetricsConfig(_Section):
 class SimConfig(_Section):
     """Co-simulation output settings."""
 
-    _section = "sim."
+    _prefix = "sim."
     trace_dt_s: float = _f(0.01, 0.0, None, lo_open=True)
 
 
-SECTIONS: dict[str, type] = {
+SECTIONS: dict[str, type[_Section]] = {
     "mission": MissionConfig,
     "plant": PlantConfig,
-    "tdma": TdmaConfig,
-    "csma": CsmaConfig,
+    "frame": FrameConfig,
+    "mac": MacConfig,
     "channel": ChannelConfig,
     "sampling": SamplingConfig,
     "leadership": LeadershipConfig,
     "metrics": MetricsConfig,
     "sim": SimConfig,
 }
-_TOP_LEVEL = ("scenario", "n_robots", "seed", "mac")
+_TOP_LEVEL = ("scenario", "n_robots", "seed")
+#: Tables inside a section (part parameters), by section.
+_SUBTABLES = {sec: table for sec, _, table in parts.CONFIG_KEYS.values()}
+#: Fields whose change invalidates a sibling (the part's parameters, the preset's phases).
+_RESETS = {
+    **{f"{sec}.{name}": f"{sec}.{table}" for sec, name, table in parts.CONFIG_KEYS.values()},
+    "channel.profile": "channel.phases",
+}
 
 
 @dataclass(frozen=True)
@@ -259,11 +232,10 @@ class RunConfig:
     scenario: str = "custom"
     n_robots: int = 4
     seed: int = 0
-    mac: str = "tdma"
     mission: MissionConfig = field(default_factory=MissionConfig)
     plant: PlantConfig = field(default_factory=PlantConfig)
-    tdma: TdmaConfig = field(default_factory=TdmaConfig)
-    csma: CsmaConfig = field(default_factory=CsmaConfig)
+    frame: FrameConfig = field(default_factory=FrameConfig)
+    mac: MacConfig = field(default_factory=MacConfig)
     channel: ChannelConfig = field(default_factory=ChannelConfig)
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
     leadership: LeadershipConfig = field(default_factory=LeadershipConfig)
@@ -271,10 +243,9 @@ class RunConfig:
     sim: SimConfig = field(default_factory=SimConfig)
 
     def __post_init__(self) -> None:
-        _check_value("n_robots", self.n_robots, int, {"lo": 2, "hi": 256})
-        _check_value("seed", self.seed, int, {"lo": 0, "hi": 2**63 - 1})
-        _check_value("mac", self.mac, str, {"choices": ("tdma", "csma")})
-        _check_value("scenario", self.scenario, str, {})
+        check_value("n_robots", self.n_robots, int, {"lo": 2, "hi": 256})
+        check_value("seed", self.seed, int, {"lo": 0, "hi": 2**63 - 1})
+        check_value("scenario", self.scenario, str, {})
         if self.leadership.static_leader >= self.n_robots:
             raise ConfigError(
                 f"leadership.static_leader={self.leadership.static_leader} must be "
@@ -285,7 +256,7 @@ class RunConfig:
     @property
     def frame_s(self) -> float:
         """TDMA frame ``T_f`` for this team size."""
-        return self.tdma.frame_s(self.n_robots)
+        return self.frame.frame_s(self.n_robots)
 
     @property
     def horizon_s(self) -> float:
@@ -315,14 +286,19 @@ class RunConfig:
         return dataclasses.replace(self, **changes)
 
     def with_overrides(self, overrides: dict[str, Any] | None) -> RunConfig:
-        """Apply dotted overrides ``{"sampling.kp": 1.8, "n_robots": 8}`` and revalidate."""
+        """Apply dotted overrides ``{"sampling.params.kp": 1.8, "n_robots": 8}`` and
+        revalidate. Naming another part (``sampling.policy``) or preset (``channel.profile``)
+        drops the old part's parameters (the preset's phases) first, so that the part's
+        parameters given in the same overrides apply to the new part."""
         if not overrides:
             return self
         data = self.to_dict()
-        for key, value in overrides.items():
+        ordered = sorted(overrides.items(), key=lambda kv: kv[0] not in _RESETS)
+        for key, value in ordered:
+            if key in _RESETS:
+                sec, sub = _RESETS[key].split(".")
+                data[sec][sub] = [] if sub == "phases" else {}
             _set_dotted(data, key, value)
-            if key == "channel.profile":
-                data["channel"]["phases"] = []
         return from_dict(data)
 
     def with_phases(self, phases: list[Phase] | tuple[Phase, ...]) -> RunConfig:
@@ -330,9 +306,13 @@ class RunConfig:
         return dataclasses.replace(self, channel=ch)
 
 
+def _section_names(sec: str) -> list[str]:
+    return [f.name for f in dataclasses.fields(SECTIONS[sec])]
+
+
 def _set_dotted(data: dict[str, Any], key: str, value: Any) -> None:
-    parts = key.split(".")
-    if len(parts) == 1:
+    parts_ = key.split(".")
+    if len(parts_) == 1:
         if key not in _TOP_LEVEL:
             raise ConfigError(
                 f"unknown setting {key!r}; top-level settings are "
@@ -340,40 +320,26 @@ def _set_dotted(data: dict[str, Any], key: str, value: Any) -> None:
             )
         data[key] = value
         return
-    if len(parts) != 2 or parts[0] not in SECTIONS:
+    sec = parts_[0]
+    if sec not in SECTIONS:
         raise ConfigError(f"unknown setting {key!r}; sections are {', '.join(SECTIONS)}")
-    sec, name = parts
-    names = {f.name for f in dataclasses.fields(SECTIONS[sec])}
-    if name not in names:
+    names = _section_names(sec)
+    if len(parts_) == 3 and parts_[1] == _SUBTABLES.get(sec):
+        table = data[sec].get(parts_[1]) or {}
+        data[sec][parts_[1]] = dict(table, **{parts_[2]: value})
+        return
+    if len(parts_) != 2 or parts_[1] not in names:
         raise ConfigError(f"unknown setting {key!r}; {sec} has {', '.join(sorted(names))}")
-    data[sec][name] = value
-
-
-def _coerce(name: str, value: Any, tp: Any) -> Any:
-    """TOML integers are accepted where floats are expected; nothing else is coerced."""
-    if tp is float and isinstance(value, int) and not isinstance(value, bool):
-        return float(value)
-    return value
+    data[sec][parts_[1]] = value
 
 
 def _section_from_dict(sec_name: str, data: Any) -> Any:
     cls = SECTIONS[sec_name]
     if not isinstance(data, dict):
         raise ConfigError(f"{sec_name}: expected a table, got {data!r}")
-    hints = get_type_hints(cls)
-    known = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(data) - known)
-    if unknown:
-        raise ConfigError(
-            f"unknown setting {sec_name}.{unknown[0]}; {sec_name} has {', '.join(sorted(known))}"
-        )
-    kwargs = {}
-    for k, v in data.items():
-        if sec_name == "channel" and k == "phases":
-            kwargs[k] = _phases_from_list(v)
-        else:
-            kwargs[k] = _coerce(f"{sec_name}.{k}", v, hints[k])
-    return cls(**kwargs)
+    if sec_name == "channel" and "phases" in data:
+        data = dict(data, phases=_phases_from_list(data["phases"]))
+    return cls.from_table(data)
 
 
 def _phases_from_list(items: Any) -> tuple[Phase, ...]:
@@ -394,14 +360,7 @@ def _phases_from_list(items: Any) -> tuple[Phase, ...]:
                 f"{', '.join(sorted(known))}"
             )
         try:
-            out.append(
-                Phase(
-                    **{
-                        k: float(v) if isinstance(v, int) and not isinstance(v, bool) else v
-                        for k, v in item.items()
-                    }
-                )
-            )
+            out.append(Phase(**{k: coerce(v, float) for k, v in item.items()}))
         except TypeError as exc:
             raise ConfigError(f"channel.phases[{i}]: {exc}") from None
     return tuple(out)
@@ -436,15 +395,21 @@ def load_toml(path: str | Path) -> dict[str, Any]:
 
 
 def merge_dicts(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
-    """Deep-merge ``extra`` into a copy of ``base`` (tables merge, other values replace)."""
+    """Deep-merge ``extra`` into a copy of ``base`` (tables merge, other values replace).
+    Naming another part or preset in ``extra`` without its parameters (phases) drops the
+    ones of ``base``."""
     out = dict(base)
     for k, v in extra.items():
         if isinstance(v, dict) and isinstance(out.get(k), dict):
             out[k] = merge_dicts(out[k], v)
         else:
             out[k] = v
-    if "channel" in extra and "profile" in extra["channel"] and "phases" not in extra["channel"]:
-        out["channel"] = dict(out["channel"], phases=[])
+    for key, dep in _RESETS.items():
+        sec, name = key.split(".")
+        sub = dep.split(".")[1]
+        given = extra.get(sec)
+        if isinstance(given, dict) and name in given and sub not in given:
+            out[sec] = dict(out[sec], **{sub: [] if sub == "phases" else {}})
     return out
 
 

@@ -1,4 +1,4 @@
-"""Pure metrics: packet log and plant trace -> numbers, §III-F and DESIGN §1.7.
+"""Pure metrics: packet log and plant trace -> numbers, §III-F (``docs/model.md``, "Metrics").
 
 Time averages of step functions (``D_hat(t)``, ``T_s(t)``) are exact integrals over the
 evaluation window divided by its length. ``D_hat`` is undefined before the first arrival and
@@ -10,8 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from carrynet.config import RunConfig
-from carrynet.network import PacketLog
-from carrynet.network_kernel import DELIVERED, DROPPED, ERASED, LATE
+from carrynet.net.packets import DELIVERED, DROPPED, ERASED, LATE, PacketLog
 
 
 def step_mean(t_s: np.ndarray, v: np.ndarray, t0: float, t1: float, before: float = 0.0) -> float:
@@ -49,7 +48,8 @@ def cov(x: np.ndarray) -> float:
 
 def airtime_s(log: PacketLog, n_robots: int, slot_s: float, t0: float, t1: float) -> np.ndarray:
     """Airtime of each robot ``(n_robots,)``: one slot per packet it transmitted in the window
-    (a CSMA packet dropped before transmission uses none)."""
+    (a CSMA packet dropped before transmission uses none). ``comm_metrics`` asks the run's MAC
+    instead, which charges TDMA and CSMA this way (CSMA with its ``airtime_s`` per packet)."""
     sel = _in_window(log, t0, t1) & (log.status != DROPPED)
     return np.bincount(log.sender[sel], minlength=n_robots).astype(np.float64) * slot_s
 
@@ -87,7 +87,7 @@ def comm_metrics(log: PacketLog, cfg: RunConfig) -> dict[str, float | int | list
     )
     c_loss = m.alpha * loss_rate
     c_delay = m.beta * mean_d
-    air = airtime_s(log, cfg.n_robots, cfg.tdma.slot_s, t0, t1)
+    air = cfg.mac.part.impl.airtime_s(cfg.mac.params, cfg, log, sel)
     return {
         "packets_attempted": n_total,
         "packets_delivered": counts["delivered"],

@@ -2,15 +2,14 @@
 
 The paper's Table ``tab:channel-profile`` ships as the presets ``nominal`` and ``harsh``. A
 user adds a profile with :func:`register_profile` or writes ``[[channel.phases]]`` tables in a
-TOML file. The phase of a packet is the one active at its generation time (DESIGN §1.3).
+TOML file. The phase of a packet is the one active at its generation time (``docs/model.md``,
+"Delay, loss and channel phases").
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-
-import numpy as np
 
 from carrynet.errors import ConfigError
 
@@ -68,30 +67,3 @@ def register_profile(name: str, phases: list[Phase] | tuple[Phase, ...]) -> None
 
 def profile_phases(name: str) -> tuple[Phase, ...]:
     return PROFILES[name]
-
-
-@dataclass(frozen=True)
-class PhaseTable:
-    """Phases as arrays for the kernels; all arrays have shape ``(n_phases,)``."""
-
-    start_s: np.ndarray
-    jitter_lo_s: np.ndarray
-    jitter_hi_s: np.ndarray
-    exp_mean_s: np.ndarray
-    p_erase: np.ndarray
-
-    @classmethod
-    def from_phases(
-        cls, phases: tuple[Phase, ...], p_loss: float, p_extra_independent: float = 0.0
-    ) -> PhaseTable:
-        """``p_erase = min(1, p_loss + extra)``, then combined with an independent loss
-        ``p_extra_independent`` (the CSMA collision, [A7]) as ``1 - (1-p)(1-p_coll)``."""
-        p = np.minimum(1.0, p_loss + np.array([ph.extra_loss for ph in phases]))
-        p = 1.0 - (1.0 - p) * (1.0 - p_extra_independent)
-        return cls(
-            start_s=np.array([ph.start_s for ph in phases], dtype=np.float64),
-            jitter_lo_s=np.array([ph.jitter_lo_s for ph in phases], dtype=np.float64),
-            jitter_hi_s=np.array([ph.jitter_hi_s for ph in phases], dtype=np.float64),
-            exp_mean_s=np.array([ph.exp_mean_s for ph in phases], dtype=np.float64),
-            p_erase=p.astype(np.float64),
-        )

@@ -26,7 +26,7 @@ from typing import Any
 
 from carrynet.config import RunConfig
 from carrynet.errors import ConfigError
-from carrynet.experiments.scenarios import scenario_config
+from carrynet.scenarios import scenario_config
 
 
 @dataclass(frozen=True)
@@ -109,7 +109,7 @@ SENSITIVITY: tuple[tuple[str, str, tuple[float, ...], float], ...] = (
     ("sens_p_loss", "channel.p_loss", (0.02, 0.05, 0.10, 0.20), 0.05),
     ("sens_t_rot", "leadership.t_rot_s", (5.0, 10.0, 20.0, 40.0), 10.0),
     ("sens_d_max", "channel.d_max_s", (0.08, 0.15, 0.25, 0.40), 0.15),
-    ("sens_kp", "sampling.kp", (0.6, 1.2, 1.8, 2.4), 1.2),
+    ("sens_kp", "sampling.params.kp", (0.6, 1.2, 1.8, 2.4), 1.2),
 )
 
 

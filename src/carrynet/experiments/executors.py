@@ -29,7 +29,7 @@ import traceback
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
-from carrynet import __version__
+from carrynet._version import __version__
 from carrynet.errors import ConfigError
 from carrynet.experiments.store import Store, json_clean, run_key
 

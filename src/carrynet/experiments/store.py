@@ -29,7 +29,7 @@ from typing import Any
 
 import pandas as pd
 
-from carrynet import __version__
+from carrynet._version import __version__
 
 RECORD_FORMAT = 1
 TMP_SUFFIX = ".tmp"

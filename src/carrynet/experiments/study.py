@@ -24,7 +24,7 @@ from typing import Any, Protocol
 
 import pandas as pd
 
-from carrynet import __version__
+from carrynet._version import __version__
 from carrynet.config import MissionConfig
 from carrynet.errors import ConfigError
 from carrynet.experiments.definitions import (

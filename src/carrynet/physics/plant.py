@@ -187,48 +187,15 @@ class Plant:
         u = np.asarray(u_steps, dtype=np.float64)
         if u.shape != (n, nr, 2):
             raise ValueError(f"u_steps must have shape {(n, nr, 2)}, got {u.shape}")
-        stride = self.stride(trace_dt_s)
-        chunk = stride * max(1, int(round(self.chunk_s / (stride * self.timestep_s))))
-        m = self.model
-        nu, ns, nsens = m.nu, self._nstate, m.nsensordata
-        n_prop = 2 * nr
-        prop = self.geometry.prop_per_robot_n
+        run = self.start(trace_dt_s)
+        run.step(u)
+        return run.finish()
+
+    def start(self, trace_dt_s: float | None = None) -> PlantRun:
+        """An episode from the initial state, to be advanced with :meth:`PlantRun.step`."""
         if self._rollout is None:
             self._rollout = mj_rollout.Rollout(nthread=0)
-
-        t_count = -(-n // stride)
-        samples = np.empty((t_count, ns))
-        force = np.empty((t_count, nr, 2))
-        ctrl_buf = np.zeros((1, chunk, nu))
-        state_buf = np.empty((1, chunk, ns))
-        sens_buf = np.empty((1, chunk, nsens))
-        s0 = self._initial_state[None, :].copy()
-        j0 = 0
-        with _captured_mujoco_warnings() as warnings:
-            for start in range(0, n, chunk):
-                k = min(chunk, n - start)
-                if k == chunk:
-                    ctrl, st, sd = ctrl_buf, state_buf, sens_buf
-                else:
-                    ctrl = np.zeros((1, k, nu))
-                    st, sd = np.empty((1, k, ns)), np.empty((1, k, nsens))
-                np.multiply(u[start : start + k].reshape(k, n_prop), prop, out=ctrl[0, :, :n_prop])
-                self._rollout.rollout(
-                    [m], [self._data], s0, ctrl, state=st, sensordata=sd, nstep=k, skip_checks=True
-                )
-                self._guard(st[0], start)
-                # samples at steps start, start + stride, ...: state before, force during
-                idx = np.arange(0, k, stride)
-                nj = idx.size
-                samples[j0] = s0[0]
-                if nj > 1:
-                    samples[j0 + 1 : j0 + nj] = st[0, idx[1:] - 1]
-                force[j0 : j0 + nj] = sd[0, idx].reshape(nj, nr, 2)
-                j0 += nj
-                s0[0] = st[0, k - 1]
-        if warnings:  # the guard did not fire, yet MuJoCo reported trouble
-            raise PlantDiverged(f"plant diverged: MuJoCo warning: {warnings[0]}")
-        return self._trace(samples, force, stride)
+        return PlantRun(self, self.stride(trace_dt_s))
 
     def _guard(self, states: np.ndarray, start: int) -> None:
         """Raise :class:`PlantDiverged` on the first bad state among the chunk's ``states``
@@ -298,6 +265,76 @@ class Plant:
         )
 
 
+class PlantRun:
+    """One episode in progress: :meth:`step` advances it by the next commands, :meth:`finish`
+    returns its :class:`PlantTrace`. The physics runs in ``mujoco.rollout`` chunks of at most
+    ``plant.chunk_s``; every call except the last must cover a whole number of trace samples.
+    """
+
+    def __init__(self, plant: Plant, stride: int) -> None:
+        self.plant = plant
+        self.stride = stride
+        n, nr = plant.n_steps, plant.n_robots
+        t_count = -(-n // stride)
+        self._samples = np.empty((t_count, plant._nstate))
+        self._force = np.empty((t_count, nr, 2))
+        self._s0 = plant._initial_state[None, :].copy()
+        self._chunk = stride * max(1, int(round(plant.chunk_s / (stride * plant.timestep_s))))
+        self.steps_done = 0
+        self._j0 = 0
+        self._warnings: list[str] = []
+
+    @property
+    def qpos(self) -> np.ndarray:
+        """(3 + 2N,) the current positions (payload x, y, yaw, then robot x, y)."""
+        return self._s0[0, self.plant._q_sl]
+
+    @property
+    def qvel(self) -> np.ndarray:
+        """(3 + 2N,) the current velocities, in the layout of :attr:`qpos`."""
+        return self._s0[0, self.plant._v_sl]
+
+    def step(self, u: np.ndarray) -> None:
+        """Advance by ``u.shape[0]`` physics steps; u: (k, N, 2) unit-direction commands."""
+        if self.steps_done % self.stride:
+            raise ValueError("PlantRun.step: the previous call ended between trace samples")
+        if self.steps_done + u.shape[0] > self.plant.n_steps:
+            raise ValueError("PlantRun.step: commands beyond the mission's horizon")
+        with _captured_mujoco_warnings() as warnings:
+            for start in range(0, u.shape[0], self._chunk):
+                self._run_chunk(u[start : start + self._chunk])
+        self._warnings.extend(warnings)
+
+    def _run_chunk(self, u: np.ndarray) -> None:
+        p, m = self.plant, self.plant.model
+        k, nr, stride = u.shape[0], p.n_robots, self.stride
+        ctrl = np.zeros((1, k, m.nu))
+        st, sd = np.empty((1, k, p._nstate)), np.empty((1, k, m.nsensordata))
+        np.multiply(u.reshape(k, 2 * nr), p.geometry.prop_per_robot_n, out=ctrl[0, :, : 2 * nr])
+        p._rollout.rollout(
+            [m], [p._data], self._s0, ctrl, state=st, sensordata=sd, nstep=k, skip_checks=True
+        )
+        p._guard(st[0], self.steps_done)
+        # samples at steps start, start + stride, ...: state before, force during
+        idx = np.arange(0, k, stride)
+        nj, j0 = idx.size, self._j0
+        self._samples[j0] = self._s0[0]
+        if nj > 1:
+            self._samples[j0 + 1 : j0 + nj] = st[0, idx[1:] - 1]
+        self._force[j0 : j0 + nj] = sd[0, idx].reshape(nj, nr, 2)
+        self._j0 += nj
+        self._s0[0] = st[0, k - 1]
+        self.steps_done += k
+
+    def finish(self) -> PlantTrace:
+        """The trace of the whole episode (all steps must have run)."""
+        if self.steps_done != self.plant.n_steps:
+            raise ValueError(f"PlantRun.finish after {self.steps_done} of {self.plant.n_steps} steps")
+        if self._warnings:  # the guard did not fire, yet MuJoCo reported trouble
+            raise PlantDiverged(f"plant diverged: MuJoCo warning: {self._warnings[0]}")
+        return self.plant._trace(self._samples, self._force, self.stride)
+
+
 def mission_commands(cfg: RunConfig, timestep_s: float | None = None) -> np.ndarray:
     """(n_steps, N, 2): every robot applies the mission's ``u_d(k dt)`` (no network)."""
     from carrynet.mission import command
@@ -321,6 +358,7 @@ def delayed_commands(u_steps: np.ndarray, robot: int, lag_steps: int) -> np.ndar
 __all__ = [
     "Plant",
     "PlantDiverged",
+    "PlantRun",
     "PlantTrace",
     "attachment_kinematics",
     "formation_error_m",

@@ -17,7 +17,7 @@ from typing import Any
 
 import pandas as pd
 
-from carrynet import __version__
+from carrynet._version import __version__
 from carrynet.report import figures, tables
 from carrynet.report.claims import DIFFERS, MISSING, REPRODUCED, VERDICT_RULE
 from carrynet.report.store import Store

@@ -54,7 +54,7 @@ def render(
 
     Example: carrynet render S2 --seed 1 --seconds 20 --out s2.mp4
     """
-    from carrynet.report.render import render_video
+    from carrynet.render import render_video
 
     path = render_video(
         scenario,

@@ -96,7 +96,7 @@ def _configs(store: Store) -> dict[str, dict[str, Any]]:
 def scenario_table(store: Store) -> pd.DataFrame:
     """What each scenario is, from its stored configuration."""
     try:
-        from carrynet.experiments.scenarios import SCENARIOS
+        from carrynet.scenarios import SCENARIOS
     except ImportError:  # pragma: no cover - the registry ships with carrynet
         SCENARIOS = {}
     rows = []

@@ -1,8 +1,12 @@
 """Leadership policies, §III-E and §V-G: who leads in each rotation epoch.
 
 A policy maps ``(n_epochs, n_robots, config, rng)`` to the leader of each epoch of length
-``t_rot_s`` (shape ``(n_epochs,)``, 0-based robot indices). Policies are registered by name in
-:data:`LEADERSHIP_POLICIES`; the leader transmits in its own TDMA slot (slot ``leader + 1``).
+``t_rot_s`` (shape ``(n_epochs,)``, 0-based robot indices); ``config`` is the
+:class:`~carrynet.config.LeadershipConfig`, whose ``params`` are the policy's own parameters
+(``[leadership.params]``, the dataclass given to :func:`register_leadership`). Policies are
+registered by name with :func:`register_leadership`, built-ins included; the leader transmits in
+its own TDMA slot (slot ``leader + 1``). The schedule is drawn before the episode from the
+``leadership`` stream, so both event loops use the same one.
 """
 
 from __future__ import annotations
@@ -14,16 +18,20 @@ import numpy as np
 
 from carrynet.config import LeadershipConfig
 from carrynet.errors import ConfigError
+from carrynet.params import Params
+from carrynet.parts import lookup, registry
 
 LeaderPolicy = Callable[[int, int, LeadershipConfig, np.random.Generator], np.ndarray]
-LEADERSHIP_POLICIES: dict[str, LeaderPolicy] = {}
 
 
-def register_leadership(name: str) -> Callable[[LeaderPolicy], LeaderPolicy]:
-    """Decorator: make a policy available as ``leadership.policy = name``."""
+def register_leadership(
+    name: str, params: type[Params] | None = None
+) -> Callable[[LeaderPolicy], LeaderPolicy]:
+    """Decorator: make a policy function available as ``leadership.policy = name``, with its
+    parameter dataclass ``params`` (none by default) as ``[leadership.params]``."""
 
     def deco(fn: LeaderPolicy) -> LeaderPolicy:
-        LEADERSHIP_POLICIES[name] = fn
+        registry("leadership").register(name, fn, params)
         return fn
 
     return deco
@@ -58,13 +66,7 @@ def leader_schedule(
     cfg: LeadershipConfig, n_robots: int, horizon_s: float, rng: np.random.Generator
 ) -> np.ndarray:
     """Leader of each epoch ``[e t_rot, (e+1) t_rot)`` covering the horizon: ``(n_epochs,)``."""
-    try:
-        policy = LEADERSHIP_POLICIES[cfg.policy]
-    except KeyError:
-        raise ConfigError(
-            f"leadership.policy={cfg.policy!r} is not one of "
-            f"{', '.join(sorted(LEADERSHIP_POLICIES))}"
-        ) from None
+    policy = lookup("leadership", cfg.policy).impl
     n_epochs = max(1, math.ceil(horizon_s / cfg.t_rot_s - 1e-12))
     leaders = np.asarray(policy(n_epochs, n_robots, cfg, rng), dtype=np.int64)
     if leaders.shape != (n_epochs,) or leaders.min() < 0 or leaders.max() >= n_robots:

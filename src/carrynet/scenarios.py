@@ -1,4 +1,4 @@
-"""Named scenarios (DESIGN §2, the paper's Table ``tab:scenarios``), versioned.
+"""Named scenarios (the paper's Table ``tab:scenarios``), versioned.
 
 A scenario is a set of overrides on the defaults. A named scenario never changes silently:
 changed behaviour gets a new version (``S2@v2``) with a note, and the bare name points at the
@@ -32,31 +32,31 @@ _ALL = [
         "S0",
         1,
         "fixed T_s = 0.060 s, static leader (robot 0, the paper's robot 1), TDMA",
-        {"mac": "tdma", "sampling.policy": "fixed", "leadership.policy": "static"},
+        {"mac.name": "tdma", "sampling.policy": "fixed", "leadership.policy": "static"},
     ),
     Scenario(
         "S1",
         1,
         "delay-aware FF+PI T_s, static leader, TDMA",
-        {"mac": "tdma", "sampling.policy": "delay_aware", "leadership.policy": "static"},
+        {"mac.name": "tdma", "sampling.policy": "delay_aware", "leadership.policy": "static"},
     ),
     Scenario(
         "S2",
         1,
         "delay-aware FF+PI T_s, random leader every 10 s in its own slot, TDMA",
-        {"mac": "tdma", "sampling.policy": "delay_aware", "leadership.policy": "random"},
+        {"mac.name": "tdma", "sampling.policy": "delay_aware", "leadership.policy": "random"},
     ),
     Scenario(
         "Baseline",
         1,
         "fixed T_s = 0.060 s, static leader, CSMA with exponential backoff",
-        {"mac": "csma", "sampling.policy": "fixed", "leadership.policy": "static"},
+        {"mac.name": "csma", "sampling.policy": "fixed", "leadership.policy": "static"},
     ),
     Scenario(
         "S2-RR",
         1,
         "S2 with deterministic round-robin rotation (the paper's proposed fix)",
-        {"mac": "tdma", "sampling.policy": "delay_aware", "leadership.policy": "round_robin"},
+        {"mac.name": "tdma", "sampling.policy": "delay_aware", "leadership.policy": "round_robin"},
     ),
 ]
 SCENARIOS: dict[str, Scenario] = {}

@@ -108,7 +108,7 @@ def render_video(scenario: str = "S2", **kw) -> Path:
             else:
                 env.pop("PYOPENGL_PLATFORM", None)
             proc = subprocess.run(
-                [sys.executable, "-m", "carrynet.report.render", payload],
+                [sys.executable, "-m", "carrynet.render", payload],
                 env=env,
                 capture_output=True,
                 text=True,
@@ -143,7 +143,7 @@ def _render_here(
     from PIL import Image, ImageDraw, ImageFont
 
     from carrynet.api import run_config
-    from carrynet.experiments.scenarios import scenario_config
+    from carrynet.scenarios import scenario_config
     from carrynet.physics.model import build_model
 
     say = progress or (lambda _m: None)

@@ -1,0 +1,249 @@
+"""The co-simulation: network -> per-robot commands -> plant -> metrics, in one place.
+
+Coupling, explicit ([A4], [A12]): the leader applies the current ``u_d(t)``; every other robot
+applies the ``u_d`` carried by the newest packet (by generation time) available to it: the
+packets delivered to it (arrival ``<= t``, within the deadline) and the packets it sent itself
+while it led. Before any packet a follower applies zero propulsion. A command available at
+``t`` applies from the first physics step starting at or after ``t``.
+
+Two loops, one result:
+
+- **open loop** (the fast path): when no part reads the plant, the whole packet log is
+  computed first (compiled kernel where it can) and the plant then runs in one pass;
+- **closed loop**: when the sampling policy reads the plant (``reads_plant = True``), the
+  network (plain reference loop) and the plant alternate over windows of ``sim.trace_dt_s``:
+  the network generates the window's packets, seeing the plant as it was at the window's start
+  (a :class:`PlantView`), then the plant runs the window under the commands they carry.
+
+For a policy that ignores the plant both loops give bit-identical results (tested).
+A compiled plant is reused across runs through a :class:`Plants` object that the caller
+holds (one per worker); nothing is cached in a module.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from carrynet import mission
+from carrynet.config import RunConfig
+from carrynet.metrics import comm_metrics, control_metrics, force_imbalance, lyapunov
+from carrynet.net.episode import prepare
+from carrynet.net.mac.tdma import to_ns
+from carrynet.net.network import simulate_network
+from carrynet.net.packets import DELIVERED, DROPPED, PacketLog
+from carrynet.net.reference import ReferenceLoop
+from carrynet.physics.plant import Plant, PlantTrace, formation_error_m
+
+
+def newest_generation_s(log: PacketLog, robot: int, t_s: np.ndarray) -> np.ndarray:
+    """Generation time of the newest packet available to ``robot`` at each ``t_s``
+    (``-inf`` before any): delivered packets at their arrival, its own at generation."""
+    avail, gen = _available(log, robot)
+    order = np.argsort(avail, kind="stable")
+    avail, newest = avail[order], np.maximum.accumulate(gen[order]) if gen.size else gen
+    idx = np.searchsorted(avail, t_s, side="right") - 1
+    out = np.full(t_s.shape, -np.inf)
+    ok = idx >= 0
+    out[ok] = newest[idx[ok]]
+    return out
+
+
+def _available(log: PacketLog, robot: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(available_at_s, generated_s)`` of every packet ``robot`` can use: the delivered ones
+    at arrival, its own (not dropped) at generation."""
+    delivered = log.status == DELIVERED
+    own = (log.sender == robot) & (log.status != DROPPED)
+    avail = np.concatenate(
+        (log.gen_time_s[delivered] + log.delay_s[delivered], log.gen_time_s[own])
+    )
+    return avail, np.concatenate((log.gen_time_s[delivered], log.gen_time_s[own]))
+
+
+def robot_commands(
+    log: PacketLog, cfg: RunConfig, t_s: np.ndarray, newest_before_s: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Command each robot applies at each time, and its age.
+
+    t_s: (T,) sorted. ``newest_before_s`` (N,): generation time of each robot's newest packet
+    available before ``t_s[0]`` (``-inf`` for none), when ``log`` holds only the packets that
+    became available from ``t_s[0]`` on (the closed loop's windows).
+    Returns ``u (T, N, 2)`` (unit vectors or zero) and ``age_s (T, N)`` (``t - t_gen`` of the
+    packet in use; 0 for the leader; inf before the first packet).
+    """
+    n = cfg.n_robots
+    u = np.zeros(t_s.shape + (n, 2))
+    age = np.zeros(t_s.shape + (n,))
+    leader = log.leader_at(t_s)
+    current = mission.command(t_s, cfg.mission)
+    for i in range(n):  # per robot, vectorised over time (N is small, T is large)
+        gen = newest_generation_s(log, i, t_s)
+        if newest_before_s is not None:
+            gen = np.maximum(gen, newest_before_s[i])
+        has = np.isfinite(gen)
+        u[has, i] = mission.command(gen[has], cfg.mission)
+        age[:, i] = t_s - gen
+        lead = leader == i
+        u[lead, i] = current[lead]
+        age[lead, i] = 0.0
+    return u, age
+
+
+@dataclass(frozen=True)
+class PlantView:
+    """What a plant-reading policy sees: the plant at ``time_s`` (all SI, world frame).
+
+    payload_pose: (3,) x m, y m, yaw rad; payload_vel: (3,); robot_pos_m, robot_vel_m_s:
+    (N, 2); formation_error_m: (N,) ``|x_i - x_i^des|``; command_age_s: (N,) age of the
+    command each robot applies (0 for the leader, inf before its first packet).
+    """
+
+    time_s: float
+    payload_pose: np.ndarray
+    payload_vel: np.ndarray
+    robot_pos_m: np.ndarray
+    robot_vel_m_s: np.ndarray
+    formation_error_m: np.ndarray
+    command_age_s: np.ndarray
+
+
+class Plants:
+    """Compiled plants kept for reuse across runs, keyed by what the model depends on (plant
+    parameters, team size, mission). The caller holds it (for example one per worker)."""
+
+    def __init__(self, max_size: int = 4) -> None:
+        self.max_size = max_size
+        self._plants: dict[tuple, Plant] = {}
+
+    def get(self, cfg: RunConfig) -> Plant:
+        key = (cfg.plant, cfg.n_robots, cfg.mission)
+        if key not in self._plants:
+            if len(self._plants) >= self.max_size:
+                self._plants.pop(next(iter(self._plants)))
+            self._plants[key] = Plant(cfg)
+        return self._plants[key]
+
+
+@dataclass
+class CoSimResult:
+    """The packet log, and with the plant its trace and the command ages of every step
+    ``(n_steps, N)`` s."""
+
+    log: PacketLog
+    plant: Plant | None = None
+    trace: PlantTrace | None = None
+    age_steps: np.ndarray | None = None
+
+
+def cosimulate(cfg: RunConfig, *, comm_only: bool = False, plants: Plants | None = None
+               ) -> CoSimResult:  # fmt: skip
+    """Run ``cfg``: the network alone (``comm_only``), or network and plant, open-loop when
+    no part reads the plant and closed-loop otherwise."""
+    if comm_only:
+        return CoSimResult(simulate_network(cfg))
+    plant = (plants or Plants(1)).get(cfg)
+    ep = prepare(cfg)
+    if ep.reads_plant:
+        return _closed_loop(cfg, plant, ReferenceLoop(ep))
+    log = simulate_network(cfg)
+    t_steps = np.arange(plant.n_steps) * plant.timestep_s
+    u_steps, age_steps = robot_commands(log, cfg, t_steps)
+    return CoSimResult(log, plant, plant.simulate(u_steps, cfg.sim.trace_dt_s), age_steps)
+
+
+def _closed_loop(cfg: RunConfig, plant: Plant, loop: ReferenceLoop) -> CoSimResult:
+    """Alternate network and plant over windows of one trace sample.
+
+    Only packets generated from ``t0 - d_max`` on can become available in a window starting
+    at ``t0`` (a delivered packet arrives within the deadline), so each window reads that tail
+    of the log and carries the newest generation time available before it per robot.
+    """
+    run = plant.start(cfg.sim.trace_dt_s)
+    n, dt, nr = plant.n_steps, plant.timestep_s, cfg.n_robots
+    ages = np.zeros((n, nr))
+    newest = np.full(nr, -np.inf)
+    first = 0
+    d_max_ns = to_ns(cfg.channel.d_max_s)
+    for k0 in range(0, n, run.stride):
+        k1 = min(n, k0 + run.stride)
+        age0 = ages[k0 - 1] + dt if k0 else np.full(nr, np.inf)
+        loop.advance(to_ns(k1 * dt), _view(plant, run, k0 * dt, age0))
+        first = loop.first_generated_from(to_ns(k0 * dt) - d_max_ns - 1, first)
+        tail = loop.log(first, series=False)
+        t_win = np.arange(k0, k1) * dt
+        u, ages[k0:k1] = robot_commands(tail, cfg, t_win, newest)
+        run.step(u)
+        for i in range(nr):
+            newest[i] = max(newest[i], newest_generation_s(tail, i, t_win[-1:])[0])
+    log = loop.finish(_view(plant, run, n * dt, ages[-1] + dt))
+    return CoSimResult(log, plant, run.finish(), ages)
+
+
+def _view(plant: Plant, run: Any, t_s: float, age_s: np.ndarray) -> PlantView:
+    q, v = run.qpos.copy(), run.qvel.copy()
+    nr = plant.n_robots
+    return PlantView(
+        time_s=t_s,
+        payload_pose=q[:3],
+        payload_vel=v[:3],
+        robot_pos_m=q[3:].reshape(nr, 2),
+        robot_vel_m_s=v[3:].reshape(nr, 2),
+        formation_error_m=formation_error_m(plant.geometry, q[None, :])[0],
+        command_age_s=age_s,
+    )
+
+
+# ---- metrics and trace ----------------------------------------------------------------------
+def summarize(cfg: RunConfig, res: CoSimResult) -> dict[str, Any]:
+    """The run's summary metrics: the network's (:func:`carrynet.metrics.comm_metrics`) and,
+    with the plant, the control metrics (:func:`carrynet.metrics.control_metrics`)."""
+    out = comm_metrics(res.log, cfg)
+    if res.trace is not None:
+        pt = res.trace
+        out.update(control_metrics(pt.time_s, pt.force_n, pt.pos_err_m, pt.vel_err_m_s, cfg))
+        out["sim_time_s"] = cfg.horizon_s
+    return out
+
+
+def _step_values(t_s: np.ndarray, at_s: np.ndarray, v: np.ndarray, before: float) -> np.ndarray:
+    """Sample the step function ``(at_s, v)`` at ``t_s``."""
+    idx = np.searchsorted(at_s, t_s, side="right") - 1
+    return np.where(idx >= 0, v[np.maximum(idx, 0)], before)
+
+
+def _comm_columns(log: PacketLog, t_s: np.ndarray) -> dict[str, np.ndarray]:
+    return {
+        "time_s": t_s,
+        "leader": log.leader_at(t_s),
+        "ts_s": _step_values(t_s, log.ts_time_s, log.ts_s, log.ts_s[0]),
+        "dhat_s": _step_values(t_s, log.dhat_time_s, log.dhat_s, np.nan),
+    }
+
+
+def trace_columns(cfg: RunConfig, res: CoSimResult) -> dict[str, np.ndarray]:
+    """The run's time series, every ``sim.trace_dt_s``: ``time_s, leader, ts_s, dhat_s`` and,
+    with the plant, the payload pose and velocity, each robot's position, velocity, force and
+    command age, ``J_imb_n2`` and ``V``. Each column (T,)."""
+    if res.trace is None:
+        n = int(round(cfg.horizon_s / cfg.sim.trace_dt_s))
+        return _comm_columns(res.log, np.arange(n) * cfg.sim.trace_dt_s)
+    pt, plant = res.trace, res.plant
+    cols = _comm_columns(res.log, pt.time_s)
+    age = res.age_steps[np.rint(pt.time_s / plant.timestep_s).astype(np.int64)]
+    for k, name in enumerate(("x_m", "y_m", "yaw_rad")):
+        cols[f"payload_{name}"] = pt.payload_pose[:, k]
+    for k, name in enumerate(("vx_m_s", "vy_m_s", "wz_rad_s")):
+        cols[f"payload_{name}"] = pt.payload_vel[:, k]
+    for i in range(cfg.n_robots):
+        cols[f"r{i}_x_m"] = pt.robot_pos_m[:, i, 0]
+        cols[f"r{i}_y_m"] = pt.robot_pos_m[:, i, 1]
+        cols[f"r{i}_vx_m_s"] = pt.robot_vel_m_s[:, i, 0]
+        cols[f"r{i}_vy_m_s"] = pt.robot_vel_m_s[:, i, 1]
+        cols[f"r{i}_fx_n"] = pt.force_n[:, i, 0]
+        cols[f"r{i}_fy_n"] = pt.force_n[:, i, 1]
+        cols[f"r{i}_cmd_age_s"] = age[:, i]
+    cols["J_imb_n2"] = force_imbalance(pt.force_n)
+    cols["V"] = lyapunov(pt.pos_err_m, pt.vel_err_m_s)
+    return cols

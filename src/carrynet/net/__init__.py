@@ -1,0 +1,9 @@
+"""The communication layer as parts: channel and loss model, MAC, sampling and leadership
+policies, the compiled event kernel and the plain reference loop.
+
+Importing this package registers the built-in parts (through the same registries that users
+register theirs in, :mod:`carrynet.parts`).
+"""
+
+from carrynet.net import leadership, loss, sampling  # noqa: F401  (registers built-ins)
+from carrynet.net.mac import csma, tdma  # noqa: F401  (registers built-ins)

@@ -1,0 +1,115 @@
+"""One run of the network, prepared: its parts resolved from the registry, their constants,
+states and random draws, the leader schedule and the phase table. Both event loops (the
+compiled kernel and the plain reference loop) start from an :class:`Episode`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from carrynet.config import RunConfig
+from carrynet.net.channel import PhaseTable
+from carrynet.net.leadership import leader_schedule
+from carrynet.net.packets import ChannelDraws
+from carrynet.params import Params
+from carrynet.parts import Part
+from carrynet.rng import stream
+
+
+@dataclass(frozen=True)
+class PartRun:
+    """A part as one run uses it: the registry entry, its parameters, constants, initial
+    state ``(S,)`` and draws ``(P, K)``."""
+
+    part: Part
+    params: Params
+    consts: NamedTuple
+    state: np.ndarray
+    draws: np.ndarray
+
+    @property
+    def impl(self) -> Any:
+        return self.part.impl
+
+
+@dataclass(frozen=True)
+class Episode:
+    """Everything one network episode needs, drawn from ``cfg.seed``."""
+
+    cfg: RunConfig
+    mac: PartRun
+    loss: PartRun
+    sampling: PartRun
+    capacity: int
+    draws: ChannelDraws
+    leaders: np.ndarray
+    phases: PhaseTable
+
+    @property
+    def compiled(self) -> bool:
+        """True when every part has a compiled form and none reads the plant."""
+        return (
+            self.mac.part.compiled
+            and self.loss.part.compiled
+            and self.sampling.part.compiled
+            and not self.reads_plant
+        )
+
+    @property
+    def reads_plant(self) -> bool:
+        return bool(getattr(self.sampling.impl, "reads_plant", False))
+
+    @property
+    def tick_s(self) -> float | None:
+        return self.sampling.impl.tick_s(self.sampling.params, self.cfg)
+
+    @property
+    def initial_period_s(self) -> float:
+        return self.sampling.impl.initial_period_s(self.sampling.params, self.cfg)
+
+
+def packet_capacity(cfg: RunConfig, min_period_s: float) -> int:
+    """Upper bound on the packets of one run, from the shortest period the policy can use."""
+    return math.floor(cfg.horizon_s / min_period_s * (1 + 1e-9)) + 2
+
+
+def prepare(cfg: RunConfig) -> Episode:
+    """Resolve the parts of ``cfg`` and draw the run's randomness."""
+    samp = cfg.sampling.part
+    s_params = cfg.sampling.params
+    capacity = packet_capacity(cfg, samp.impl.min_period_s(s_params, cfg))
+
+    def part_run(part: Part, params: Params, with_state: bool) -> PartRun:
+        impl = part.impl
+        state = impl.initial_state(params, cfg) if with_state else np.zeros(1)
+        draws = impl.draws(params, cfg, capacity) if hasattr(impl, "draws") else None
+        draws = np.zeros((capacity, 0)) if draws is None else draws
+        return PartRun(
+            part=part,
+            params=params,
+            consts=impl.constants(params, cfg),
+            state=np.ascontiguousarray(state, dtype=np.float64),
+            draws=np.ascontiguousarray(draws, dtype=np.float64),
+        )
+
+    mac = part_run(cfg.mac.part, cfg.mac.params, with_state=False)
+    loss = part_run(cfg.channel.part, cfg.channel.loss_params, with_state=True)
+    sampling = part_run(samp, s_params, with_state=True)
+    leaders = leader_schedule(
+        cfg.leadership, cfg.n_robots, cfg.horizon_s, stream(cfg.seed, "leadership")
+    )
+    p_mac = mac.impl.independent_loss(mac.params, cfg)
+    return Episode(
+        cfg=cfg,
+        mac=mac,
+        loss=loss,
+        sampling=sampling,
+        capacity=capacity,
+        draws=ChannelDraws.draw(cfg.seed, capacity),
+        leaders=leaders,
+        phases=PhaseTable.from_phases(cfg.channel.phases, cfg.channel.p_loss, p_mac),
+    )

@@ -1,0 +1,197 @@
+"""The compiled communication kernel: one episode of the network, with its parts as function
+pointers (:mod:`carrynet.net.compiled`), so that it compiles once and is cached on disk for
+built-in and user parts alike.
+
+It executes the same scalar functions as the plain event loop in
+:mod:`carrynet.net.reference` (``tests/test_network.py`` checks that both give identical
+packet logs), in the same event order:
+
+1. at equal times an arrival comes before a controller tick, and both before a generation;
+2. a packet is generated at ``t_j`` with the period in force at ``t_j``, and the next one at
+   ``t_j + T_s(t_j)``;
+3. an arriving packet (every packet not erased, late ones included, [A6]) updates ``D_hat``
+   at its arrival time ``t_j + D_j``.
+
+Generation and tick times are integer nanoseconds; delays and arrival times are float seconds.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from carrynet.net.channel import base_delay_s_nb, phase_index_nb
+from carrynet.net.compiled import N_ARGS, N_OUT
+from carrynet.net.packets import DELIVERED, DROPPED, ERASED, LATE
+from carrynet.net.sampling import ewma_nb
+
+
+class KernelParams(NamedTuple):
+    """The episode's fixed numbers. Times in integer ns where the schedule must be exact.
+
+    tick_ns: interval of the sampling policy's ticks (0: it never ticks).
+    """
+
+    horizon_ns: int
+    frame_ns: int
+    slot_ns: int
+    trot_ns: int
+    n_robots: int
+    frame_s: float
+    d_max_s: float
+    alpha_l: float
+    period0_s: float
+    period0_ns: int
+    tick_ns: int
+
+
+class PartArgs(NamedTuple):
+    """One part as the kernel calls it: function pointer, packed constants ``(C,)``, draws
+    ``(P, K)`` and mutable state ``(S,)``."""
+
+    fn: object
+    consts: np.ndarray
+    draws: np.ndarray
+    state: np.ndarray
+
+
+@njit(cache=True)
+def _earliest(pend_t, pend_j, n):
+    """Index of the pending arrival with the smallest (time, packet index)."""
+    best = 0
+    for k in range(1, n):
+        if pend_t[k] < pend_t[best] or (pend_t[k] == pend_t[best] and pend_j[k] < pend_j[best]):
+            best = k
+    return best
+
+
+@njit(cache=True)
+def run_episode(kp, phases, leaders, exp_std, jitter_u, erase_u, mac, loss, sampling):
+    """Run one episode.
+
+    kp: :class:`KernelParams`; phases: ``(start_s, jitter_lo_s, jitter_hi_s, exp_mean_s,
+    p_erase)``, each ``(n_phases,)``; leaders: ``(n_epochs,)``; exp_std, jitter_u, erase_u:
+    ``(P,)`` channel draws (``P`` = packet capacity); mac, loss, sampling: :class:`PartArgs`.
+
+    Returns ``(n, gen_ns, sender, tx_s, delay_s, status, n_ts, ts_t_s, ts_s, n_dh, dh_t_s,
+    dhat_s)``: the first ``n`` packets and the first ``n_ts`` / ``n_dh`` series points are valid.
+    """
+    phase_start, jit_lo, jit_hi, exp_mean, p_erase = phases
+    horizon_ns = kp.horizon_ns
+    tick_ns = kp.tick_ns
+    cap = exp_std.shape[0]
+    args = np.zeros(N_ARGS)
+    out = np.zeros(N_OUT)
+
+    gen_ns = np.empty(cap, np.int64)
+    sender = np.empty(cap, np.int64)
+    tx_s = np.empty(cap, np.float64)
+    delay_s = np.empty(cap, np.float64)
+    status = np.empty(cap, np.int8)
+    n_ticks = horizon_ns // tick_ns + 2 if tick_ns > 0 else 1
+    ts_t = np.empty(n_ticks + 1, np.float64)
+    ts_v = np.empty(n_ticks + 1, np.float64)
+    dh_t = np.empty(cap, np.float64)
+    dh_v = np.empty(cap, np.float64)
+    pend_t = np.empty(cap, np.float64)
+    pend_d = np.empty(cap, np.float64)
+    pend_j = np.empty(cap, np.int64)
+    npend = 0
+
+    period_s = kp.period0_s
+    period_ns = kp.period0_ns
+    dhat = np.nan
+    ts_t[0] = 0.0
+    ts_v[0] = period_s
+    n_ts = 1
+    n_dh = 0
+    next_tick_ns = tick_ns if tick_ns > 0 else horizon_ns + 1
+    t_ns = 0
+    n = 0
+    while True:
+        gen_due = t_ns < horizon_ns
+        limit_ns = t_ns if gen_due else horizon_ns
+        # -- events up to and including the next generation (or the horizon) ---------------
+        while True:
+            k = _earliest(pend_t, pend_j, npend) if npend > 0 else -1
+            a_t = pend_t[k] if k >= 0 else np.inf
+            tick_t = next_tick_ns * 1e-9
+            if k >= 0 and a_t <= tick_t and a_t <= limit_ns * 1e-9:
+                dhat = ewma_nb(dhat, pend_d[k], kp.alpha_l)
+                dh_t[n_dh] = a_t
+                dh_v[n_dh] = dhat
+                n_dh += 1
+                npend -= 1
+                pend_t[k] = pend_t[npend]
+                pend_d[k] = pend_d[npend]
+                pend_j[k] = pend_j[npend]
+            elif next_tick_ns <= limit_ns:
+                args[0] = next_tick_ns * 1e-9
+                args[1] = dhat
+                args[2] = sampling.state.shape[0]
+                sampling.fn(args.ctypes, sampling.consts.ctypes, args.ctypes,
+                            sampling.state.ctypes, out.ctypes)  # fmt: skip
+                period_s = out[0]
+                period_ns = np.int64(np.round(period_s * 1e9))
+                if not period_ns >= 1:
+                    raise ValueError("the sampling policy returned a period below 1 ns")
+                ts_t[n_ts] = next_tick_ns * 1e-9
+                ts_v[n_ts] = period_s
+                n_ts += 1
+                next_tick_ns += tick_ns
+            else:
+                break
+        if not gen_due:
+            break
+        # -- generate packet n at t_ns ------------------------------------------------------
+        if n >= cap:
+            raise ValueError("packet capacity exceeded: a period below the policy's minimum")
+        t_s = t_ns * 1e-9
+        lead = leaders[min(t_ns // kp.trot_ns, leaders.shape[0] - 1)]
+        ph = phase_index_nb(t_s, phase_start)
+        base = base_delay_s_nb(exp_std[n], jitter_u[n], exp_mean[ph], jit_lo[ph], jit_hi[ph])
+        gen_ns[n] = t_ns
+        sender[n] = lead
+        args[0] = t_ns
+        args[1] = lead
+        args[2] = n
+        args[3] = period_s
+        args[4] = kp.n_robots
+        args[5] = kp.slot_ns
+        args[6] = kp.frame_ns
+        args[7] = kp.frame_s
+        args[8] = mac.draws.shape[1]
+        st = mac.fn(args.ctypes, mac.consts.ctypes, mac.draws[n].ctypes, mac.state.ctypes,
+                    out.ctypes)  # fmt: skip
+        if st == DROPPED:
+            d = np.nan
+            tx_s[n] = np.nan
+        else:
+            tx_s[n] = out[0]
+            d = out[1] + base
+            d = d + out[2]
+            args[0] = n
+            args[1] = erase_u[n]
+            args[2] = p_erase[ph]
+            args[3] = loss.state.shape[0]
+            args[4] = loss.draws.shape[1]
+            if loss.fn(args.ctypes, loss.consts.ctypes, loss.draws[n].ctypes, loss.state.ctypes,
+                       out.ctypes) != 0:  # fmt: skip
+                st = ERASED
+            if st != ERASED:
+                if d > kp.d_max_s:
+                    st = LATE
+                pend_t[npend] = t_s + d
+                pend_d[npend] = d
+                pend_j[npend] = n
+                npend += 1
+        delay_s[n] = d
+        status[n] = st
+        n += 1
+        t_ns += period_ns
+    return n, gen_ns, sender, tx_s, delay_s, status, n_ts, ts_t, ts_v, n_dh, dh_t, dh_v
+
+
+__all__ = ["DELIVERED", "KernelParams", "PartArgs", "run_episode"]

@@ -1,0 +1,87 @@
+"""The communication layer's entry point: a configuration in, the packet log out.
+
+:func:`simulate_network` prepares the episode (:mod:`carrynet.net.episode`) and runs it in the
+compiled kernel (:mod:`carrynet.net.kernel`) when the registry records a compiled form for
+every part, otherwise in the plain reference loop (:mod:`carrynet.net.reference`).
+"""
+
+from __future__ import annotations
+
+from carrynet.config import RunConfig
+from carrynet.errors import SimulationError
+from carrynet.net import kernel
+from carrynet.net.compiled import loss_cfunc, mac_cfunc, pack, sampling_cfunc
+from carrynet.net.episode import Episode, PartRun, prepare
+from carrynet.net.mac.tdma import to_ns
+from carrynet.net.packets import PacketLog
+from carrynet.net.reference import run_reference
+
+
+def _part_args(run: PartRun, wrap) -> kernel.PartArgs:
+    fn = wrap(type(run.impl).compiled, type(run.consts))
+    return kernel.PartArgs(fn, pack(run.consts), run.draws, run.state.copy())
+
+
+def run_compiled(ep: Episode) -> PacketLog:
+    """One episode in the compiled kernel (every part of ``ep`` must have a compiled form)."""
+    cfg = ep.cfg
+    tick_s = ep.tick_s
+    period0 = ep.initial_period_s
+    kp = kernel.KernelParams(
+        horizon_ns=to_ns(cfg.horizon_s),
+        frame_ns=to_ns(cfg.frame_s),
+        slot_ns=to_ns(cfg.frame.slot_s),
+        trot_ns=to_ns(cfg.leadership.t_rot_s),
+        n_robots=cfg.n_robots,
+        frame_s=cfg.frame_s,
+        d_max_s=cfg.channel.d_max_s,
+        alpha_l=cfg.sampling.alpha_l,
+        period0_s=period0,
+        period0_ns=to_ns(period0),
+        tick_ns=to_ns(tick_s) if tick_s else 0,
+    )
+    ph = ep.phases
+    phases = (ph.start_s, ph.jitter_lo_s, ph.jitter_hi_s, ph.exp_mean_s, ph.p_erase)
+    try:
+        (n, gen_ns, sender, tx_s, delay_s, status, n_ts, ts_t, ts_v, n_dh, dh_t, dh_v) = (
+            kernel.run_episode(
+                kp,
+                phases,
+                ep.leaders,
+                ep.draws.exp_std,
+                ep.draws.jitter_u,
+                ep.draws.erase_u,
+                _part_args(ep.mac, mac_cfunc),
+                _part_args(ep.loss, loss_cfunc),
+                _part_args(ep.sampling, sampling_cfunc),
+            )
+        )
+    except ValueError as exc:  # raised inside the kernel: a part broke its contract
+        raise SimulationError(f"{ep.sampling.part.label}: {exc}") from None
+    return PacketLog(
+        gen_time_s=gen_ns[:n] * 1e-9,
+        sender=sender[:n],
+        tx_time_s=tx_s[:n],
+        delay_s=delay_s[:n],
+        status=status[:n],
+        ts_time_s=ts_t[:n_ts],
+        ts_s=ts_v[:n_ts],
+        dhat_time_s=dh_t[:n_dh],
+        dhat_s=dh_v[:n_dh],
+        leaders=ep.leaders,
+        t_rot_s=cfg.leadership.t_rot_s,
+        horizon_s=cfg.horizon_s,
+    )
+
+
+def simulate_network(cfg: RunConfig, *, force_reference: bool = False) -> PacketLog:
+    """Run the communication layer of ``cfg`` alone (no plant): the packet log. A policy
+    that reads the plant needs the co-simulation (:mod:`carrynet.cosim`) instead."""
+    ep = prepare(cfg)
+    if ep.reads_plant:
+        raise SimulationError(
+            f"{ep.sampling.part.label} reads the plant: run it with the plant (not comm-only)"
+        )
+    if force_reference or not ep.compiled:
+        return run_reference(ep)
+    return run_compiled(ep)

@@ -1,0 +1,170 @@
+"""The plain event loop of the communication layer: readable, open to any part, resumable.
+
+It runs the same model as the compiled kernel (the tests check that they agree packet for
+packet), with a heap of events and the parts' Python forms: a part without a compiled form
+runs here, and so does a sampling policy that reads the plant, for which the co-simulation
+calls :meth:`ReferenceLoop.advance` window by window, handing it the plant's state.
+
+Event order at equal times: arrival, then controller tick, then generation.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from typing import Any
+
+import numpy as np
+
+from carrynet.errors import SimulationError
+from carrynet.net.channel import base_delay_s, phase_index
+from carrynet.net.episode import Episode
+from carrynet.net.mac.tdma import to_ns
+from carrynet.net.packets import DELIVERED, DROPPED, ERASED, LATE, PacketLog, TxContext
+from carrynet.net.sampling import ewma
+
+_ARRIVAL, _TICK = 0, 1
+
+
+class ReferenceLoop:
+    """One episode, advanced in windows: ``advance(t1_ns)`` generates every packet due before
+    ``t1_ns`` and processes the events up to the last of them; :meth:`finish` processes the
+    rest up to the horizon and returns the :class:`PacketLog`."""
+
+    def __init__(self, ep: Episode) -> None:
+        self.ep = ep
+        cfg = ep.cfg
+        self.horizon_ns = to_ns(cfg.horizon_s)
+        self.frame_ns, self.slot_ns = to_ns(cfg.frame_s), to_ns(cfg.frame.slot_s)
+        self.trot_ns = to_ns(cfg.leadership.t_rot_s)
+        tick_s = ep.tick_s
+        self.tick_ns = to_ns(tick_s) if tick_s else None
+        self.period_s = ep.initial_period_s
+        self.period_ns = to_ns(self.period_s)
+        self.ts_t, self.ts_v = [0.0], [self.period_s]
+        self.dh_t: list[float] = []
+        self.dh_v: list[float] = []
+        self.dhat = math.nan
+        self.rows: list[tuple[int, int, float, float, int]] = []
+        self.events: list[tuple[float, int, int, float]] = []  # (time_s, kind, packet, delay_s)
+        self.next_tick_ns = self.tick_ns
+        if self.next_tick_ns is not None:
+            heapq.heappush(self.events, (self.next_tick_ns * 1e-9, _TICK, -1, 0.0))
+        self.t_ns = 0
+        self.j = 0
+        self.sampling_state = ep.sampling.state.copy()
+        self.loss_state = ep.loss.state.copy()
+        self.plant: Any = None
+
+    # ---- events ---------------------------------------------------------------------------
+    def _process_until(self, limit_ns: int) -> None:
+        ep, s = self.ep, self.ep.sampling
+        while self.events:
+            t_ev, kind, _, d = self.events[0]
+            due = t_ev <= limit_ns * 1e-9 if kind == _ARRIVAL else self.next_tick_ns <= limit_ns
+            if not due:
+                return
+            heapq.heappop(self.events)
+            if kind == _ARRIVAL:
+                self.dhat = ewma(self.dhat, d, ep.cfg.sampling.alpha_l)
+                self.dh_t.append(t_ev)
+                self.dh_v.append(self.dhat)
+                continue
+            extra = {"plant": self.plant} if ep.reads_plant else {}
+            self.period_s = float(
+                s.impl.tick(t_ev, self.dhat, self.sampling_state, s.consts, **extra)
+            )
+            self.period_ns = to_ns(self.period_s)
+            if not self.period_ns >= 1:
+                raise SimulationError(
+                    f"{s.part.label} returned the period {self.period_s!r} s at t={t_ev:.3f} s"
+                )
+            self.ts_t.append(t_ev)
+            self.ts_v.append(self.period_s)
+            self.next_tick_ns += self.tick_ns
+            heapq.heappush(self.events, (self.next_tick_ns * 1e-9, _TICK, -1, 0.0))
+
+    def _generate(self) -> None:
+        ep, cfg, j, t_ns = self.ep, self.ep.cfg, self.j, self.t_ns
+        if j >= ep.capacity:
+            raise SimulationError(
+                f"{ep.sampling.part.label} sent more packets than its min_period_s allows"
+            )
+        ph, dr = ep.phases, ep.draws
+        t_s = t_ns * 1e-9
+        lead = int(ep.leaders[min(t_ns // self.trot_ns, len(ep.leaders) - 1)])
+        k = phase_index(t_s, ph.start_s)
+        base = base_delay_s(
+            dr.exp_std[j], dr.jitter_u[j], ph.exp_mean_s[k], ph.jitter_lo_s[k], ph.jitter_hi_s[k]
+        )
+        ctx = TxContext(t_ns, lead, j, self.period_s, cfg.n_robots, self.slot_ns,
+                        self.frame_ns, cfg.frame_s)  # fmt: skip
+        tx, access_s, post_s, status = ep.mac.impl.transmit(ctx, ep.mac.consts, ep.mac.draws[j])
+        if status == DROPPED:
+            tx, d = math.nan, math.nan
+        else:
+            d = access_s + base
+            d = d + post_s
+            lo = ep.loss
+            if lo.impl.erased(j, dr.erase_u[j], ph.p_erase[k], self.loss_state, lo.consts,
+                              lo.draws[j]):  # fmt: skip
+                status = ERASED
+            if status != ERASED:
+                if d > cfg.channel.d_max_s:
+                    status = LATE
+                heapq.heappush(self.events, (t_s + d, _ARRIVAL, j, d))
+        self.rows.append((t_ns, lead, tx, d, int(status)))
+        self.j += 1
+        self.t_ns += self.period_ns
+
+    # ---- driving --------------------------------------------------------------------------
+    def advance(self, t1_ns: int, plant: Any = None) -> None:
+        """Generate every packet due before ``min(t1_ns, horizon)``; ``plant`` is what a
+        plant-reading policy sees at the ticks on the way."""
+        self.plant = plant
+        stop = min(t1_ns, self.horizon_ns)
+        while self.t_ns < stop:
+            self._process_until(self.t_ns)
+            self._generate()
+
+    def first_generated_from(self, t_ns: int, start: int = 0) -> int:
+        """Index of the first packet generated at or after ``t_ns`` (searching from
+        ``start``; the packet count if none)."""
+        rows, k = self.rows, start
+        while k < len(rows) and rows[k][0] < t_ns:
+            k += 1
+        return k
+
+    def log(self, first: int = 0, *, series: bool = True) -> PacketLog:
+        """The packets generated so far from packet ``first`` on, and (unless not ``series``)
+        the T_s and D_hat series up to the last generation."""
+        cfg, ep = self.ep.cfg, self.ep
+        rows = self.rows[first:]
+        gen, snd, tx, dl, st = (
+            (np.array(c) for c in zip(*rows, strict=True)) if rows else (np.zeros(0) for _ in range(5))
+        )
+        return PacketLog(
+            gen_time_s=gen.astype(np.int64) * 1e-9,
+            sender=snd.astype(np.int64),
+            tx_time_s=tx.astype(np.float64),
+            delay_s=dl.astype(np.float64),
+            status=st.astype(np.int8),
+            ts_time_s=np.array(self.ts_t if series else self.ts_t[:1]),
+            ts_s=np.array(self.ts_v if series else self.ts_v[:1]),
+            dhat_time_s=np.array(self.dh_t if series else []),
+            dhat_s=np.array(self.dh_v if series else []),
+            leaders=ep.leaders,
+            t_rot_s=cfg.leadership.t_rot_s,
+            horizon_s=cfg.horizon_s,
+        )
+
+    def finish(self, plant: Any = None) -> PacketLog:
+        """Run to the horizon and return the whole packet log."""
+        self.advance(self.horizon_ns, plant)
+        self._process_until(self.horizon_ns)
+        return self.log()
+
+
+def run_reference(ep: Episode) -> PacketLog:
+    """One whole episode in the plain loop."""
+    return ReferenceLoop(ep).finish()

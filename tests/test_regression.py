@@ -1,0 +1,69 @@
+"""The study's numbers are bit-identical to those recorded before the open-architecture
+redesign (``tests/fixtures``, written by ``carrynet reproduce`` at commit 9ab1919).
+
+- ``regression_all_2seeds_comm.parquet``: every experiment, seeds 0 and 1, communication only;
+- ``regression_main_2seeds_plant.parquet``: ``reproduce --only main --seeds 2`` with the plant.
+
+Each row is one run's summary; the run is redone from its experiment cell and compared
+exactly (no tolerance). Cell names follow today's configuration keys (``sampling.kp`` became
+``sampling.params.kp``).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from carrynet.api import run_config
+from carrynet.cosim import Plants
+from carrynet.experiments.definitions import paper_experiments
+
+FIXTURES = Path(__file__).parent / "fixtures"
+_ID = ("experiment", "cell", "scenario", "profile", "n_robots", "param", "param_value", "seed")
+_RENAMED = {"sampling.kp": "sampling.params.kp"}
+
+
+def _rows(name: str) -> pd.DataFrame:
+    df = pd.read_parquet(FIXTURES / name)
+    for old, new in _RENAMED.items():
+        df["cell"] = df["cell"].str.replace(old, new, regex=False)
+        df["param"] = df["param"].replace(old, new)
+    return df
+
+
+def _check(rows: pd.DataFrame, comm_only: bool) -> None:
+    exps = paper_experiments()
+    plants = Plants()
+    metrics = [c for c in rows.columns if c not in _ID]
+    for _, row in rows.iterrows():
+        cell = exps[row["experiment"]].cell(row["cell"])
+        summary = run_config(cell.config(int(row["seed"])), comm_only=comm_only, plants=plants).summary
+        air = summary.pop("airtime_s")
+        summary.update({f"airtime_s_r{i}": a for i, a in enumerate(air)})
+        for m in metrics:
+            want, got = row[m], summary.get(m, math.nan)
+            if isinstance(want, float) and math.isnan(want):
+                assert got is None or math.isnan(got), (row["cell"], row["seed"], m)
+            elif isinstance(want, (list, np.ndarray)):
+                assert list(got) == list(want), (row["cell"], row["seed"], m)
+            else:
+                assert got == want, (row["cell"], row["seed"], m, got, want)
+
+
+def test_every_experiment_comm_only_bit_identical():
+    _check(_rows("regression_all_2seeds_comm.parquet"), comm_only=True)
+
+
+def test_main_with_plant_bit_identical():
+    _check(_rows("regression_main_2seeds_plant.parquet"), comm_only=False)
+
+
+@pytest.mark.parametrize("name", ["regression_all_2seeds_comm.parquet"])
+def test_fixture_covers_the_study(name):
+    rows = _rows(name)
+    assert set(rows["experiment"]) == set(paper_experiments())
+    assert sorted(rows["seed"].unique()) == [0, 1]
