@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from carrynet.channel import base_delay_s, phase_index, queue_delay_s, utilisation
-from carrynet.mac.csma import access
-from carrynet.mac.tdma import next_slot_ns, to_ns
+from carrynet.net.channel import base_delay_s, phase_index, queue_delay_s, utilisation
+from carrynet.net.mac.csma import access
+from carrynet.net.mac.tdma import next_slot_ns, to_ns
 
 MS = 1_000_000  # ns per ms
 

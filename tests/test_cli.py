@@ -48,7 +48,7 @@ def test_run_comm_only_json(tmp_path, capsys):
                 "--json",
                 str(out),
                 "--set",
-                "sampling.kp=1.8",
+                "sampling.params.kp=1.8",
                 "--packets",
                 str(tmp_path / "p.parquet"),
                 "--trace",
@@ -76,8 +76,8 @@ def test_run_comm_only_json(tmp_path, capsys):
     [
         (["run", "S9", "--comm-only"], "unknown scenario 'S9'"),
         (
-            ["run", "S2", "--comm-only", "--set", "sampling.kp=abc"],
-            "sampling.kp: expected a finite number",
+            ["run", "S2", "--comm-only", "--set", "sampling.params.kp=abc"],
+            "sampling.params.kp: expected a finite number",
         ),
         (["run", "S2", "--comm-only", "--set", "sampling.nope=1"], "unknown setting"),
         (["run", "S2", "--comm-only", "--robots", "1"], "n_robots=1 is out of range"),

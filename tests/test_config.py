@@ -1,10 +1,12 @@
 """Configuration: paper defaults, strict validation, TOML round trip, overrides."""
 
+import tomllib
+
 import pytest
 
 from carrynet.config import RunConfig, from_dict, load_toml, parse_override
 from carrynet.errors import ConfigError
-from carrynet.experiments.scenarios import scenario_config
+from carrynet.scenarios import scenario_config
 from carrynet.profiles import Phase
 
 
@@ -13,13 +15,15 @@ def test_paper_defaults():
     # Table tab:sim-params
     assert cfg.plant.kp_n_per_m == 2.0e4 and cfg.plant.kd_n_s_per_m == 1.0e3
     assert cfg.plant.kprop_n == 120 and cfg.plant.kpsi_n_m_per_rad == 50
-    assert cfg.tdma.slot_s == 0.004 and cfg.tdma.guard_s == 0.001
+    assert cfg.frame.slot_s == 0.004 and cfg.frame.guard_s == 0.001
     assert cfg.channel.d_max_s == 0.15 and cfg.channel.p_loss == 0.05
     assert cfg.sampling.t_fixed_s == 0.060
     assert (cfg.sampling.t_min_s, cfg.sampling.t_max_s) == (0.022, 0.12)
-    assert (cfg.sampling.kp, cfg.sampling.ki, cfg.sampling.gamma) == (1.2, 0.18, 0.25)
-    assert (cfg.sampling.beta_up, cfg.sampling.beta_down) == (0.30, 0.85)
-    assert cfg.csma.p_busy == 0.30 and cfg.csma.p_coll == 0.03 and cfg.csma.max_stages == 5
+    ffpi = scenario_config("S1").sampling.params
+    assert (ffpi.kp, ffpi.ki, ffpi.gamma) == (1.2, 0.18, 0.25)
+    assert (ffpi.beta_up, ffpi.beta_down) == (0.30, 0.85)
+    csma = scenario_config("Baseline").mac.params
+    assert csma.p_busy == 0.30 and csma.p_coll == 0.03 and csma.max_stages == 5
     assert cfg.horizon_s == 200.0
     # T_f = N * slot + guard = 4 * 0.004 + 0.001 = 0.017 s (eq. frame_duration)
     assert cfg.frame_s == pytest.approx(0.017, abs=1e-15)
@@ -46,7 +50,23 @@ def test_profiles_are_the_table():
 @pytest.mark.parametrize(
     "overrides, message",
     [
-        ({"sampling.kp": -1.0}, "sampling.kp=-1.0 is out of range"),
+        (
+            {"sampling.policy": "delay_aware", "sampling.params.kp": -1.0},
+            "sampling.params.kp=-1.0 is out of range (sampling policy 'delay_aware'): "
+            "allowed [0.0, inf]",
+        ),
+        (
+            {"sampling.policy": "delay_aware", "sampling.params.kq": 1.0},
+            "unknown setting sampling.params.kq (sampling policy 'delay_aware'); it has "
+            "b_floor_s, beta_down,",
+        ),
+        ({"sampling.params.kp": 1.0}, "unknown setting sampling.params.kp (sampling policy "
+         "'fixed'); it has no parameters"),  # fmt: skip
+        (
+            {"mac.name": "csma", "mac.params.p_busy": 1.5},
+            "mac.params.p_busy=1.5 is out of range (MAC 'csma'): allowed [0.0, 1.0]",
+        ),
+        ({"mac.name": "csma", "mac.params.w0": 2.5}, "mac.params.w0: expected an integer"),
         ({"sampling.kq": 1.0}, "unknown setting 'sampling.kq'"),
         ({"bogus.kp": 1.0}, "unknown setting 'bogus.kp'"),
         ({"sampling.k_frames": 1.5}, "sampling.k_frames: expected an integer"),
@@ -55,7 +75,9 @@ def test_profiles_are_the_table():
         ({"channel.profile": "stormy"}, "channel.profile='stormy' is not one of"),
         ({"channel.queue_model": "mm1"}, "channel.queue_model='mm1' is not one of paper, md1"),
         ({"n_robots": 1}, "n_robots=1 is out of range"),
-        ({"mac": "aloha"}, "mac='aloha' is not one of tdma, csma"),
+        ({"mac.name": "aloha"}, "mac.name='aloha' is not a registered MAC; choose one of csma, tdma"),
+        ({"sampling.policy": "pid"}, "sampling.policy='pid' is not a registered sampling policy"),
+        ({"channel.loss_model": "x"}, "channel.loss_model='x' is not a registered loss model"),
         ({"sampling.t_min_s": 0.2}, "must not exceed"),
         ({"leadership.static_leader": 4}, "must be below n_robots=4"),
     ],
@@ -67,7 +89,7 @@ def test_bad_values_name_field_value_and_range(overrides, message):
 
 
 def test_toml_round_trip_and_custom_phases(tmp_path):
-    cfg = scenario_config("S2", profile="harsh", seed=7, overrides={"sampling.kp": 1.8})
+    cfg = scenario_config("S2", profile="harsh", seed=7, overrides={"sampling.params.kp": 1.8})
     assert from_dict(load_toml_text(tmp_path, cfg.to_toml())) == cfg
     text = """
 scenario = "mine"
@@ -107,11 +129,11 @@ def test_bad_phases_and_files(tmp_path):
 
 
 def test_parse_override_reads_toml_values():
-    assert parse_override("sampling.kp=1.8") == ("sampling.kp", 1.8)
+    assert parse_override("sampling.params.kp=1.8") == ("sampling.params.kp", 1.8)
     assert parse_override("sampling.k_frames=5") == ("sampling.k_frames", 5)
     assert parse_override("channel.profile=harsh") == ("channel.profile", "harsh")
     with pytest.raises(ConfigError, match="key=value"):
-        parse_override("sampling.kp")
+        parse_override("sampling.params.kp")
 
 
 def test_scenarios_resolve():
@@ -120,6 +142,30 @@ def test_scenarios_resolve():
     s2 = scenario_config("S2", n_robots=8)
     assert (s2.leadership.policy, s2.n_robots) == ("random", 8)
     b = scenario_config("Baseline")
-    assert (b.mac, b.sampling.policy) == ("csma", "fixed")
+    assert (b.mac.name, b.sampling.policy) == ("csma", "fixed")
     with pytest.raises(ConfigError, match="unknown scenario"):
         scenario_config("S7")
+
+
+def test_part_parameters_from_toml_and_overrides(tmp_path):
+    path = tmp_path / "c.toml"
+    path.write_text(
+        'scenario = "S1"\n[sampling]\npolicy = "delay_aware"\n[sampling.params]\nkp = 2\n'
+        '[mac]\nname = "csma"\n[mac.params]\np_busy = 0.5\n'
+    )
+    cfg = from_dict(load_toml(path))
+    assert cfg.sampling.params.kp == 2.0 and isinstance(cfg.sampling.params.kp, float)
+    assert cfg.sampling.params.ki == 0.18  # the rest take the part's defaults
+    assert (cfg.mac.name, cfg.mac.params.p_busy, cfg.mac.params.w0) == ("csma", 0.5, 2)
+    # the resolved configuration round-trips through TOML, parameters included
+    assert from_dict(tomllib.loads(cfg.to_toml())) == cfg
+
+
+def test_naming_another_part_drops_the_old_parts_parameters():
+    cfg = scenario_config("Baseline", overrides={"mac.params.p_busy": 0.4})
+    assert cfg.mac.params.p_busy == 0.4
+    tdma = cfg.with_overrides({"mac.name": "tdma"})
+    assert tdma.mac.name == "tdma" and tdma.mac.params.field_names() == []
+    # the new part's parameters in the same overrides apply to the new part, in any order
+    back = tdma.with_overrides({"mac.params.w0": 4, "mac.name": "csma"})
+    assert (back.mac.params.w0, back.mac.params.p_busy) == (4, 0.3)

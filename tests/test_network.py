@@ -1,16 +1,23 @@
 """The communication layer: exact packet logs, fast kernel vs plain reference, seeds,
 loss against the model's own expectation, and fairness of round-robin rotation."""
 
+import dataclasses
+import hashlib
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
 from carrynet.config import RunConfig
-from carrynet.experiments.scenarios import scenario_config
 from carrynet.metrics import comm_metrics, cov, gini, jain
-from carrynet.network import ChannelDraws, _run_kernel, simulate_network
-from carrynet.network_reference import run_reference
+from carrynet.net.episode import prepare
+from carrynet.net.network import run_compiled, simulate_network
+from carrynet.net.packets import ChannelDraws
+from carrynet.net.reference import run_reference
 from carrynet.profiles import Phase
-from carrynet.sampling import make_policy
+from carrynet.scenarios import scenario_config
 
 FIELDS = (
     "gen_time_s",
@@ -28,26 +35,30 @@ FIELDS = (
 def _tiny(mac, leader):
     """N=2 (frame 2*4 + 1 = 9 ms), 100 ms horizon, T_s = 30 ms, one constant-jitter phase:
     D_base = 0.01 E + 0.01 with E the exponential draw."""
-    cfg = RunConfig(n_robots=2, mac=mac).with_overrides(
-        {
-            "mission.n_segments": 1,
-            "mission.segment_s": 0.1,
-            "sampling.t_fixed_s": 0.03,
-            "channel.d_max_s": 0.1,
-            "leadership.static_leader": leader,
-            "csma.max_stages": 2,
-        }
-    )
+    ov = {
+        "mac.name": mac,
+        "mission.n_segments": 1,
+        "mission.segment_s": 0.1,
+        "sampling.t_fixed_s": 0.03,
+        "channel.d_max_s": 0.1,
+        "leadership.static_leader": leader,
+    }
+    if mac == "csma":
+        ov["mac.params.max_stages"] = 2
+    cfg = RunConfig(n_robots=2).with_overrides(ov)
     return cfg.with_phases([Phase(0.0, 0.01, 0.01, 0.01, 0.0)])
 
 
-def _both(cfg, draws):
-    pol = make_policy(cfg)
-    leaders = np.full(1, cfg.leadership.static_leader)
-    return (
-        _run_kernel(cfg, pol, draws, leaders),
-        run_reference(cfg, make_policy(cfg), draws, leaders),
+def _both(cfg, draws, mac_draws):
+    """The compiled kernel and the reference loop on the same hand-made draws."""
+    ep = prepare(cfg)
+    ep = dataclasses.replace(
+        ep,
+        capacity=draws.exp_std.shape[0],
+        draws=draws,
+        mac=dataclasses.replace(ep.mac, draws=np.ascontiguousarray(mac_draws, dtype=float)),
     )
+    return run_compiled(ep), run_reference(ep)
 
 
 def test_exact_tdma_log():
@@ -56,10 +67,8 @@ def test_exact_tdma_log():
         exp_std=np.array([1.0, 2.0, 0.5, 10.0, 0, 0]),
         jitter_u=np.zeros(6),
         erase_u=np.array([0.5, 0.01, 0.5, 0.5, 0, 0]),
-        busy_u=np.zeros((6, 3)),
-        backoff_u=np.zeros((6, 3)),
     )
-    for log in _both(cfg, draws):
+    for log in _both(cfg, draws, np.zeros((6, 0))):
         # packets at 0, 30, 60, 90 ms from robot 1 (slot offset 4 ms, frame 9 ms):
         #   0 ms -> k=ceil(-4/9)=0 -> 4 ms;   30 -> ceil(26/9)=3 -> 31 ms;
         #   60 -> ceil(56/9)=7 -> 67 ms;      90 -> ceil(86/9)=10 -> 94 ms
@@ -91,10 +100,8 @@ def test_exact_csma_log():
         exp_std=np.ones(6),
         jitter_u=np.zeros(6),
         erase_u=np.array([0.5, 0.5, 0.5, 0.05, 0, 0]),
-        busy_u=busy,
-        backoff_u=backoff,
     )
-    for log in _both(cfg, draws):
+    for log in _both(cfg, draws, np.concatenate((busy, backoff), axis=1)):
         # access: idle -> 0; busy (1 slot) idle -> 2 ms; busy x3 -> dropped;
         # busy (floor(0.99*2)=1), busy (floor(0.5*4)=2), idle -> 3 slots = 6 ms
         # D = access + D_base (0.02); no slot wait, no queueing term
@@ -132,17 +139,44 @@ def test_kernel_equals_reference(name, ov):
             np.testing.assert_array_equal(getattr(fast, f), getattr(ref, f), err_msg=f)
 
 
-def test_same_seed_same_summary_and_seeds_differ():
-    a = comm_metrics(simulate_network(scenario_config("S2", seed=11)), scenario_config("S2"))
-    b = comm_metrics(simulate_network(scenario_config("S2", seed=11)), scenario_config("S2"))
-    c = comm_metrics(simulate_network(scenario_config("S2", seed=12)), scenario_config("S2"))
-    assert a == b
-    assert a != c
+_DIGEST = """
+import hashlib, sys
+from carrynet.net.network import simulate_network
+from carrynet.scenarios import scenario_config
+log = simulate_network(scenario_config(sys.argv[1], seed=int(sys.argv[2])))
+h = hashlib.sha256()
+for f in ("gen_time_s", "sender", "tx_time_s", "delay_s", "status", "ts_s", "dhat_s", "leaders"):
+    h.update(getattr(log, f).tobytes())
+print(h.hexdigest())
+"""
+
+
+def _digest_in_new_process(name, seed, hash_seed):
+    env = dict(os.environ, PYTHONHASHSEED=str(hash_seed))
+    out = subprocess.run(
+        [sys.executable, "-c", _DIGEST, name, str(seed)], env=env, capture_output=True,
+        text=True, check=True,
+    )  # fmt: skip
+    return out.stdout.strip()
+
+
+def test_same_seed_same_log_in_fresh_processes_and_seeds_differ():
+    # a fresh interpreter with another hash seed must give the same packet log: no global
+    # random state, no dependence on dict or set order; another seed must change it
+    a = _digest_in_new_process("S2", 11, 1)
+    b = _digest_in_new_process("S2", 11, 2)
+    log = simulate_network(scenario_config("S2", seed=11))
+    h = hashlib.sha256()
+    for f in ("gen_time_s", "sender", "tx_time_s", "delay_s", "status", "ts_s", "dhat_s",
+              "leaders"):  # fmt: skip
+        h.update(getattr(log, f).tobytes())
+    assert a == b == h.hexdigest()
+    assert _digest_in_new_process("S2", 12, 1) != a
 
 
 def test_common_random_numbers_across_scenarios():
-    d0 = ChannelDraws.draw(scenario_config("S0", seed=3), 100)
-    d1 = ChannelDraws.draw(scenario_config("S1", seed=3), 500)
+    d0 = ChannelDraws.draw(3, 100)
+    d1 = ChannelDraws.draw(3, 500)
     # packet j sees the same delay and erasure draws whatever the scenario
     np.testing.assert_array_equal(d0.exp_std, d1.exp_std[:100])
     np.testing.assert_array_equal(d0.erase_u, d1.erase_u[:100])
@@ -151,8 +185,8 @@ def test_common_random_numbers_across_scenarios():
 def _expected_s0_loss(cfg):
     """P(loss) of each S0 packet from the model's formulas: erasure p, else late when
     Exp(theta) + U[a, b] > D_max - wait - D_q (wait from the slot schedule)."""
-    from carrynet.channel import queue_delay_s
-    from carrynet.mac.tdma import next_slot_ns, to_ns
+    from carrynet.net.channel import queue_delay_s
+    from carrynet.net.mac.tdma import next_slot_ns, to_ns
 
     ts, tf = cfg.sampling.t_fixed_s, cfg.frame_s
     dq = queue_delay_s(tf, ts, 0)
@@ -163,7 +197,7 @@ def _expected_s0_loss(cfg):
     for t in t_ns:
         ph = [p for p in cfg.channel.phases if p.start_s <= t * 1e-9][-1]
         p_e = min(1.0, cfg.channel.p_loss + ph.extra_loss)
-        wait = (next_slot_ns(int(t), 0, to_ns(cfg.tdma.slot_s), to_ns(tf)) - t) * 1e-9
+        wait = (next_slot_ns(int(t), 0, to_ns(cfg.frame.slot_s), to_ns(tf)) - t) * 1e-9
         c = (
             cfg.channel.d_max_s
             - wait
@@ -204,7 +238,7 @@ def _rr_fixed(n):
 
 def test_round_robin_airtime_n4_is_fair_up_to_rounding():
     cfg, m = _rr_fixed(4)
-    counts = np.array(m["airtime_s"]) / cfg.tdma.slot_s
+    counts = np.array(m["airtime_s"]) / cfg.frame.slot_s
     # 200 s = 20 epochs of 10 s, five per robot (five whole 40 s cycles); 10/0.06 = 166.7
     # packets per epoch, so counts differ by at most one packet per epoch
     assert counts.sum() == m["packets_attempted"]

@@ -4,9 +4,10 @@ import numpy as np
 import pytest
 
 import carrynet
+import carrynet.errors
 from carrynet.config import RunConfig
-from carrynet.network import PacketLog
-from carrynet.simulate import robot_commands
+from carrynet.net.packets import PacketLog
+from carrynet.cosim import robot_commands
 
 D, E, L = 0, 1, 2  # delivered, erased, late
 
@@ -102,17 +103,38 @@ def test_same_seed_identical_full_summary(short_runs):
     assert again.trace.equals(short_runs["S2"].trace)
 
 
-def test_full_summary_keys(short_runs):
-    s = short_runs["S0"].summary
-    for k in (
-        "J_imb_mean",
-        "J_imb_peak_mean",
-        "V_ss_mean",
-        "V_ss_max",
-        "V_peak_slope",
-        "sim_time_s",
-        "wall_s",
-    ):
-        assert k in s
-    assert s["sim_time_s"] == 40.0
-    assert len(s["J_imb_peaks"]) == 4
+def test_metrics_recomputed_offline_from_the_trace(short_runs):
+    # the trace holds what V and J_imb need: payload pose and velocity, robot positions,
+    # velocities and forces; recompute both from it and compare with the run's summary
+    from carrynet.physics.model import geometry
+
+    res = short_runs["S1"]
+    tr, cfg = res.trace, res.config
+    geo = geometry(cfg.plant, cfg.n_robots)
+    psi, w = tr["payload_yaw_rad"].to_numpy(), tr["payload_wz_rad_s"].to_numpy()
+    v = np.zeros(len(tr))
+    forces = np.zeros((len(tr), cfg.n_robots, 2))
+    for i, (rx, ry) in enumerate(geo.attach_b_m):
+        ax, ay = np.cos(psi) * rx - np.sin(psi) * ry, np.sin(psi) * rx + np.cos(psi) * ry
+        ex = tr[f"r{i}_x_m"] - (tr["payload_x_m"] + ax)
+        ey = tr[f"r{i}_y_m"] - (tr["payload_y_m"] + ay)
+        evx = tr[f"r{i}_vx_m_s"] - (tr["payload_vx_m_s"] - w * ay)  # v_att = v_b + w z x R r
+        evy = tr[f"r{i}_vy_m_s"] - (tr["payload_vy_m_s"] + w * ax)
+        v += ex**2 + ey**2 + evx**2 + evy**2
+        forces[:, i] = tr[[f"r{i}_fx_n", f"r{i}_fy_n"]].to_numpy()
+    np.testing.assert_allclose(v, tr["V"], rtol=1e-9, atol=1e-15)
+    ss = tr["time_s"] >= 0.3 * cfg.horizon_s  # V_ss after the first 30 % of the window
+    assert v[ss].mean() == pytest.approx(res.summary["V_ss_mean"], rel=1e-9)
+    dev = forces - forces.mean(axis=1, keepdims=True)
+    j_imb = (dev**2).sum(axis=(1, 2))
+    assert j_imb.mean() == pytest.approx(res.summary["J_imb_mean"], rel=1e-12)
+    assert res.summary["sim_time_s"] == 40.0 and len(res.summary["J_imb_peaks"]) == 4
+
+
+def test_run_applies_seed_profile_and_team_size_to_a_config():
+    cfg = carrynet.scenario_config("S2")
+    res = carrynet.run(cfg, seed=3, profile="harsh", n_robots=8, comm_only=True)
+    assert (res.config.seed, res.config.channel.profile, res.config.n_robots) == (3, "harsh", 8)
+    assert res.summary["n_robots"] == 8 and len(res.summary["airtime_s"]) == 8
+    with pytest.raises(carrynet.errors.ConfigError, match="config_file applies to a scenario"):
+        carrynet.run(cfg, config_file="x.toml")

@@ -4,7 +4,7 @@ import json
 
 import pandas as pd
 
-from carrynet.experiments.scenarios import scenario_config
+from carrynet.scenarios import scenario_config
 from carrynet.experiments.store import Store, atomic_write_json, run_key
 
 

@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 
 from carrynet.api import run_config
-from carrynet.experiments.scenarios import scenario_config
+from carrynet.scenarios import scenario_config
 from carrynet.report.store import summarise
 
 SENSITIVITY = {

@@ -119,13 +119,16 @@ class ReferenceLoop:
 
     # ---- driving --------------------------------------------------------------------------
     def advance(self, t1_ns: int, plant: Any = None) -> None:
-        """Generate every packet due before ``min(t1_ns, horizon)``; ``plant`` is what a
-        plant-reading policy sees at the ticks on the way."""
+        """Generate every packet due before ``min(t1_ns, horizon)`` and process every event
+        before it; ``plant`` is what a plant-reading policy sees at the ticks on the way.
+        Events are processed in time order whatever the windows, so the result does not
+        depend on them."""
         self.plant = plant
         stop = min(t1_ns, self.horizon_ns)
         while self.t_ns < stop:
             self._process_until(self.t_ns)
             self._generate()
+        self._process_until(stop - 1)
 
     def first_generated_from(self, t_ns: int, start: int = 0) -> int:
         """Index of the first packet generated at or after ``t_ns`` (searching from
