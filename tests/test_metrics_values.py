@@ -22,8 +22,7 @@ from carrynet.metrics import (
     segment_peaks,
     step_mean,
 )
-from carrynet.network import PacketLog
-from carrynet.network_kernel import DELIVERED, DROPPED, ERASED, LATE
+from carrynet.net.packets import DELIVERED, DROPPED, ERASED, LATE, PacketLog
 
 REL = 1e-12
 NAN = float("nan")
