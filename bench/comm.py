@@ -1,42 +1,81 @@
-"""Communication-only episodes per second (200 s, N=4, S2), and the plain reference.
+"""Communication-only episodes per second (200 s, N=4): built-in parts, a user MAC written the
+documented way, and the plain reference loop, all measured in one run.
 
-    python bench/comm.py [--episodes 400] [--scenario S2]
+    python bench/comm.py [--episodes 400]
 
-Prints episodes/s of the compiled path (network + communication metrics, what
-``carrynet run S2 --comm-only`` does minus printing) and of the plain Python event loop in the
-same process, and their ratio. Target: >= 500 episodes/s on a 2-core machine.
+Each episode is what ``carrynet run S2 --comm-only`` does minus printing: the network (draws,
+leader schedule, event loop) and the communication metrics. Rows:
+
+- S2 (TDMA, FF+PI, random rotation), built-in parts, compiled kernel;
+- S0 (TDMA, fixed period) and Baseline (CSMA), built-in, compiled;
+- S0 with the slotted-ALOHA MAC of ``examples/slotted_aloha.py``: a user MAC compiled the
+  documented way (``@njit`` transmit function), against S0 with TDMA;
+- S2 in the plain reference loop, the floor that the compiled path is checked against.
+
+Targets: built-ins >= 1,000 episodes/s; the user MAC >= 50 % of the built-in TDMA's speed.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import time
+from pathlib import Path
 
-from carrynet.experiments.scenarios import scenario_config
 from carrynet.metrics import comm_metrics
-from carrynet.network import simulate_network
+from carrynet.net.network import simulate_network
+from carrynet.scenarios import scenario_config
+
+ALOHA = Path(__file__).resolve().parents[1] / "examples" / "slotted_aloha.py"
 
 
-def episodes_per_s(scenario: str, n: int, reference: bool) -> float:
-    cfgs = [scenario_config(scenario, seed=s) for s in range(n)]
+def _load_aloha() -> None:
+    spec = importlib.util.spec_from_file_location("slotted_aloha", ALOHA)
+    spec.loader.exec_module(importlib.util.module_from_spec(spec))
+
+
+def episodes_per_s(scenario: str, n: int, reference: bool = False, **ov) -> float:
+    """Best of three passes over ``n`` seeds."""
+    cfgs = [scenario_config(scenario, seed=s, overrides=ov) for s in range(n)]
     simulate_network(cfgs[0], force_reference=reference)  # compile / warm up
-    t0 = time.perf_counter()
-    for cfg in cfgs:
-        comm_metrics(simulate_network(cfg, force_reference=reference), cfg)
-    return n / (time.perf_counter() - t0)
+    best = float("inf")
+    for _ in range(3):
+        t0 = time.perf_counter()
+        for cfg in cfgs:
+            comm_metrics(simulate_network(cfg, force_reference=reference), cfg)
+        best = min(best, time.perf_counter() - t0)
+    return n / best
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--episodes", type=int, default=400)
-    ap.add_argument("--scenario", default="S2")
     a = ap.parse_args()
-    fast = episodes_per_s(a.scenario, a.episodes, reference=False)
-    ref = episodes_per_s(a.scenario, max(5, a.episodes // 40), reference=True)
-    print(
-        f"{a.scenario} comm-only, 200 s, N=4: compiled {fast:,.0f} episodes/s, "
-        f"plain reference {ref:,.1f} episodes/s, ratio {fast / ref:,.0f}x"
+    _load_aloha()
+    n = a.episodes
+    rows = {
+        "S2 built-in (TDMA, FF+PI, random rotation)": episodes_per_s("S2", n),
+        "S0 built-in (TDMA, fixed period)": episodes_per_s("S0", n),
+        "Baseline built-in (CSMA, fixed period)": episodes_per_s("Baseline", n),
+        "S0 with the user MAC slotted_aloha": episodes_per_s(
+            "S0", n, **{"mac.name": "slotted_aloha"}
+        ),
+        "S2 plain reference loop": episodes_per_s("S2", max(5, n // 40), reference=True),
+    }
+    for name, eps in rows.items():
+        print(f"{name:48s} {eps:10,.0f} episodes/s")
+    s2, tdma = (
+        rows["S2 built-in (TDMA, FF+PI, random rotation)"],
+        rows["S0 built-in (TDMA, fixed period)"],
     )
+    user = rows["S0 with the user MAC slotted_aloha"]
+    ref = rows["S2 plain reference loop"]
+    print(f"built-ins >= 1,000 episodes/s: S2 {s2:,.0f} ({'met' if s2 >= 1000 else 'NOT met'})")
+    print(
+        f"user MAC / built-in TDMA: {user / tdma:.2f} "
+        f"({'met' if user >= 0.5 * tdma else 'NOT met'}, target >= 0.50)"
+    )
+    print(f"compiled / plain reference (S2): {s2 / ref:,.0f}x")
 
 
 if __name__ == "__main__":

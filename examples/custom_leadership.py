@@ -9,7 +9,7 @@ fair at any team size (compare Jain at N=12 with S2's uniform draws).
 import numpy as np
 
 import carrynet
-from carrynet.leadership import register_leadership
+from carrynet.net.leadership import register_leadership
 
 
 @register_leadership("shuffled_cycles")

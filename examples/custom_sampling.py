@@ -1,48 +1,67 @@
-"""A sampling policy of your own: additive-increase / multiplicative-decrease of the rate.
+"""A sampling policy of your own: additive-increase / multiplicative-decrease of the period,
+with its own parameters (``[sampling.params]``, ``--set sampling.params.backoff=2``).
 
-Registered by name, it runs through carrynet's plain event loop (the compiled kernel covers
-the built-in policies only); the three methods are the whole interface.
+Plain Python (``compiled = None``), so it runs in carrynet's reference event loop; write
+``tick`` as an ``@njit`` function and set ``compiled = tick`` to run it in the compiled kernel
+(``docs/extending.md``).
 
     python examples/custom_sampling.py
 """
 
+from dataclasses import dataclass
+
+import numpy as np
+
 import carrynet
-from carrynet.sampling import register_sampling
+from carrynet.net.sampling import SamplingBase, register_sampling
+from carrynet.params import Params, param
 
 
-class AIMD:
-    """Every K frames: back off (T_s x 1.5) when the delay estimate exceeds the target,
-    else speed up by one slot; bounded by [T_min, T_max]."""
+@dataclass(frozen=True)
+class AimdParams(Params):
+    target_s: float = param(0.06, 0.0, None, lo_open=True, doc="delay estimate to stay under")
+    backoff: float = param(1.5, 1.0, None, doc="period multiplier when over target")
 
-    def __init__(self, cfg):
+
+class AIMD(SamplingBase):
+    """Every K frames: back off (T_s x backoff) when the network's delay estimate exceeds
+    the target, else speed up by one slot; bounded by [T_min, T_max]."""
+
+    Params = AimdParams
+
+    def tick_s(self, params, cfg):
+        return cfg.sampling.k_frames * cfg.frame_s
+
+    def constants(self, params, cfg):
         s = cfg.sampling
-        self.t_min, self.t_max, self.target = s.t_min_s, s.t_max_s, s.target_s
-        self.slot = cfg.tdma.slot_s
-        self.tick_s = s.k_frames * cfg.frame_s  # how often on_tick is called
-        self.min_period_s = self.t_min  # lets carrynet size its random draws
-        self.period = s.t_fixed_s
-        self.dhat = None
+        return (params.target_s, params.backoff, cfg.frame.slot_s, s.t_min_s, s.t_max_s)
 
-    def initial_period_s(self):
-        return self.period
-
-    def on_delay(self, t_s, delay_s):
-        self.dhat = delay_s if self.dhat is None else 0.7 * self.dhat + 0.3 * delay_s
-
-    def on_tick(self, t_s):
-        if self.dhat is not None:
-            grown = self.period * 1.5 if self.dhat > self.target else self.period - self.slot
-            self.period = min(self.t_max, max(self.t_min, grown))
-        return self.period
+    def tick(self, t_s, dhat_s, state, consts, plant=None):
+        target, backoff, slot, t_min, t_max = consts
+        if not np.isnan(dhat_s):  # no estimate before the first arrival
+            grown = state[0] * backoff if dhat_s > target else state[0] - slot
+            state[0] = min(t_max, max(t_min, grown))
+        return state[0]
 
 
-register_sampling("aimd", AIMD)
+register_sampling("aimd", AIMD())
 
-res = carrynet.run("S1", seed=1, comm_only=True, overrides={"sampling.policy": "aimd"})
-ref = carrynet.run("S1", seed=1, comm_only=True)
-for name, r in (("AIMD", res), ("FF+PI", ref)):
-    s = r.summary
-    print(
-        f"{name}: loss {s['loss_rate']:.3f}, mean T_s {s['mean_ts_s']:.4f} s, "
-        f"J_combined {s['J_combined']:.4f}"
-    )
+if __name__ == "__main__":
+    runs = {
+        "AIMD x1.5": carrynet.run(
+            "S1", seed=1, comm_only=True, overrides={"sampling.policy": "aimd"}
+        ),
+        "AIMD x2": carrynet.run(
+            "S1",
+            seed=1,
+            comm_only=True,
+            overrides={"sampling.policy": "aimd", "sampling.params.backoff": 2.0},
+        ),
+        "FF+PI": carrynet.run("S1", seed=1, comm_only=True),
+    }
+    for name, r in runs.items():
+        s = r.summary
+        print(
+            f"{name}: loss {s['loss_rate']:.3f}, mean T_s {s['mean_ts_s']:.4f} s, "
+            f"J_combined {s['J_combined']:.4f}"
+        )

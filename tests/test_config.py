@@ -6,8 +6,8 @@ import pytest
 
 from carrynet.config import RunConfig, from_dict, load_toml, parse_override
 from carrynet.errors import ConfigError
-from carrynet.scenarios import scenario_config
 from carrynet.profiles import Phase
+from carrynet.scenarios import scenario_config
 
 
 def test_paper_defaults():
@@ -60,8 +60,10 @@ def test_profiles_are_the_table():
             "unknown setting sampling.params.kq (sampling policy 'delay_aware'); it has "
             "b_floor_s, beta_down,",
         ),
-        ({"sampling.params.kp": 1.0}, "unknown setting sampling.params.kp (sampling policy "
-         "'fixed'); it has no parameters"),  # fmt: skip
+        (
+            {"sampling.params.kp": 1.0},
+            "unknown setting sampling.params.kp (sampling policy 'fixed'); it has no parameters",
+        ),  # fmt: skip
         (
             {"mac.name": "csma", "mac.params.p_busy": 1.5},
             "mac.params.p_busy=1.5 is out of range (MAC 'csma'): allowed [0.0, 1.0]",
@@ -75,7 +77,10 @@ def test_profiles_are_the_table():
         ({"channel.profile": "stormy"}, "channel.profile='stormy' is not one of"),
         ({"channel.queue_model": "mm1"}, "channel.queue_model='mm1' is not one of paper, md1"),
         ({"n_robots": 1}, "n_robots=1 is out of range"),
-        ({"mac.name": "aloha"}, "mac.name='aloha' is not a registered MAC; choose one of csma, tdma"),
+        (
+            {"mac.name": "aloha"},
+            "mac.name='aloha' is not a registered MAC; choose one of csma, tdma",
+        ),
         ({"sampling.policy": "pid"}, "sampling.policy='pid' is not a registered sampling policy"),
         ({"channel.loss_model": "x"}, "channel.loss_model='x' is not a registered loss model"),
         ({"sampling.t_min_s": 0.2}, "must not exceed"),

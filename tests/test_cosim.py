@@ -22,6 +22,7 @@ class _Watching(DelayAwareFFPI):
                           plant.command_age_s.copy()))  # fmt: skip
         return ffpi_tick.py_func(t_s, dhat_s, state, consts)
 
+
 register_sampling("test_watching_ffpi", _Watching())
 
 OV = {"mission.n_segments": 2}  # 20 s

@@ -41,7 +41,9 @@ def _check(rows: pd.DataFrame, comm_only: bool) -> None:
     metrics = [c for c in rows.columns if c not in _ID]
     for _, row in rows.iterrows():
         cell = exps[row["experiment"]].cell(row["cell"])
-        summary = run_config(cell.config(int(row["seed"])), comm_only=comm_only, plants=plants).summary
+        summary = run_config(
+            cell.config(int(row["seed"])), comm_only=comm_only, plants=plants
+        ).summary
         air = summary.pop("airtime_s")
         summary.update({f"airtime_s_r{i}": a for i, a in enumerate(air)})
         for m in metrics:

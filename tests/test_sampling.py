@@ -8,10 +8,10 @@ from carrynet.net.sampling import (
     DelayAwareFFPI,
     FfpiConsts,
     align_period_s,
+    ewma,
     feedforward_period_s,
     ffpi_tick,
     ffpi_update,
-    ewma,
 )
 
 

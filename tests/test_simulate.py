@@ -6,8 +6,8 @@ import pytest
 import carrynet
 import carrynet.errors
 from carrynet.config import RunConfig
-from carrynet.net.packets import PacketLog
 from carrynet.cosim import robot_commands
+from carrynet.net.packets import PacketLog
 
 D, E, L = 0, 1, 2  # delivered, erased, late
 

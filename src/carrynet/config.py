@@ -45,7 +45,8 @@ class _PartSection(_Section):
             value = {}
         if isinstance(value, Params) and not isinstance(value, part.params):
             value = value.to_table()
-        object.__setattr__(self, params_field, part.params.from_table(value))
+        params = part.params.from_table(value, f"{section}.{params_field}.", part.label)
+        object.__setattr__(self, params_field, params)
 
     @property
     def part(self) -> parts.Part:
@@ -70,7 +71,7 @@ class MissionConfig(_Section):
 
 @dataclass(frozen=True)
 class PlantConfig(_Section):
-    """MuJoCo plant parameters, DESIGN §1.1 ([A1]-[A3], [A10])."""
+    """MuJoCo plant parameters, ``docs/model.md`` §6 ([A1]-[A3], [A10])."""
 
     _prefix = "plant."
     kp_n_per_m: float = _f(2.0e4, 0.0, None, doc="spring stiffness K_p")

@@ -89,19 +89,22 @@ class Params:
         hints = get_type_hints(type(self))
         where = f" ({self._owner})" if self._owner else ""
         for f in dataclasses.fields(self):
-            check_value(f"{self._prefix}{f.name}", getattr(self, f.name), hints[f.name],
-                        f.metadata, where)
+            check_value(
+                f"{self._prefix}{f.name}", getattr(self, f.name), hints[f.name], f.metadata, where
+            )
 
     @classmethod
     def field_names(cls) -> list[str]:
         return [f.name for f in dataclasses.fields(cls)]
 
     @classmethod
-    def from_table(cls, data: Any, prefix: str | None = None) -> Params:
+    def from_table(cls, data: Any, prefix: str | None = None, owner: str | None = None) -> Params:
         """Build from a TOML-like table: unknown names are an error naming the known ones,
-        missing names take their defaults, integers are accepted for floats."""
+        missing names take their defaults, integers are accepted for floats. ``prefix`` and
+        ``owner`` name the table and its part in messages (default: the class's)."""
         prefix = cls._prefix if prefix is None else prefix
-        where = f" ({cls._owner})" if cls._owner else ""
+        owner = cls._owner if owner is None else owner
+        where = f" ({owner})" if owner else ""
         if isinstance(data, cls):
             return data
         if not isinstance(data, dict):
@@ -112,7 +115,11 @@ class Params:
             has = ", ".join(sorted(known)) if known else "no parameters"
             raise ConfigError(f"unknown setting {prefix}{unknown[0]}{where}; it has {has}")
         hints = get_type_hints(cls)
-        return cls(**{k: coerce(v, hints[k]) for k, v in data.items()})
+        values = {k: coerce(v, hints[k]) for k, v in data.items()}
+        meta = {f.name: f.metadata for f in dataclasses.fields(cls)}
+        for k, v in values.items():  # checked here, so that messages name this table's part
+            check_value(f"{prefix}{k}", v, hints[k], meta[k], where)
+        return cls(**values)
 
     def to_table(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -14,7 +14,6 @@ look up a part's parameter class; the parts themselves live in :mod:`carrynet.ne
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
@@ -72,13 +71,10 @@ class Registry:
                 f"{KINDS[self.kind]} {name!r}: Params must be a frozen dataclass deriving from "
                 f"carrynet.params.Params, got {params!r}"
             )
-        if params is NoParams or any(p.params is params for p in self._parts.values()):
-            params = dataclasses.dataclass(frozen=True)(
-                type(f"{params.__name__}", (params,), {"__module__": params.__module__})
-            )
-        section, _, table = CONFIG_KEYS[self.kind]
-        params._prefix = f"{section}.{table}."
-        params._owner = f"{KINDS[self.kind]} {name!r}"
+        if params is not NoParams:  # NoParams has no fields, so no message needs the names
+            section, _, table = CONFIG_KEYS[self.kind]
+            params._prefix = f"{section}.{table}."
+            params._owner = f"{KINDS[self.kind]} {name!r}"
         part = Part(self.kind, name, params, impl, getattr(impl, "compiled", None) is not None)
         self._parts[name] = part
         return part

@@ -143,8 +143,8 @@ def _render_here(
     from PIL import Image, ImageDraw, ImageFont
 
     from carrynet.api import run_config
-    from carrynet.scenarios import scenario_config
     from carrynet.physics.model import build_model
+    from carrynet.scenarios import scenario_config
 
     say = progress or (lambda _m: None)
     out = Path(out)

@@ -1,4 +1,4 @@
-"""Named random streams derived from one run seed (DESIGN §4, ns-3 ``AssignStreams``).
+"""Named random streams derived from one run seed (like ns-3's ``AssignStreams``).
 
 Each part of the model draws from its own :class:`numpy.random.Generator`, keyed by a stable
 name, so that two scenarios run with the same seed see the same channel draws (common random

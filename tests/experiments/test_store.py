@@ -4,8 +4,8 @@ import json
 
 import pandas as pd
 
-from carrynet.scenarios import scenario_config
 from carrynet.experiments.store import Store, atomic_write_json, run_key
+from carrynet.scenarios import scenario_config
 
 
 def test_run_key_depends_on_config_seed_and_mode():

@@ -218,8 +218,9 @@ def test_failing_configuration_is_recorded_and_others_go_on(tmp_path, capsys):
 def test_policy_that_raises_in_process(tmp_path):
     """A user policy registered at run time (visible to the in-process executor) that raises
     for one grid value: that cell fails with the message, the others succeed."""
-    from carrynet.errors import SimulationError
     from carrynet.sampling import SAMPLING_POLICIES, FixedPeriod, register_sampling
+
+    from carrynet.errors import SimulationError
 
     def picky(cfg):
         if cfg.sampling.t_fixed_s > 0.1:

@@ -12,8 +12,8 @@ import numpy as np
 import pandas as pd
 
 from carrynet.api import run_config
-from carrynet.scenarios import scenario_config
 from carrynet.report.store import summarise
+from carrynet.scenarios import scenario_config
 
 SENSITIVITY = {
     "sensitivity_p_loss": ("channel.p_loss", (0.02, 0.05, 0.10, 0.20)),

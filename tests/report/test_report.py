@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import shutil
 
+import carrynet.network
 import pandas as pd
 import pytest
 from PIL import Image
 
 import carrynet.api
-import carrynet.network
 from carrynet.report import figures
 from carrynet.report.build import build_report
 from carrynet.report.claims import VERDICT_RULE, load_claims

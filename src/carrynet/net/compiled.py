@@ -83,7 +83,8 @@ def _n_consts(nt: type) -> int:
 def mac_cfunc(fn: Callable, consts_type: type) -> Any:
     """Wrap ``fn(ctx: TxContext, c: consts_type, draws: (K,)) -> (tx_s, access_s, post_s,
     status)``. The kernel passes ``args = [t_ns, sender, j, period_s, n_robots, slot_ns,
-    frame_ns, frame_s, K]`` and reads ``out[0:3] = tx_s, access_s, post_s``."""
+    frame_ns, frame_s, K]`` and the ``(P, K)`` draws (row ``j`` is the packet's), and reads
+    ``out[0:3] = tx_s, access_s, post_s``."""
     unpack, nc = unpacker(consts_type), _n_consts(consts_type)
 
     @cfunc(SIGNATURE)
@@ -93,9 +94,9 @@ def mac_cfunc(fn: Callable, consts_type: type) -> Any:
             int64(a[0]), int64(a[1]), int64(a[2]), a[3], int64(a[4]), int64(a[5]),
             int64(a[6]), a[7],
         )  # fmt: skip
-        tx_s, access_s, post_s, status = fn(
-            ctx, unpack(carray(consts, nc)), carray(draws, int64(a[8]))
-        )
+        k = int64(a[8])
+        row = carray(draws, (int64(a[2]) + 1) * k)[int64(a[2]) * k :]
+        tx_s, access_s, post_s, status = fn(ctx, unpack(carray(consts, nc)), row)
         o = carray(out, N_OUT)
         o[0] = tx_s
         o[1] = access_s
@@ -124,20 +125,16 @@ def sampling_cfunc(fn: Callable, consts_type: type) -> Any:
 @functools.cache
 def loss_cfunc(fn: Callable, consts_type: type) -> Any:
     """Wrap ``fn(j, erase_u, p_phase, state: (S,), c: consts_type, draws: (K,)) -> bool``
-    (True: erased). The kernel passes ``args = [j, erase_u, p_phase, S, K]``."""
+    (True: erased). The kernel passes ``args = [j, erase_u, p_phase, S, K]`` and the
+    ``(P, K)`` draws."""
     unpack, nc = unpacker(consts_type), _n_consts(consts_type)
 
     @cfunc(SIGNATURE)
     def wrapper(args, consts, draws, state, out):  # pragma: no cover - compiled
         a = carray(args, N_ARGS)
-        erased = fn(
-            int64(a[0]),
-            a[1],
-            a[2],
-            carray(state, int64(a[3])),
-            unpack(carray(consts, nc)),
-            carray(draws, int64(a[4])),
-        )
+        j, k = int64(a[0]), int64(a[4])
+        row = carray(draws, (j + 1) * k)[j * k :]
+        erased = fn(j, a[1], a[2], carray(state, int64(a[3])), unpack(carray(consts, nc)), row)
         return int64(1) if erased else int64(0)
 
     return wrapper

@@ -24,7 +24,7 @@ from numba import njit
 
 from carrynet.net.channel import base_delay_s_nb, phase_index_nb
 from carrynet.net.compiled import N_ARGS, N_OUT
-from carrynet.net.packets import DELIVERED, DROPPED, ERASED, LATE
+from carrynet.net.packets import DROPPED, ERASED, LATE
 from carrynet.net.sampling import ewma_nb
 
 
@@ -47,16 +47,6 @@ class KernelParams(NamedTuple):
     tick_ns: int
 
 
-class PartArgs(NamedTuple):
-    """One part as the kernel calls it: function pointer, packed constants ``(C,)``, draws
-    ``(P, K)`` and mutable state ``(S,)``."""
-
-    fn: object
-    consts: np.ndarray
-    draws: np.ndarray
-    state: np.ndarray
-
-
 @njit(cache=True)
 def _earliest(pend_t, pend_j, n):
     """Index of the pending arrival with the smallest (time, packet index)."""
@@ -68,22 +58,51 @@ def _earliest(pend_t, pend_j, n):
 
 
 @njit(cache=True)
-def run_episode(kp, phases, leaders, exp_std, jitter_u, erase_u, mac, loss, sampling):
+def run_episode(
+    kp,
+    phase_start,
+    jit_lo,
+    jit_hi,
+    exp_mean,
+    p_erase,
+    leaders,
+    exp_std,
+    jitter_u,
+    erase_u,
+    mac_fn,
+    mac_consts,
+    mac_draws,
+    loss_fn,
+    loss_consts,
+    loss_draws,
+    loss_state,
+    samp_fn,
+    samp_consts,
+    samp_state,
+):
     """Run one episode.
 
-    kp: :class:`KernelParams`; phases: ``(start_s, jitter_lo_s, jitter_hi_s, exp_mean_s,
-    p_erase)``, each ``(n_phases,)``; leaders: ``(n_epochs,)``; exp_std, jitter_u, erase_u:
-    ``(P,)`` channel draws (``P`` = packet capacity); mac, loss, sampling: :class:`PartArgs`.
+    kp: :class:`KernelParams`; phase arrays (start_s, jitter_lo_s, jitter_hi_s, exp_mean_s,
+    p_erase): ``(n_phases,)``; leaders: ``(n_epochs,)``; exp_std, jitter_u, erase_u: ``(P,)``
+    channel draws (``P`` = packet capacity). Each part (MAC, loss model, sampling policy) comes
+    as its function pointer (:data:`carrynet.net.compiled.PART_TYPE`), packed constants
+    ``(C,)``, draws ``(P, K)`` and state ``(S,)`` (the kernel updates the state in place).
+    Arguments are flat (no tuples) because numba types flat arrays fastest at each call.
 
     Returns ``(n, gen_ns, sender, tx_s, delay_s, status, n_ts, ts_t_s, ts_s, n_dh, dh_t_s,
     dhat_s)``: the first ``n`` packets and the first ``n_ts`` / ``n_dh`` series points are valid.
     """
-    phase_start, jit_lo, jit_hi, exp_mean, p_erase = phases
     horizon_ns = kp.horizon_ns
     tick_ns = kp.tick_ns
     cap = exp_std.shape[0]
     args = np.zeros(N_ARGS)
     out = np.zeros(N_OUT)
+    # pointers passed to the parts, taken once: (scratch in, scratch out, constants, state,
+    # draws of all packets; a part indexes its row by the packet index in ``args``)
+    args_p, out_p = args.ctypes, out.ctypes
+    mac_c, mac_d = mac_consts.ctypes, mac_draws.ctypes
+    loss_c, loss_s, loss_d = loss_consts.ctypes, loss_state.ctypes, loss_draws.ctypes
+    samp_c, samp_s = samp_consts.ctypes, samp_state.ctypes
 
     gen_ns = np.empty(cap, np.int64)
     sender = np.empty(cap, np.int64)
@@ -130,9 +149,8 @@ def run_episode(kp, phases, leaders, exp_std, jitter_u, erase_u, mac, loss, samp
             elif next_tick_ns <= limit_ns:
                 args[0] = next_tick_ns * 1e-9
                 args[1] = dhat
-                args[2] = sampling.state.shape[0]
-                sampling.fn(args.ctypes, sampling.consts.ctypes, args.ctypes,
-                            sampling.state.ctypes, out.ctypes)  # fmt: skip
+                args[2] = samp_state.shape[0]
+                samp_fn(args_p, samp_c, args_p, samp_s, out_p)
                 period_s = out[0]
                 period_ns = np.int64(np.round(period_s * 1e9))
                 if not period_ns >= 1:
@@ -162,9 +180,8 @@ def run_episode(kp, phases, leaders, exp_std, jitter_u, erase_u, mac, loss, samp
         args[5] = kp.slot_ns
         args[6] = kp.frame_ns
         args[7] = kp.frame_s
-        args[8] = mac.draws.shape[1]
-        st = mac.fn(args.ctypes, mac.consts.ctypes, mac.draws[n].ctypes, mac.state.ctypes,
-                    out.ctypes)  # fmt: skip
+        args[8] = mac_draws.shape[1]
+        st = mac_fn(args_p, mac_c, mac_d, args_p, out_p)
         if st == DROPPED:
             d = np.nan
             tx_s[n] = np.nan
@@ -175,10 +192,9 @@ def run_episode(kp, phases, leaders, exp_std, jitter_u, erase_u, mac, loss, samp
             args[0] = n
             args[1] = erase_u[n]
             args[2] = p_erase[ph]
-            args[3] = loss.state.shape[0]
-            args[4] = loss.draws.shape[1]
-            if loss.fn(args.ctypes, loss.consts.ctypes, loss.draws[n].ctypes, loss.state.ctypes,
-                       out.ctypes) != 0:  # fmt: skip
+            args[3] = loss_state.shape[0]
+            args[4] = loss_draws.shape[1]
+            if loss_fn(args_p, loss_c, loss_d, loss_s, out_p) != 0:
                 st = ERASED
             if st != ERASED:
                 if d > kp.d_max_s:
@@ -194,4 +210,4 @@ def run_episode(kp, phases, leaders, exp_std, jitter_u, erase_u, mac, loss, samp
     return n, gen_ns, sender, tx_s, delay_s, status, n_ts, ts_t, ts_v, n_dh, dh_t, dh_v
 
 
-__all__ = ["DELIVERED", "KernelParams", "PartArgs", "run_episode"]
+__all__ = ["KernelParams", "run_episode"]

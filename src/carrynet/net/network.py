@@ -17,9 +17,10 @@ from carrynet.net.packets import PacketLog
 from carrynet.net.reference import run_reference
 
 
-def _part_args(run: PartRun, wrap) -> kernel.PartArgs:
+def _part_args(run: PartRun, wrap) -> tuple:
+    """``(function pointer, packed constants, draws, state copy)`` of one part."""
     fn = wrap(type(run.impl).compiled, type(run.consts))
-    return kernel.PartArgs(fn, pack(run.consts), run.draws, run.state.copy())
+    return fn, pack(run.consts), run.draws, run.state.copy()
 
 
 def run_compiled(ep: Episode) -> PacketLog:
@@ -40,20 +41,18 @@ def run_compiled(ep: Episode) -> PacketLog:
         period0_ns=to_ns(period0),
         tick_ns=to_ns(tick_s) if tick_s else 0,
     )
-    ph = ep.phases
-    phases = (ph.start_s, ph.jitter_lo_s, ph.jitter_hi_s, ph.exp_mean_s, ph.p_erase)
+    ph, dr = ep.phases, ep.draws
+    mac_fn, mac_c, mac_d, _ = _part_args(ep.mac, mac_cfunc)  # a MAC keeps no state
+    samp_fn, samp_c, _, samp_s = _part_args(ep.sampling, sampling_cfunc)  # nor draws
     try:
         (n, gen_ns, sender, tx_s, delay_s, status, n_ts, ts_t, ts_v, n_dh, dh_t, dh_v) = (
             kernel.run_episode(
                 kp,
-                phases,
-                ep.leaders,
-                ep.draws.exp_std,
-                ep.draws.jitter_u,
-                ep.draws.erase_u,
-                _part_args(ep.mac, mac_cfunc),
-                _part_args(ep.loss, loss_cfunc),
-                _part_args(ep.sampling, sampling_cfunc),
+                *(ph.start_s, ph.jitter_lo_s, ph.jitter_hi_s, ph.exp_mean_s, ph.p_erase),
+                *(ep.leaders, dr.exp_std, dr.jitter_u, dr.erase_u),
+                *(mac_fn, mac_c, mac_d),
+                *_part_args(ep.loss, loss_cfunc),
+                *(samp_fn, samp_c, samp_s),
             )
         )
     except ValueError as exc:  # raised inside the kernel: a part broke its contract

@@ -20,7 +20,7 @@ from carrynet.errors import SimulationError
 from carrynet.net.channel import base_delay_s, phase_index
 from carrynet.net.episode import Episode
 from carrynet.net.mac.tdma import to_ns
-from carrynet.net.packets import DELIVERED, DROPPED, ERASED, LATE, PacketLog, TxContext
+from carrynet.net.packets import DROPPED, ERASED, LATE, PacketLog, TxContext
 from carrynet.net.sampling import ewma
 
 _ARRIVAL, _TICK = 0, 1
@@ -144,7 +144,9 @@ class ReferenceLoop:
         cfg, ep = self.ep.cfg, self.ep
         rows = self.rows[first:]
         gen, snd, tx, dl, st = (
-            (np.array(c) for c in zip(*rows, strict=True)) if rows else (np.zeros(0) for _ in range(5))
+            (np.array(c) for c in zip(*rows, strict=True))
+            if rows
+            else (np.zeros(0) for _ in range(5))
         )
         return PacketLog(
             gen_time_s=gen.astype(np.int64) * 1e-9,

@@ -1,6 +1,6 @@
 """Geometry of the payload-and-robots team and the MuJoCo model that carries it.
 
-DESIGN §1.1 and ``docs/model.md`` (section 6). Everything is planar: the payload has slide x,
+``docs/model.md`` §6 ([A1]-[A3], [A10]). Everything is planar: the payload has slide x,
 slide y and a yaw hinge; every robot has slide x and slide y. Joint ``ref`` values equal the
 initial body positions, so ``qpos`` is in world coordinates (m, rad). No geom collides (``contype =
 conaffinity = 0``); gravity plays no role.
@@ -95,7 +95,7 @@ def attach_radius_m(plant: PlantConfig, n_robots: int) -> float:
 
 
 def geometry(plant: PlantConfig, n_robots: int) -> Geometry:
-    """Team geometry for ``n_robots`` (DESIGN §1.1, [A1], §IV scaling)."""
+    """Team geometry for ``n_robots`` ([A1]; the paper's §IV scaling, ``docs/model.md`` §6)."""
     if n_robots < 2:
         raise ValueError(f"n_robots must be at least 2, got {n_robots}")
     r4 = math.sqrt(2.0) * plant.attach_offset_m

@@ -329,7 +329,9 @@ class PlantRun:
     def finish(self) -> PlantTrace:
         """The trace of the whole episode (all steps must have run)."""
         if self.steps_done != self.plant.n_steps:
-            raise ValueError(f"PlantRun.finish after {self.steps_done} of {self.plant.n_steps} steps")
+            raise ValueError(
+                f"PlantRun.finish after {self.steps_done} of {self.plant.n_steps} steps"
+            )
         if self._warnings:  # the guard did not fire, yet MuJoCo reported trouble
             raise PlantDiverged(f"plant diverged: MuJoCo warning: {self._warnings[0]}")
         return self.plant._trace(self._samples, self._force, self.stride)

@@ -1,8 +1,8 @@
 """Plain per-robot Python reference of the plant, for tests and the benchmark.
 
 Same bodies, joints and drag as :func:`carrynet.physics.model.build_model`, but no actuators or
-sensors: every step a Python loop over robots evaluates DESIGN §1.1 / [A10] from ``qpos`` and
-``qvel`` and writes the forces into ``qfrc_applied`` before ``mj_step``::
+sensors: every step a Python loop over robots evaluates the force law of ``docs/model.md`` §6
+([A10]) from ``qpos`` and ``qvel`` and writes the forces into ``qfrc_applied`` before ``mj_step``::
 
     x_att,i = p_b + R(psi) r_i^b
     v_att,i = v_b + psi_dot z x R(psi) r_i^b

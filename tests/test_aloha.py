@@ -1,0 +1,95 @@
+"""The slotted-ALOHA example (``examples/slotted_aloha.py``): a complete user MAC, compiled the
+documented way. It must give the textbook figures, agree packet for packet with its plain
+Python form in the reference loop, and run from the command line with ``--plugin``."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import carrynet
+from carrynet.net.episode import prepare
+from carrynet.net.network import simulate_network
+from carrynet.plugins import load_plugin
+from carrynet.profiles import Phase
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "slotted_aloha.py"
+aloha = load_plugin(str(EXAMPLE))
+
+
+class _PlainAloha(aloha.SlottedAloha):
+    """The same MAC as plain Python: no compiled form, so the registry sends it to the
+    reference loop."""
+
+    compiled = None
+
+    def transmit(self, ctx, consts, draws):
+        return aloha.aloha_transmit.py_func(ctx, consts, draws)
+
+
+carrynet.net.mac.register_mac("test_plain_aloha", _PlainAloha())
+
+
+def _cfg(p, n, seed=0, mac="slotted_aloha"):
+    ov = {"mac.name": mac, "mac.params.p": p, "channel.p_loss": 0.0}
+    cfg = carrynet.scenario_config("S0", n_robots=n, seed=seed, overrides=ov)
+    return cfg.with_phases([Phase(0.0, 0.0, 0.0, 0.001, 0.0)])  # the MAC is the only loss
+
+
+@pytest.mark.parametrize("p, n", [(0.3, 4), (0.1, 8), (0.5, 2)])
+def test_textbook_success_and_geometric_access(p, n):
+    slots, erased = [], []
+    for seed in range(3):
+        log = simulate_network(_cfg(p, n, seed))
+        first = np.ceil(log.gen_time_s / 0.004 - 1e-9) * 0.004
+        slots.append(np.rint((log.tx_time_s - first) / 0.004) + 1)
+        erased.append(log.status == 1)
+    k, lost = np.concatenate(slots), np.concatenate(erased)
+    m = k.size  # about 3 x 3,334 packets
+    # per-attempt success (1-p)^(N-1): binomial standard error sqrt(q (1-q) / m)
+    q = (1 - p) ** (n - 1)
+    assert abs((1 - lost.mean()) - q) < 4 * np.sqrt(q * (1 - q) / m)
+    # attempt slot: geometric, mean 1/p, variance (1-p)/p^2
+    assert abs(k.mean() - 1 / p) < 4 * np.sqrt((1 - p) / p**2 / m)
+    assert k.min() == 1
+
+
+def test_compiled_equals_plain_reference():
+    fast = simulate_network(_cfg(0.3, 4, seed=5))
+    assert prepare(_cfg(0.3, 4, mac="test_plain_aloha")).compiled is False
+    plain = simulate_network(_cfg(0.3, 4, seed=5, mac="test_plain_aloha"))
+    for f in ("gen_time_s", "sender", "tx_time_s", "delay_s", "status", "ts_s", "dhat_s"):
+        np.testing.assert_array_equal(getattr(fast, f), getattr(plain, f), err_msg=f)
+
+
+def test_airtime_is_one_slot_per_attempt():
+    res = carrynet.run(_cfg(0.3, 4), comm_only=True)
+    # every packet is attempted once (none dropped with max_slots = 10,000): 4 ms each
+    assert res.summary["packets_dropped"] == 0
+    assert res.summary["airtime_s"][0] == pytest.approx(0.004 * res.summary["packets_attempted"])
+
+
+def test_bad_parameter_names_the_part():
+    with pytest.raises(carrynet.errors.ConfigError, match=r"mac.params.p=1.5 is out of range "
+                       r"\(MAC 'slotted_aloha'\): allowed \(0.0, 1.0\]"):  # fmt: skip
+        _cfg(1.5, 4)
+
+
+def test_runs_from_the_command_line_with_plugin(tmp_path):
+    out = tmp_path / "a.json"
+    cmd = [sys.executable, "-m", "carrynet.cli", "run", "S0", "--plugin", str(EXAMPLE),
+           "--set", "mac.name=slotted_aloha", "--set", "mac.params.p=0.3", "--comm-only",
+           "--json", str(out)]  # fmt: skip
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    s = json.loads(out.read_text())
+    assert s["mac"] == "slotted_aloha" and s["packets_attempted"] > 3000
+    # without the plugin the name is unknown: one line, exit status 2
+    proc = subprocess.run([c for c in cmd if c not in ("--plugin", str(EXAMPLE))],
+                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert proc.returncode == 2
+    assert "mac.name='slotted_aloha' is not a registered MAC" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
