@@ -103,6 +103,9 @@ def prepare(cfg: RunConfig) -> Episode:
         cfg.leadership, cfg.n_robots, cfg.horizon_s, stream(cfg.seed, "leadership")
     )
     p_mac = mac.impl.independent_loss(mac.params, cfg)
+    phases = PhaseTable.from_phases(cfg.channel.phases, cfg.channel.p_loss, p_mac)
+    if hasattr(loss.impl, "check"):  # a loss model may refuse phases it cannot produce
+        loss.impl.check(loss.params, phases.p_erase)
     return Episode(
         cfg=cfg,
         mac=mac,
@@ -111,5 +114,5 @@ def prepare(cfg: RunConfig) -> Episode:
         capacity=capacity,
         draws=ChannelDraws.draw(cfg.seed, capacity),
         leaders=leaders,
-        phases=PhaseTable.from_phases(cfg.channel.phases, cfg.channel.p_loss, p_mac),
+        phases=phases,
     )
