@@ -1,4 +1,4 @@
-"""The paper's experiment set as data (DESIGN §2, the paper's §V).
+"""The paper's experiment set as data (docs/experiments.md, the paper's §V).
 
 An :class:`Experiment` is a named tuple of :class:`Cell` s. A cell is one configuration
 (scenario, profile, team size and overrides) that is run for seeds ``0..R-1``; every cell of an
@@ -14,7 +14,7 @@ Experiments:
   parameter varied; reference the default value.
 
 The same configuration can appear in several experiments (S2 nominal N=4 is in all but one);
-it has the same run key (:func:`carrynet.experiments.store.run_key`) and runs once.
+it has the same run key (:func:`carrynet.store.layout.run_key`) and runs once.
 """
 
 from __future__ import annotations

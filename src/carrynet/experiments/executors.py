@@ -30,8 +30,12 @@ from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
 from carrynet import __version__
+from carrynet.api import run_config
+from carrynet.config import from_dict
 from carrynet.errors import ConfigError
-from carrynet.experiments.store import Store, json_clean, run_key
+from carrynet.store.files import json_clean
+from carrynet.store.layout import run_key
+from carrynet.store.writer import StoreWriter
 
 Task = tuple[dict[str, Any], bool, str]
 
@@ -42,10 +46,7 @@ def execute_run(config: dict[str, Any], comm_only: bool, out_dir: str) -> dict[s
     Any exception of the run (bad configuration found at run time, a diverging plant) gives a
     record with ``status="failed"`` and ``error="<ExceptionType>: <message>"``.
     """
-    from carrynet.api import run_config
-    from carrynet.config import from_dict
-
-    store = Store(out_dir)
+    store = StoreWriter(out_dir)
     run_id = run_key(config, comm_only)
     started = time.time()
     record: dict[str, Any] = {

@@ -3,7 +3,8 @@
 :func:`reproduce` runs the paper's experiment set (:mod:`carrynet.experiments.definitions`),
 :func:`sweep` a cartesian grid over one scenario; both return a :class:`StudyResult` with
 ``runs`` (one row per (experiment, cell, seed)) and ``summary`` (tidy statistics) and leave
-the store described in :mod:`carrynet.experiments.store` in ``out_dir``.
+the store described in :mod:`carrynet.store.layout` in ``out_dir``. A study never builds the
+report: that reads the store afterwards (``carrynet.report.build.build_report``).
 
 Resume: a run whose record ``runs/<run_id>.json`` is complete is not run again, so rerunning
 an interrupted command finishes the rest; ``runs.parquet`` and ``summary.parquet`` are always
@@ -13,6 +14,7 @@ rebuilt from the records.
 from __future__ import annotations
 
 import datetime as _dt
+import importlib.metadata
 import math
 import os
 import platform
@@ -34,13 +36,10 @@ from carrynet.experiments.definitions import (
     select_experiments,
 )
 from carrynet.experiments.executors import describe_executor, execute_run, make_executor
-from carrynet.experiments.store import (
-    Store,
-    atomic_write_json,
-    atomic_write_parquet,
-    run_key,
-)
-from carrynet.experiments.tables import build_runs_table, build_summary_table
+from carrynet.experiments.scenarios import SCENARIOS
+from carrynet.store.layout import run_key
+from carrynet.store.tables import build_runs_table, build_summary_table
+from carrynet.store.writer import StoreWriter
 
 DEFAULT_SEEDS = 10
 
@@ -57,12 +56,16 @@ class Progress(Protocol):
 
 @dataclass(frozen=True)
 class PlannedRun:
-    """One (experiment, cell, seed) of a study with its resolved configuration and run id."""
+    """One (experiment, cell, seed) of a study with its resolved configuration (as
+    :meth:`RunConfig.to_dict`) and run id; ``profile`` and ``n_robots`` as resolved (an
+    override may change the cell's)."""
 
     experiment: str
     cell: Cell
     seed: int
     run_id: str
+    profile: str
+    n_robots: int
     config: dict[str, Any] = field(repr=False)
 
 
@@ -111,10 +114,13 @@ def plan(
         for cell in exp.cells:
             for seed in range(seeds):
                 try:
-                    cfg = cell.config(seed, overrides).to_dict()
+                    resolved = cell.config(seed, overrides)
                 except ConfigError as exc:
                     raise ConfigError(f"{exp.name} {cell.name}: {exc}") from None
-                rows.append(PlannedRun(exp.name, cell, seed, run_key(cfg, comm_only), cfg))
+                cfg = resolved.to_dict()
+                rid = run_key(cfg, comm_only)
+                profile, n = resolved.channel.profile, resolved.n_robots
+                rows.append(PlannedRun(exp.name, cell, seed, rid, profile, n, cfg))
     return rows
 
 
@@ -132,27 +138,22 @@ def run_study(
     command: list[str] | dict[str, Any] | None = None,
     manifest_extra: dict[str, Any] | None = None,
 ) -> StudyResult:
-    """Run ``experiments`` x seeds into the store at ``out_dir`` and build its tables.
+    """Run ``experiments`` x seeds into the store at ``out_dir`` and write its tables.
 
     Runs already complete in the store are skipped (``retry_failed`` reruns failed ones);
     identical configurations run once. A failed run is recorded and the study goes on.
     """
     rows = plan(experiments, seeds, comm_only=comm_only, overrides=overrides)
-    store = Store(out_dir)
+    store = StoreWriter(out_dir)
     store.create()
     store.clean_temp()
     unique: dict[str, dict[str, Any]] = {}
     for r in rows:
         unique.setdefault(r.run_id, r.config)
     todo = [rid for rid in unique if not store.is_done(rid, retry_failed=retry_failed)]
-    started = _now()
     manifest = {
-        "carrynet_version": __version__,
-        "mujoco_version": _mujoco_version(),
-        "python": sys.version.split()[0],
-        "platform": platform.platform(),
-        "command": command if command is not None else list(sys.argv),
-        "started": started,
+        **_environment(command),
+        "started": _now(),
         "finished": None,
         "status": "running",
         "seeds": list(range(seeds)),
@@ -160,33 +161,51 @@ def run_study(
         "jobs": jobs or os.cpu_count() or 1,
         "comm_only": comm_only,
         "overrides": overrides or {},
-        "experiments": {
-            e.name: {
-                "description": e.description,
-                "cells": [c.name for c in e.cells],
-                "reference": {c.name: c.ref_cell for c in e.cells},
-            }
-            for e in experiments
-        },
+        "experiments": _describe(experiments),
+        "scenarios": _scenarios(experiments),
         "n_rows": len(rows),
         "n_unique_runs": len(unique),
         "n_resumed": len(unique) - len(todo),
         "n_executed": len(todo),
         **(manifest_extra or {}),
     }
-    atomic_write_json(store.root / "manifest.json", manifest)
-    lost: dict[str, str] = {}
+    store.write_manifest(manifest)
     wall0 = time.perf_counter()
+    tasks = {rid: (unique[rid], comm_only, str(store.root)) for rid in todo}
+    lost = _execute(tasks, executor, jobs, progress, len(unique))
+    runs = build_runs_table(store, rows, lost)
+    summary = build_summary_table(runs, experiments)
+    store.write_tables(runs, summary)
+    manifest.update(
+        finished=_now(),
+        status="complete",
+        wall_s=time.perf_counter() - wall0,
+        n_failed=int((runs["status"] != "ok").sum()),
+    )
+    store.write_manifest(manifest)
+    return StudyResult(store.root, runs, summary, manifest)
+
+
+def _execute(
+    tasks: dict[str, tuple[dict[str, Any], bool, str]],
+    executor: str,
+    jobs: int | None,
+    progress: Progress | None,
+    n_unique: int,
+) -> dict[str, str]:
+    """Run ``tasks`` (run id -> :func:`execute_run` arguments) on the executor; returns the
+    error of each run that left no record (its worker died or the store failed), by run id."""
+    lost: dict[str, str] = {}
+    run_ids = list(tasks)
     if progress is not None:
-        progress.start(len(unique), len(unique) - len(todo))
+        progress.start(n_unique, n_unique - len(tasks))
     try:
-        if todo:
-            tasks = [(unique[rid], comm_only, str(store.root)) for rid in todo]
+        if tasks:
             with make_executor(executor, jobs) as ex:
-                for i, res in ex.run(execute_run, tasks):
+                for i, res in ex.run(execute_run, list(tasks.values())):
                     if isinstance(res, BaseException):
-                        # the worker died or the store failed: no record, a rerun retries it
-                        lost[todo[i]] = f"{type(res).__name__}: {res}".splitlines()[0]
+                        # no record: a rerun retries it
+                        lost[run_ids[i]] = f"{type(res).__name__}: {res}".splitlines()[0]
                         ok = False
                     else:
                         ok = res["status"] == "ok"
@@ -195,18 +214,36 @@ def run_study(
     finally:
         if progress is not None:
             progress.stop()
-    runs = build_runs_table(store, rows, lost)
-    summary = build_summary_table(runs, experiments)
-    atomic_write_parquet(store.root / "runs.parquet", runs)
-    atomic_write_parquet(store.root / "summary.parquet", summary)
-    manifest.update(
-        finished=_now(),
-        status="complete",
-        wall_s=time.perf_counter() - wall0,
-        n_failed=int((runs["status"] != "ok").sum()),
-    )
-    atomic_write_json(store.root / "manifest.json", manifest)
-    return StudyResult(store.root, runs, summary, manifest)
+    return lost
+
+
+def _environment(command: list[str] | dict[str, Any] | None) -> dict[str, Any]:
+    """Versions, platform and command line for the manifest."""
+    return {
+        "carrynet_version": __version__,
+        "mujoco_version": _mujoco_version(),
+        "python": sys.version.split()[0],
+        "platform": platform.platform(),
+        "command": command if command is not None else list(sys.argv),
+    }
+
+
+def _describe(experiments: list[Experiment]) -> dict[str, Any]:
+    """Each experiment's description, cells and reference cells, for the manifest."""
+    return {
+        e.name: {
+            "description": e.description,
+            "cells": [c.name for c in e.cells],
+            "reference": {c.name: c.ref_cell for c in e.cells},
+        }
+        for e in experiments
+    }
+
+
+def _scenarios(experiments: list[Experiment]) -> dict[str, str]:
+    """The description of every scenario the study runs, for the manifest (and the report)."""
+    names = dict.fromkeys(c.scenario for e in experiments for c in e.cells)
+    return {n: SCENARIOS[n].description for n in names if n in SCENARIOS}
 
 
 def _now() -> str:
@@ -214,22 +251,11 @@ def _now() -> str:
 
 
 def _mujoco_version() -> str | None:
+    """The installed mujoco's version (from its package metadata: no import needed)."""
     try:
-        import mujoco
-    except ImportError:  # pragma: no cover - mujoco is a dependency
+        return importlib.metadata.version("mujoco")
+    except importlib.metadata.PackageNotFoundError:  # pragma: no cover - a dependency
         return None
-    return mujoco.__version__
-
-
-def maybe_report(out_dir: Path, report: bool) -> None:
-    """Build the report of ``out_dir`` when ``report`` and ``carrynet.report`` is installed."""
-    if not report:
-        return
-    try:
-        from carrynet.report.build import build_report
-    except ImportError:
-        return
-    build_report(out_dir)
 
 
 def _named_study(
@@ -260,7 +286,6 @@ def reproduce(
     only: list[str] | None = None,
     horizon_s: float | None = None,
     retry_failed: bool = False,
-    report: bool = True,
     progress: Progress | None = None,
     command: list[str] | dict[str, Any] | None = None,
 ) -> StudyResult:
@@ -269,10 +294,10 @@ def reproduce(
     >>> res = reproduce("results", seeds=2, comm_only=True, only=["main"])  # doctest: +SKIP
     >>> res.summary.query("metric == 'J_combined'")  # doctest: +SKIP
 
-    ``horizon_s`` shortens the mission (``mission.n_segments = horizon_s / 10``); ``report``
-    builds the report with ``carrynet.report.build.build_report`` when that exists.
+    ``horizon_s`` shortens the mission (``mission.n_segments = horizon_s / 10``). The report
+    is built separately, from the store: ``carrynet.report.build.build_report(res.out_dir)``.
     """
-    res = _named_study(
+    return _named_study(
         "reproduce",
         select_experiments(only),
         horizon_s=horizon_s,
@@ -285,8 +310,6 @@ def reproduce(
         progress=progress,
         command=command,
     )
-    maybe_report(res.out_dir, report)
-    return res
 
 
 def sweep(

@@ -1,7 +1,8 @@
 """Build the report of a result store: ``DIR/report/`` (figures as PNG + PDF, tables as Markdown +
 CSV), ``DIR/report.html`` (self-contained, images embedded) and ``DIR/report.md``.
 
-The report reads the store only; it never simulates.
+The report reads the store only (:class:`carrynet.store.reader.StoreReader`: the statistics
+are those of ``summary.parquet``, as the study wrote them); it never simulates.
 """
 
 from __future__ import annotations
@@ -9,7 +10,6 @@ from __future__ import annotations
 import base64
 import html
 import math
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -20,18 +20,20 @@ import pandas as pd
 from carrynet import __version__
 from carrynet.report import figures, tables
 from carrynet.report.claims import DIFFERS, MISSING, REPRODUCED, VERDICT_RULE
-from carrynet.report.store import Store
-
-
-def _progress_stderr(msg: str) -> None:
-    print(msg, file=sys.stderr, flush=True)
+from carrynet.store.reader import StoreReader
 
 
 def build_report(out_dir: str | Path, *, progress: Callable[[str], None] | None = None) -> Path:
-    """Write the report of the store in ``out_dir``; returns the path of ``report.html``."""
+    """Write the report of the store in ``out_dir``; returns the path of ``report.html``.
+
+    A directory that is not a store, or a store without ``summary.parquet``, raises
+    :class:`carrynet.errors.ConfigError` before anything is written. ``progress`` gets one
+    line per figure and table.
+    """
     say = progress or (lambda _m: None)
     t0 = time.perf_counter()
-    store = Store(out_dir)
+    store = StoreReader(out_dir)
+    store.summary  # noqa: B018 - fail now, in one line, when the store has no summary
     root = store.root
     fig_dir, tab_dir = root / "report" / "figures", root / "report" / "tables"
     figs: list[dict[str, Any]] = []
@@ -74,13 +76,6 @@ def _counts(claims: pd.DataFrame) -> str:
         f"{len(claims)} claims: {int(v.get(REPRODUCED, 0))} reproduced, "
         f"{int(v.get(DIFFERS, 0))} differ, {int(v.get(MISSING, 0))} not available"
     )
-
-
-def _seeds(meta: dict[str, Any], store_runs: int) -> str:
-    seeds = meta["manifest"].get("seeds")
-    if isinstance(seeds, list):
-        return f"{len(seeds)} seeds"
-    return f"{store_runs} runs"
 
 
 # ---- Markdown ----------------------------------------------------------------------------------
@@ -210,4 +205,4 @@ def _html(figs, tabs, claims, meta) -> str:
     return "\n".join(parts) + "\n"
 
 
-__all__ = ["build_report", "_progress_stderr"]
+__all__ = ["build_report"]

@@ -2,10 +2,11 @@
 
 Verdict rule (:data:`VERDICT_RULE`): a printed number stands for an interval of half a unit in
 its last printed digit (0.25 means [0.245, 0.255]). A claim is *reproduced* when that interval
-overlaps carrynet's 95 % interval of the mean over seeds (t-interval for a value; paired
-bootstrap over seeds, 4000 resamples with a fixed seed, for a reduction or change); with a
-single seed, when the carrynet value itself lies in the printed interval. A ``range`` claim
-is reproduced when carrynet's interval overlaps the stated range; a ``bound`` claim when the
+overlaps carrynet's 95 % interval of the mean over seeds (the t-interval of
+``summary.parquet`` for a value; paired bootstrap over seeds, 4000 resamples with a fixed
+seed, for a reduction or change, :func:`carrynet.store.stats.paired_bootstrap`); with a single
+seed, when the carrynet value itself lies in the printed interval. A ``range`` claim is
+reproduced when carrynet's interval overlaps the stated range; a ``bound`` claim when the
 whole interval lies inside the bound. Nothing is tuned to match.
 """
 
@@ -21,7 +22,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from carrynet.report.store import PLANT_METRICS, Store, mean_ci
+from carrynet.store.reader import StoreReader
+from carrynet.store.stats import paired_bootstrap
 
 VERDICT_RULE = (
     "A printed number stands for the interval of half a unit in its last digit (0.25 means "
@@ -32,7 +34,12 @@ VERDICT_RULE = (
     "value is used. Otherwise: differs."
 )
 REPRODUCED, DIFFERS, MISSING = "reproduced", "differs", "not available"
-_BOOT = 4000
+VERDICTS = (REPRODUCED, DIFFERS, MISSING)
+#: Summary metrics that exist only when the plant ran.
+PLANT_METRICS = ("J_imb_mean", "J_imb_peak_mean", "V_ss_mean", "V_ss_max", "V_peak_slope")
+#: Claim metrics that are not in the store but follow from one that is: ``success_rate`` is
+#: ``1 - loss_rate`` (a decreasing map: the interval's ends swap).
+_DERIVED = {"success_rate": "loss_rate"}
 
 
 @dataclass(frozen=True)
@@ -98,53 +105,55 @@ def load_claims() -> list[Claim]:
     return [Claim(**c) for c in tomllib.loads(text)["claim"]]
 
 
-def _samples(store: Store, sel: dict[str, Any], metric: str) -> pd.Series:
-    """Per-seed values of ``metric`` (or a derived metric) in the cell, indexed by seed."""
-    df = store.select(
-        sel["experiment"],
-        scenario=sel["scenario"],
-        profile=sel["profile"],
-        n_robots=sel["n_robots"],
-    )
-    if sel.get("param_value") is not None and not df.empty:
-        df = df[np.isclose(df["param_value"].astype(float), float(sel["param_value"]))]
-    if df.empty:
-        return pd.Series(dtype=float)
-    if metric == "success_rate":
-        vals = 1.0 - df["loss_rate"]
-    elif metric in df:
-        vals = df[metric]
-    else:
-        return pd.Series(dtype=float)
-    s = pd.Series(vals.to_numpy(dtype=np.float64), index=df["seed"].to_numpy())
-    return s[np.isfinite(s.to_numpy())]
+def _cell_mask(df: pd.DataFrame, sel: dict[str, Any]) -> np.ndarray:
+    """Rows of ``df`` (runs or summary) in the claim's cell."""
+    mask = np.ones(len(df), dtype=bool)
+    for k in ("experiment", "scenario", "profile", "n_robots"):
+        if k not in df:
+            return np.zeros(len(df), dtype=bool)
+        mask &= (df[k] == sel[k]).to_numpy()
+    if sel.get("param_value") is not None:
+        mask &= np.isclose(df["param_value"].to_numpy(dtype=float), float(sel["param_value"]))
+    return mask
 
 
-def _bootstrap(a: pd.Series, b: pd.Series, fn) -> tuple[float, float, float]:
-    """Point value and 95 % percentile interval of ``fn(mean a, mean b)``; paired by seed when
-    the seeds coincide, otherwise resampled independently."""
-    point = fn(a.mean(), b.mean())
-    rng = np.random.default_rng(20240601)
-    common = a.index.intersection(b.index)
-    if len(common) >= 2 and len(common) == len(a) == len(b):
-        av, bv = a.loc[common].to_numpy(), b.loc[common].to_numpy()
-        idx = rng.integers(0, len(common), size=(_BOOT, len(common)))
-        stats = fn(av[idx].mean(axis=1), bv[idx].mean(axis=1))
-    elif len(a) >= 2 and len(b) >= 2:
-        ia = rng.integers(0, len(a), size=(_BOOT, len(a)))
-        ib = rng.integers(0, len(b), size=(_BOOT, len(b)))
-        stats = fn(a.to_numpy()[ia].mean(axis=1), b.to_numpy()[ib].mean(axis=1))
-    else:
-        return float(point), math.nan, math.nan
-    lo, hi = np.nanpercentile(stats, [2.5, 97.5])
-    return float(point), float(lo), float(hi)
+def _samples(store: StoreReader, sel: dict[str, Any], metric: str) -> dict[int, float]:
+    """Per-seed values of ``metric`` (or a derived metric) in the cell: seed -> value, finite
+    values only."""
+    df = store.runs[_cell_mask(store.runs, sel)]
+    base = _DERIVED.get(metric, metric)
+    if df.empty or base not in df:
+        return {}
+    vals = df[base].to_numpy(dtype=np.float64)
+    if metric in _DERIVED:
+        vals = 1.0 - vals
+    keep = np.isfinite(vals)
+    return dict(zip(df["seed"].to_numpy()[keep].tolist(), vals[keep].tolist(), strict=True))
+
+
+def _summary_value(
+    store: StoreReader, sel: dict[str, Any], metric: str
+) -> tuple[float, float, float, int] | None:
+    """``(mean, ci95_lo, ci95_hi, n)`` of ``metric`` in the cell from ``summary.parquet``
+    (None when the cell has no finite value)."""
+    s = store.summary
+    base = _DERIVED.get(metric, metric)
+    rows = s[_cell_mask(s, sel) & (s["metric"] == base).to_numpy()]
+    rows = rows[rows["n"] > 0]
+    if rows.empty:
+        return None
+    r = rows.iloc[0]
+    m, lo, hi = float(r["mean"]), float(r["ci95_lo"]), float(r["ci95_hi"])
+    if metric in _DERIVED:
+        m, lo, hi = 1.0 - m, 1.0 - hi, 1.0 - lo
+    return m, lo, hi, int(r["n"])
 
 
 def _overlap(a0: float, a1: float, b0: float, b1: float) -> bool:
     return a0 <= b1 and b0 <= a1
 
 
-def evaluate(claim: Claim, store: Store) -> dict[str, Any]:
+def evaluate(claim: Claim, store: StoreReader) -> dict[str, Any]:
     """One row of the claims table: paper value, carrynet value and interval, verdict."""
     row: dict[str, Any] = {
         "id": claim.id,
@@ -159,23 +168,11 @@ def evaluate(claim: Claim, store: Store) -> dict[str, Any]:
         "verdict": MISSING,
         "reason": "",
     }
-    a = _samples(store, claim.cell(), claim.metric)
-    if claim.kind in ("reduction", "change"):
-        b = _samples(store, claim.cell(**claim.ref), claim.metric)
-        if a.empty or b.empty:
-            row["reason"] = _missing_reason(claim, store)
-            return row
-        if claim.kind == "reduction":
-            m, lo, hi = _bootstrap(a, b, lambda x, y: 1.0 - x / y)
-        else:
-            m, lo, hi = _bootstrap(a, b, lambda x, y: x / y - 1.0)
-        n = min(len(a), len(b))
-    else:
-        if a.empty:
-            row["reason"] = _missing_reason(claim, store)
-            return row
-        m, lo, hi = mean_ci(a.to_numpy())
-        n = len(a)
+    found = _carrynet_value(claim, store)
+    if found is None:
+        row["reason"] = _missing_reason(claim, store)
+        return row
+    m, lo, hi, n = found
     s = claim.scale
     m, lo, hi = m * s, lo * s, hi * s
     row.update(carrynet=m, ci95_lo=lo, ci95_hi=hi, n_seeds=n)
@@ -192,7 +189,24 @@ def evaluate(claim: Claim, store: Store) -> dict[str, Any]:
     return row
 
 
-def _missing_reason(claim: Claim, store: Store) -> str:
+def _carrynet_value(claim: Claim, store: StoreReader) -> tuple[float, float, float, int] | None:
+    """carrynet's value of the claim with its 95 % interval and number of seeds (unscaled), or
+    None when the store lacks it: from the summary for a value, range or bound; the paired
+    bootstrap of the per-seed values for a reduction or change."""
+    if claim.kind not in ("reduction", "change"):
+        return _summary_value(store, claim.cell(), claim.metric)
+    a = _samples(store, claim.cell(), claim.metric)
+    b = _samples(store, claim.cell(**claim.ref), claim.metric)
+    if not a or not b:
+        return None
+    if claim.kind == "reduction":
+        m, lo, hi = paired_bootstrap(a, b, lambda x, y: 1.0 - x / y)
+    else:
+        m, lo, hi = paired_bootstrap(a, b, lambda x, y: x / y - 1.0)
+    return m, lo, hi, min(len(a), len(b))
+
+
+def _missing_reason(claim: Claim, store: StoreReader) -> str:
     if claim.metric in PLANT_METRICS and not store.has_plant:
         return "not available: comm-only run"
     return f"not in store: {claim.experiment} / {claim.scenario} / {claim.profile}"
@@ -209,14 +223,14 @@ def _differs_reason(claim: Claim, m: float, p0: float, p1: float) -> str:
     if not claim.reason:
         parts.append(
             "the paper reports one run of its own implementation; carrynet follows "
-            "DESIGN.md's reading of the model"
+            "the reading of the model in docs/model.md"
         )
     if claim.note:
         parts.append(f"note: {claim.note}")
     return "; ".join(parts)
 
 
-def claims_table(store: Store, claims: list[Claim] | None = None) -> pd.DataFrame:
+def claims_table(store: StoreReader, claims: list[Claim] | None = None) -> pd.DataFrame:
     """One row per stored claim."""
     claims = load_claims() if claims is None else claims
     return pd.DataFrame([evaluate(c, store) for c in claims])

@@ -15,7 +15,8 @@ import pandas as pd
 
 from carrynet.report import style
 from carrynet.report.claims import claims_table
-from carrynet.report.store import Store
+from carrynet.store.reader import StoreReader, config_get
+from carrynet.store.tables import flatten_config
 
 SCALABILITY_METRICS = (
     ("loss_rate", "packet loss rate (%)", 100.0),
@@ -70,20 +71,20 @@ def to_markdown(df: pd.DataFrame) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+def _flatten(cfg: dict[str, Any]) -> dict[str, Any]:
+    """Dotted configuration keys -> values; a list of tables (the channel phases) becomes one
+    entry per item, ``key[i]`` = ``"field=value, ..."``."""
     out: dict[str, Any] = {}
-    for k, v in d.items():
-        if isinstance(v, dict):
-            out.update(_flatten(v, f"{prefix}{k}."))
-        elif k == "phases" and isinstance(v, list):
-            for i, ph in enumerate(v):
-                out[f"{prefix}phases[{i}]"] = ", ".join(f"{a}={b}" for a, b in ph.items())
+    for k, v in flatten_config(cfg, keep_lists=True).items():
+        if isinstance(v, list) and v and all(isinstance(x, dict) for x in v):
+            for i, item in enumerate(v):
+                out[f"{k}[{i}]"] = ", ".join(f"{a}={b}" for a, b in item.items())
         else:
-            out[f"{prefix}{k}"] = v
+            out[k] = v
     return out
 
 
-def _configs(store: Store) -> dict[str, dict[str, Any]]:
+def _configs(store: StoreReader) -> dict[str, dict[str, Any]]:
     df = store.select("main", profile="nominal")
     out = {}
     for sc in style.order_scenarios(df["scenario"].unique()):
@@ -93,37 +94,41 @@ def _configs(store: Store) -> dict[str, dict[str, Any]]:
     return out
 
 
-def scenario_table(store: Store) -> pd.DataFrame:
-    """What each scenario is, from its stored configuration."""
-    try:
-        from carrynet.experiments.scenarios import SCENARIOS
-    except ImportError:  # pragma: no cover - the registry ships with carrynet
-        SCENARIOS = {}
+def _sampling(cfg: dict[str, Any]) -> str:
+    policy = config_get(cfg, "policy", "sampling") or ""
+    if policy == "fixed":
+        return f"fixed T_s = {config_get(cfg, 't_fixed_s')} s"
+    return f"{policy} in [{config_get(cfg, 't_min_s')}, {config_get(cfg, 't_max_s')}] s"
+
+
+def _leadership(cfg: dict[str, Any]) -> str:
+    policy = config_get(cfg, "policy", "leadership")
+    if policy == "static":
+        return f"static (robot {int(config_get(cfg, 'static_leader') or 0)})"
+    return f"{policy} every {config_get(cfg, 't_rot_s')} s"
+
+
+def scenario_table(store: StoreReader) -> pd.DataFrame:
+    """What each scenario is, from its stored configuration and the manifest's description."""
+    described = store.manifest.get("scenarios") or {}
     rows = []
     for sc, cfg in _configs(store).items():
-        samp, lead = cfg.get("sampling", {}), cfg.get("leadership", {})
-        policy = samp.get("policy", "")
+        mac = config_get(cfg, "mac")
+        if mac is None:  # the MAC as a table: its name
+            mac = config_get(cfg, "name", "mac")
         rows.append(
             {
                 "scenario": sc,
-                "MAC": cfg.get("mac", ""),
-                "sampling": (
-                    f"fixed T_s = {samp.get('t_fixed_s')} s"
-                    if policy == "fixed"
-                    else f"{policy} in [{samp.get('t_min_s')}, {samp.get('t_max_s')}] s"
-                ),
-                "leadership": (
-                    f"static (robot {int(lead.get('static_leader', 0))})"
-                    if lead.get("policy") == "static"
-                    else f"{lead.get('policy')} every {lead.get('t_rot_s')} s"
-                ),
-                "description": getattr(SCENARIOS.get(sc), "description", ""),
+                "MAC": mac or "",
+                "sampling": _sampling(cfg),
+                "leadership": _leadership(cfg),
+                "description": described.get(sc, ""),
             }
         )
     return pd.DataFrame(rows)
 
 
-def parameters_table(store: Store) -> pd.DataFrame:
+def parameters_table(store: StoreReader) -> pd.DataFrame:
     """Every configuration field, one column per scenario (main, nominal, first run)."""
     cfgs = {sc: _flatten(c) for sc, c in _configs(store).items()}
     keys: list[str] = []
@@ -138,7 +143,7 @@ def parameters_table(store: Store) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def main_table(store: Store, profile: str = "nominal") -> pd.DataFrame:
+def main_table(store: StoreReader, profile: str = "nominal") -> pd.DataFrame:
     """Mean [95 % CI] of the main metrics per scenario."""
     s = store.summary
     sub = s[(s["experiment"] == "main") & (s["profile"] == profile)]
@@ -155,7 +160,7 @@ def main_table(store: Store, profile: str = "nominal") -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def scalability_table(store: Store) -> pd.DataFrame:
+def scalability_table(store: StoreReader) -> pd.DataFrame:
     """Loss, Jain, Gini, V_ss,mean at N = 4, 8, 12 for S2 (random) and S2-RR (round-robin),
     with the paper's S2 values."""
     s = store.summary
@@ -188,7 +193,7 @@ def scalability_table(store: Store) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def claims_frame(store: Store) -> pd.DataFrame:
+def claims_frame(store: StoreReader) -> pd.DataFrame:
     """The claims table, formatted for reading."""
     df = claims_table(store)
     out = df[["id", "section", "claim", "paper", "unit"]].copy()

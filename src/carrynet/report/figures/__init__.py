@@ -1,4 +1,4 @@
-"""The report's figures: each a function ``Store -> Figure`` that reads the result store only.
+"""The report's figures: each a function ``StoreReader -> Figure`` that reads the result store only.
 
 The paper's figures (§V, labels in :data:`FIGURES`) plus a few beyond it (payload path,
 cumulative airtime, delay per phase, scalability with round-robin). Time series are the mean

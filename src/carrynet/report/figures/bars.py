@@ -23,14 +23,15 @@ from carrynet.report.figures.common import (
     stat,
     yerr,
 )
-from carrynet.report.store import Store, mean_ci
+from carrynet.store.reader import StoreReader
+from carrynet.store.stats import mean_ci
 
 PROFILES = ("nominal", "harsh")
 
 
 def _bars(
     ax,
-    store: Store,
+    store: StoreReader,
     metric: str,
     names: list[str],
     experiment: str = "main",
@@ -74,7 +75,7 @@ def _grouped(
 
 
 def _by_profile(
-    store: Store, metric: str, scs: list[str], scale: float = 1.0
+    store: StoreReader, metric: str, scs: list[str], scale: float = 1.0
 ) -> list[tuple[str, list[Interval], dict]]:
     """``_grouped`` series of ``metric`` (times ``scale``) per scenario, one per profile."""
     series = []
@@ -92,18 +93,21 @@ def _by_profile(
     return series
 
 
-def _nominal(store: Store, metric: str, scenario: str) -> Interval:
+def _nominal(store: StoreReader, metric: str, scenario: str) -> Interval:
     return stat(store, metric, "main", scenario=scenario, profile="nominal")
 
 
-def _derived(store: Store, experiment: str, profile: str, scenario: str, fn) -> tuple:
+def _derived(store: StoreReader, experiment: str, profile: str, scenario: str, fn) -> Interval:
+    """Mean and 95 % t-interval over seeds of a per-run quantity that is not a stored metric:
+    ``fn(runs rows) -> Series`` (e.g. packets lost = attempted - delivered)."""
     df = store.select(experiment, profile=profile, scenario=scenario)
     if df.empty:
         return math.nan, math.nan, math.nan
-    return mean_ci(fn(df).to_numpy(dtype=np.float64))
+    ci = mean_ci(fn(df).to_numpy(dtype=np.float64))
+    return ci.mean, ci.lo, ci.hi
 
 
-def fig_ccomm_breakdown(store: Store) -> Figure:
+def fig_ccomm_breakdown(store: StoreReader) -> Figure:
     """(e) Fig. comm-cost:breakdown: C_comm = C_loss + C_delay, stacked."""
     scs = scenarios(main_nominal(store))
     fig, (ax,) = new_figure()
@@ -144,7 +148,7 @@ def fig_ccomm_breakdown(store: Store) -> Figure:
     return fig
 
 
-def fig_tx(store: Store) -> Figure:
+def fig_tx(store: StoreReader) -> Figure:
     """(g) Fig. tx-counts: leader transmissions attempted and lost per scenario."""
     scs = scenarios(main_nominal(store))
     att = [_nominal(store, "packets_attempted", s) for s in scs]
@@ -175,7 +179,7 @@ def fig_tx(store: Store) -> Figure:
     return fig
 
 
-def fig_fairness(store: Store) -> Figure:
+def fig_fairness(store: StoreReader) -> Figure:
     """(h) Fig. fairness-metrics: Jain, Gini and CoV of airtime per scenario."""
     scs = scenarios(main_nominal(store))
     fig, (ax,) = new_figure()
@@ -192,7 +196,7 @@ def fig_fairness(store: Store) -> Figure:
     return fig
 
 
-def fig_overall(store: Store) -> Figure:
+def fig_overall(store: StoreReader) -> Figure:
     """(i) Fig. overall-metrics: J_combined and packet loss rate per scenario."""
     scs = scenarios(main_nominal(store))
     fig, (a1, a2) = new_figure(style.WIDE_IN, ncols=2)
@@ -205,7 +209,7 @@ def fig_overall(store: Store) -> Figure:
     return fig
 
 
-def fig_harsh(store: Store) -> Figure:
+def fig_harsh(store: StoreReader) -> Figure:
     """(j) Fig. harsh-comparison: nominal vs harsh loss and J_combined."""
     scs = scenarios(need(store.select("main"), "main"))
     fig, (a1, a2) = new_figure(style.WIDE_IN, ncols=2)
@@ -223,7 +227,7 @@ def fig_harsh(store: Store) -> Figure:
     return fig
 
 
-def fig_stability(store: Store) -> Figure:
+def fig_stability(store: StoreReader) -> Figure:
     """(l) Fig. stability: V_ss,mean and V_ss,max, nominal and harsh."""
     require_plant(store)
     scs = scenarios(need(store.select("main"), "main"))

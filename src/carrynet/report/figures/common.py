@@ -16,7 +16,8 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from carrynet.report import style
-from carrynet.report.store import Store, t975
+from carrynet.store.reader import StoreReader, config_get
+from carrynet.store.stats import t_band
 
 COMM_ONLY = "not available: comm-only run"
 
@@ -35,10 +36,10 @@ class FigureSpec:
     name: str
     title: str
     paper_ref: str
-    fn: Callable[[Store], Figure]
+    fn: Callable[[StoreReader], Figure]
 
 
-def render(spec: FigureSpec, store: Store) -> Figure:
+def render(spec: FigureSpec, store: StoreReader) -> Figure:
     """Build one figure under the report style."""
     with style.figure_style():
         return spec.fn(store)
@@ -81,12 +82,12 @@ def need(df: pd.DataFrame, what: str) -> pd.DataFrame:
     return df
 
 
-def main_nominal(store: Store) -> pd.DataFrame:
+def main_nominal(store: StoreReader) -> pd.DataFrame:
     """The runs of the main experiment, nominal channel (:class:`NotAvailable` when none)."""
     return need(store.select("main", profile="nominal"), "main nominal")
 
 
-def require_plant(store: Store) -> None:
+def require_plant(store: StoreReader) -> None:
     if not store.has_plant:
         raise NotAvailable(COMM_ONLY)
 
@@ -104,11 +105,14 @@ def run_ids(df: pd.DataFrame, scenario: str) -> pd.Series:
 
 def horizon_s(cfg: dict[str, Any]) -> float:
     """Mission horizon (s) of a run's config."""
-    m = cfg.get("mission", {})
-    return float(m.get("n_segments", 20)) * float(m.get("segment_s", 10.0))
+    n_segments = config_get(cfg, "n_segments")
+    segment_s = config_get(cfg, "segment_s")
+    return float(20 if n_segments is None else n_segments) * float(
+        10.0 if segment_s is None else segment_s
+    )
 
 
-def packet_logs(store: Store, ids: Iterable) -> Iterator[tuple[pd.DataFrame, dict[str, Any]]]:
+def packet_logs(store: StoreReader, ids: Iterable) -> Iterator[tuple[pd.DataFrame, dict[str, Any]]]:
     """``(packet log, config)`` of each run in ``ids`` that has a packet log."""
     for rid in ids:
         pk = store.packets(str(rid))
@@ -118,12 +122,12 @@ def packet_logs(store: Store, ids: Iterable) -> Iterator[tuple[pd.DataFrame, dic
         yield pk, cfg
 
 
-def phases(store: Store, df: pd.DataFrame) -> tuple[list[dict], float]:
+def phases(store: StoreReader, df: pd.DataFrame) -> tuple[list[dict], float]:
     """Channel phases and mission horizon (s) from the config of the first run in ``df``."""
     for rid in df["run_id"]:
         cfg = store.config(str(rid))
         if cfg is not None:
-            return list(cfg.get("channel", {}).get("phases", [])), horizon_s(cfg)
+            return list(config_get(cfg, "phases") or []), horizon_s(cfg)
     return [], math.nan
 
 
@@ -149,17 +153,12 @@ class quiet:
 
 
 def band(values: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Mean over runs (axis 0) and the 95 % t-band (the band collapses for one run)."""
-    with quiet():
-        mean = np.nanmean(values, axis=0)
-        n = np.sum(np.isfinite(values), axis=0)
-        sd = np.nanstd(values, axis=0, ddof=1) if values.shape[0] > 1 else np.zeros_like(mean)
-    tq = np.array([t975(int(k) - 1) if k > 1 else 0.0 for k in n])
-    h = np.nan_to_num(tq * sd / np.sqrt(np.maximum(n, 1)))
-    return mean, mean - h, mean + h
+    """Mean over runs (axis 0 of ``values``, shape ``(runs, bins)``) and the 95 % t-band
+    (:func:`carrynet.store.stats.t_band`; the band collapses for one run)."""
+    return t_band(values)
 
 
-def stat(store: Store, metric: str, experiment: str, **eq) -> Interval:
+def stat(store: StoreReader, metric: str, experiment: str, **eq) -> Interval:
     """Mean and 95 % interval from ``summary.parquet`` (nan when absent)."""
     rows = store.stat(metric, experiment, **eq)
     if rows.empty:

@@ -22,10 +22,10 @@ from carrynet.report.figures.common import (
     run_ids,
     scenarios,
 )
-from carrynet.report.store import Store
+from carrynet.store.reader import StoreReader, config_get
 
 
-def fig_imb_box(store: Store) -> Figure:
+def fig_imb_box(store: StoreReader) -> Figure:
     """(d) Fig. imb-boxplot: normalised per-segment imbalance peaks, pooled over seeds."""
     require_plant(store)
     df = main_nominal(store)
@@ -33,7 +33,7 @@ def fig_imb_box(store: Store) -> Figure:
     for sc in scenarios(df):
         vals: list[float] = []
         for rid in run_ids(df, sc):
-            js = store.run_json(str(rid)) or {}
+            js = store.record(str(rid)) or {}
             vals += [
                 v
                 for v in js.get("summary", {}).get("J_imb_peaks_norm", []) or []
@@ -66,7 +66,7 @@ def _thin(v: np.ndarray, k: int = 2000) -> np.ndarray:
     return v if v.size <= k else np.quantile(v, np.linspace(0.0, 1.0, k))
 
 
-def fig_delay_phase(store: Store) -> Figure:
+def fig_delay_phase(store: StoreReader) -> Figure:
     """Delay distribution of transmitted packets per channel phase (violins, all seeds)."""
     df = main_nominal(store)
     scs = scenarios(df, paper_only=True)
@@ -105,7 +105,7 @@ def fig_delay_phase(store: Store) -> Figure:
     if not any_data:
         raise NotAvailable("not available: no packet logs in the store")
     cfg = store.config(str(df["run_id"].iloc[0])) or {}
-    dmax = cfg.get("channel", {}).get("d_max_s")
+    dmax = config_get(cfg, "d_max_s")
     if dmax:
         ax.axhline(float(dmax) * 1e3, color="0.3", ls=":", lw=1, label="$D_{max}$")
     ax.set_xticks(

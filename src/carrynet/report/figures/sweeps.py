@@ -9,23 +9,23 @@ from matplotlib.figure import Figure
 
 from carrynet.report import style
 from carrynet.report.figures.common import COMM_ONLY, NotAvailable, ci_errors, na_panel, new_figure
-from carrynet.report.store import Store
+from carrynet.store.reader import StoreReader
 
 SENSITIVITY_PANELS = (
-    ("sensitivity_p_loss", "baseline loss probability $p_{loss}$ (-)", 1.0),
-    ("sensitivity_t_rot", "rotation period $T_{rot}$ (s)", 1.0),
-    ("sensitivity_d_max", "delay deadline $D_{max}$ (s)", 1.0),
-    ("sensitivity_kp", "PI gain $K_{p,T_s}$ (-)", 1.0),
+    ("sens_p_loss", "baseline loss probability $p_{loss}$ (-)", 1.0),
+    ("sens_t_rot", "rotation period $T_{rot}$ (s)", 1.0),
+    ("sens_d_max", "delay deadline $D_{max}$ (s)", 1.0),
+    ("sens_kp", "PI gain $K_{p,T_s}$ (-)", 1.0),
 )
 
 
-def _sweep(store: Store, experiment: str, metric: str) -> pd.DataFrame:
+def _sweep(store: StoreReader, experiment: str, metric: str) -> pd.DataFrame:
     s = store.summary
     rows = s[(s["experiment"] == experiment) & (s["metric"] == metric)]
     return rows.sort_values("param_value")
 
 
-def _jain_twin(ax, store: Store, experiment: str) -> None:
+def _jain_twin(ax, store: StoreReader, experiment: str) -> None:
     """Jain's index of the sweep on a right-hand axis, one legend for both."""
     jr = _sweep(store, experiment, "jain")
     if jr.empty:
@@ -50,7 +50,7 @@ def _jain_twin(ax, store: Store, experiment: str) -> None:
     ax.legend(h1 + h2, l1 + l2, loc="lower right", fontsize=7)
 
 
-def fig_sensitivity(store: Store) -> Figure:
+def fig_sensitivity(store: StoreReader) -> Figure:
     """(k) Fig. sensitivity: J_combined of S2 against four parameters (Jain for T_rot)."""
     fig, axes = new_figure(style.WIDE_IN, ncols=4)
     found = 0
@@ -74,7 +74,7 @@ def fig_sensitivity(store: Store) -> Figure:
         )
         ax.set_xlabel(xlabel)
         ax.set_ylabel("$J_{combined}$ (-)")
-        if exp == "sensitivity_t_rot":
+        if exp == "sens_t_rot":
             _jain_twin(ax, store, exp)
     if not found:
         raise NotAvailable("not available: no sensitivity experiments in the store")
@@ -83,7 +83,7 @@ def fig_sensitivity(store: Store) -> Figure:
     return fig
 
 
-def fig_scalability(store: Store) -> Figure:
+def fig_scalability(store: StoreReader) -> Figure:
     """Scalability, N = 4, 8, 12: S2 (random rotation) against S2-RR (round-robin)."""
     s = store.summary
     sub = s[s["experiment"] == "scalability"]

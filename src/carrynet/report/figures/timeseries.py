@@ -25,10 +25,10 @@ from carrynet.report.figures.common import (
     run_ids,
     scenarios,
 )
-from carrynet.report.store import Store
+from carrynet.store.reader import StoreReader, config_get
 
 
-def _shade(ax, store: Store, df: pd.DataFrame) -> None:
+def _shade(ax, store: StoreReader, df: pd.DataFrame) -> None:
     """Shade the congestion phase(s): those with the highest extra loss, when phases differ."""
     phs, horizon = phases(store, df)
     if len(phs) < 2:
@@ -43,7 +43,7 @@ def _shade(ax, store: Store, df: pd.DataFrame) -> None:
             first = False
 
 
-def _binned(store: Store, ids, column: str, bin_s: float, how: str = "mean"):
+def _binned(store: StoreReader, ids, column: str, bin_s: float, how: str = "mean"):
     """Per-run series binned to ``bin_s``: ``(t_centre_s, values (runs, bins))``."""
     rows, t_ref = [], None
     for rid in ids:
@@ -78,7 +78,7 @@ def _plot_series(ax, t, values, name: str) -> None:
 
 
 def _finish(
-    fig: Figure, ax, store: Store, df: pd.DataFrame, labels: tuple[str, str, str], y0: bool
+    fig: Figure, ax, store: StoreReader, df: pd.DataFrame, labels: tuple[str, str, str], y0: bool
 ) -> Figure:
     """Shade the congestion phase, set ``labels`` (x, y, title), y from 0 if ``y0``, legend
     below."""
@@ -94,7 +94,7 @@ def _finish(
 
 
 def _time_series(
-    store: Store,
+    store: StoreReader,
     column: str,
     ylabel: str,
     title: str,
@@ -117,14 +117,14 @@ def _time_series(
     return _finish(fig, ax, store, df, ("time t (s)", ylabel, title), y0=how == "mean")
 
 
-def fig_ts(store: Store) -> Figure:
+def fig_ts(store: StoreReader) -> Figure:
     """(a) Fig. ts-time: sampling period T_s(t)."""
     return _time_series(
         store, "ts_s", "sampling period $T_s$ (ms)", "Sampling period (main, nominal)", scale=1e3
     )
 
 
-def fig_dhat(store: Store) -> Figure:
+def fig_dhat(store: StoreReader) -> Figure:
     """(b) Fig. delay: EWMA delay estimate D_hat(t)."""
     return _time_series(
         store,
@@ -135,7 +135,7 @@ def fig_dhat(store: Store) -> Figure:
     )
 
 
-def fig_jimb(store: Store) -> Figure:
+def fig_jimb(store: StoreReader) -> Figure:
     """(c) Fig. force-imb: force imbalance J_imb(t), per 0.5 s bin maximum."""
     require_plant(store)
     fig = _time_series(
@@ -171,7 +171,7 @@ def _packet_bins(pk: pd.DataFrame, edges: np.ndarray, alpha: float, beta: float)
     return alpha * frac + beta * md
 
 
-def fig_ccomm_time(store: Store, bin_s: float = 2.0) -> Figure:
+def fig_ccomm_time(store: StoreReader, bin_s: float = 2.0) -> Figure:
     """(f) Fig. comm-cost:timeseries: C_comm per 2 s bin, from the packet logs."""
     df = main_nominal(store)
     fig, (ax,) = new_figure()
@@ -179,10 +179,16 @@ def fig_ccomm_time(store: Store, bin_s: float = 2.0) -> Figure:
     for sc in scenarios(df, paper_only=True):
         rows = []
         for pk, cfg in packet_logs(store, run_ids(df, sc)):
-            met = cfg.get("metrics", {})
+            alpha = config_get(cfg, "alpha", "metrics")
+            beta = config_get(cfg, "beta", "metrics")
             edges = np.arange(0.0, horizon_s(cfg) + 1e-9, bin_s)
             rows.append(
-                _packet_bins(pk, edges, float(met.get("alpha", 0.15)), float(met.get("beta", 0.15)))
+                _packet_bins(
+                    pk,
+                    edges,
+                    float(0.15 if alpha is None else alpha),
+                    float(0.15 if beta is None else beta),
+                )
             )
         if rows:
             m = min(r.size for r in rows)
@@ -198,7 +204,7 @@ def fig_ccomm_time(store: Store, bin_s: float = 2.0) -> Figure:
     return _finish(fig, ax, store, df, labels, y0=True)
 
 
-def fig_airtime(store: Store, bin_s: float = 1.0) -> Figure:
+def fig_airtime(store: StoreReader, bin_s: float = 1.0) -> Figure:
     """Cumulative airtime per robot over time, mean over seeds, one panel per scenario."""
     df = main_nominal(store)
     scs = scenarios(df)
@@ -207,8 +213,8 @@ def fig_airtime(store: Store, bin_s: float = 1.0) -> Figure:
     for ax, sc in zip(axes, scs, strict=True):
         curves, n_rob, edges = [], 0, None
         for pk, cfg in packet_logs(store, run_ids(df, sc)):
-            slot = float(cfg.get("tdma", {}).get("slot_s", 0.004))
-            n_rob = int(cfg.get("n_robots", pk["sender"].max() + 1))
+            slot = float(config_get(cfg, "slot_s") or 0.004)
+            n_rob = int(config_get(cfg, "n_robots") or pk["sender"].max() + 1)
             edges = np.arange(0.0, horizon_s(cfg) + 1e-9, bin_s)
             tx = pk[pk["status"].astype(str) != "dropped"]
             b = np.clip(np.digitize(tx["gen_time_s"].to_numpy(), edges) - 1, 0, edges.size - 2)
@@ -235,7 +241,7 @@ def fig_airtime(store: Store, bin_s: float = 1.0) -> Figure:
     return fig
 
 
-def fig_path(store: Store) -> Figure:
+def fig_path(store: StoreReader) -> Figure:
     """Payload path in the plane (first seed of each scenario) with the robots' start."""
     require_plant(store)
     df = main_nominal(store)

@@ -1,7 +1,7 @@
-"""``carrynet report DIR`` and ``carrynet render SCENARIO``, registered on the main typer app
-(:func:`register`). Manners as in :mod:`carrynet.cli`: errors raise and are mapped by
-``carrynet.cli.main`` (ConfigError -> one line, exit 2), progress goes to stderr
-(:func:`carrynet.cliutil.say`)."""
+"""``carrynet report DIR`` (the report of a result store, :mod:`carrynet.report.build`) and
+``carrynet render SCENARIO`` (a video of one simulated run, :mod:`carrynet.render`). Errors
+raise and are mapped by :func:`carrynet.cli.main` (ConfigError -> one line, exit 2); progress
+goes to stderr (:func:`carrynet.cli.common.say`)."""
 
 from __future__ import annotations
 
@@ -10,9 +10,8 @@ from typing import Annotated
 
 import typer
 
-from carrynet.cliutil import say
-
-QuietOpt = Annotated[bool, typer.Option("--quiet", "-q", help="No progress on stderr.")]
+from carrynet.cli.common import QuietOpt, say
+from carrynet.report.build import build_report
 
 
 def report(
@@ -25,8 +24,6 @@ def report(
 
     Example: carrynet report results
     """
-    from carrynet.report.build import build_report
-
     path = build_report(directory, progress=None if quiet else say)
     typer.echo(str(path))
 
@@ -54,7 +51,9 @@ def render(
 
     Example: carrynet render S2 --seed 1 --seconds 20 --out s2.mp4
     """
-    from carrynet.report.render import render_video
+    # imported here, not at the top: importing carrynet.render selects the headless GL
+    # backend (MUJOCO_GL) for the whole process, which only this command should do
+    from carrynet.render import render_video
 
     path = render_video(
         scenario,

@@ -1,5 +1,6 @@
 """``carrynet reproduce`` and ``carrynet sweep``: thin commands over
-:mod:`carrynet.experiments.study` (registered by :mod:`carrynet.cli`).
+:mod:`carrynet.experiments.study`; ``reproduce`` then builds the report of the store with
+:func:`carrynet.report.build.build_report`.
 
 Exit status: 0 when every run succeeded, 1 when a run failed (after writing everything),
 2 for a usage or configuration mistake. Progress (runs done, failed, ETA) goes to stderr.
@@ -24,10 +25,14 @@ from rich.progress import (
     TimeRemainingColumn,
 )
 
-from carrynet.cliutil import err, fail, say
+from carrynet.cli.common import CommOnlyOpt, err, fail, parse_sets, say
+from carrynet.config import parse_override
 from carrynet.errors import ConfigError
 from carrynet.experiments.definitions import EXPERIMENT_NAMES
-from carrynet.experiments.study import DEFAULT_SEEDS, StudyResult, maybe_report
+from carrynet.experiments.study import DEFAULT_SEEDS, StudyResult
+from carrynet.experiments.study import reproduce as run_reproduce
+from carrynet.experiments.study import sweep as run_sweep
+from carrynet.report.build import build_report
 
 SeedsOpt = Annotated[
     int,
@@ -47,9 +52,6 @@ ExecutorOpt = Annotated[
 ]
 JobsOpt = Annotated[
     int | None, typer.Option("--jobs", "-j", help="Worker processes (default: all cores).")
-]
-CommOnlyOpt = Annotated[
-    bool, typer.Option("--comm-only", help="Communication layer only, no physics (fast).")
 ]
 HorizonOpt = Annotated[
     float | None,
@@ -115,9 +117,11 @@ def _finish(res: StudyResult, wall0: float) -> None:
         )
 
 
-def _report(out_dir: Path, report: bool) -> None:
+def _report(out_dir: Path) -> None:
+    """Build the report of the store in ``out_dir``; a failure is one line and exit 1 (the
+    study's results are written by then)."""
     try:
-        maybe_report(out_dir, report)
+        build_report(out_dir)
     except Exception as exc:  # noqa: BLE001 - the results are written; say so in one line
         fail(f"carrynet: report failed: {type(exc).__name__}: {exc}")
 
@@ -146,15 +150,14 @@ def _run(
     wall0 = time.perf_counter()
     options = {k: ctx.params[k] for k in _STUDY_OPTIONS}
     res = study(*args, **options, **kwargs, progress=RichProgress(err), command=_command(ctx))
-    _report(res.out_dir, with_report)
+    if with_report:
+        _report(res.out_dir)
     _finish(res, wall0)
 
 
 def parse_grid(items: list[str] | None) -> dict[str, list[Any]]:
     """``["sampling.kp=0.6,1.2", "channel.p_loss=0.02"]`` -> ``{key: [values]}``; each value
     is read like ``--set`` (TOML value, else a bare string)."""
-    from carrynet.config import parse_override
-
     grid: dict[str, list[Any]] = {}
     for item in items or []:
         if "=" not in item:
@@ -170,95 +173,85 @@ def parse_grid(items: list[str] | None) -> dict[str, list[Any]]:
     return grid
 
 
+def reproduce(
+    ctx: typer.Context,
+    seeds: SeedsOpt = DEFAULT_SEEDS,
+    out: Annotated[Path, typer.Option("--out", "-o", help="Result directory.")] = Path("results"),
+    executor: ExecutorOpt = "local",
+    jobs: JobsOpt = None,
+    comm_only: CommOnlyOpt = False,
+    only: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--only",
+            help=f"Run only these experiments (repeatable): "
+            f"{', '.join(EXPERIMENT_NAMES)}, sensitivity.",
+        ),
+    ] = None,
+    horizon_s: HorizonOpt = None,
+    retry_failed: RetryOpt = False,
+    no_report: Annotated[
+        bool, typer.Option("--no-report", help="Do not build the report at the end.")
+    ] = False,
+) -> None:
+    """Run the paper's experiments for R seeds into a result store (resumable).
+
+    Writes DIR/runs.parquet, DIR/summary.parquet, DIR/manifest.json, DIR/runs/*.json,
+    DIR/traces/*.parquet and DIR/packets/*.parquet. Rerunning the same command skips
+    the runs already done.
+
+    \b
+    Examples:
+      carrynet reproduce --seeds 10 --out results
+      carrynet reproduce --only main --seeds 2 --horizon-s 20 --comm-only
+      carrynet reproduce --executor dask://127.0.0.1:8786
+    """
+    _run(ctx, run_reproduce, out, only=only, with_report=not no_report)
+
+
+def sweep(
+    ctx: typer.Context,
+    scenario: Annotated[str, typer.Option("--scenario", help="Scenario to sweep.")] = "S2",
+    grid: Annotated[
+        list[str] | None,
+        typer.Option("--grid", help="key=v1,v2,... (repeatable; the full cartesian product runs)."),
+    ] = None,
+    seeds: SeedsOpt = DEFAULT_SEEDS,
+    profile: Annotated[str | None, typer.Option("--profile", "-p", help="Channel profile.")] = None,
+    robots: Annotated[int | None, typer.Option("--robots", "-n", help="Team size.")] = None,
+    sets: Annotated[
+        list[str] | None,
+        typer.Option("--set", help="Override for every cell: key=value (repeatable)."),
+    ] = None,
+    out: Annotated[Path, typer.Option("--out", "-o", help="Result directory.")] = Path("sweep"),
+    executor: ExecutorOpt = "local",
+    jobs: JobsOpt = None,
+    comm_only: CommOnlyOpt = False,
+    horizon_s: HorizonOpt = None,
+    retry_failed: RetryOpt = False,
+) -> None:
+    """Run a cartesian grid over one scenario (experiment "sweep"), resumable.
+
+    The reference cell for paired differences is the first value of every axis.
+
+    \b
+    Example:
+      carrynet sweep --grid sampling.kp=0.6,1.2,1.8 --grid channel.p_loss=0.02,0.1
+      carrynet sweep --scenario S1 --profile harsh --grid sampling.ki=0.1,0.2 -R 5
+    """
+    _run(
+        ctx,
+        run_sweep,
+        scenario,
+        parse_grid(grid),
+        profile=profile,
+        n_robots=robots,
+        out_dir=out,
+        overrides=parse_sets(sets),
+    )
+
+
 def register(app: typer.Typer) -> None:
     """Add ``reproduce`` and ``sweep`` to the carrynet command line."""
-
-    @app.command()
-    def reproduce(
-        ctx: typer.Context,
-        seeds: SeedsOpt = DEFAULT_SEEDS,
-        out: Annotated[Path, typer.Option("--out", "-o", help="Result directory.")] = Path(
-            "results"
-        ),
-        executor: ExecutorOpt = "local",
-        jobs: JobsOpt = None,
-        comm_only: CommOnlyOpt = False,
-        only: Annotated[
-            list[str] | None,
-            typer.Option(
-                "--only",
-                help=f"Run only these experiments (repeatable): "
-                f"{', '.join(EXPERIMENT_NAMES)}, sensitivity.",
-            ),
-        ] = None,
-        horizon_s: HorizonOpt = None,
-        retry_failed: RetryOpt = False,
-        no_report: Annotated[
-            bool, typer.Option("--no-report", help="Do not build the report at the end.")
-        ] = False,
-    ) -> None:
-        """Run the paper's experiments for R seeds into a result store (resumable).
-
-        Writes DIR/runs.parquet, DIR/summary.parquet, DIR/manifest.json, DIR/runs/*.json,
-        DIR/traces/*.parquet and DIR/packets/*.parquet. Rerunning the same command skips
-        the runs already done.
-
-        \b
-        Examples:
-          carrynet reproduce --seeds 10 --out results
-          carrynet reproduce --only main --seeds 2 --horizon-s 20 --comm-only
-          carrynet reproduce --executor dask://127.0.0.1:8786
-        """
-        from carrynet.experiments.study import reproduce as run_reproduce
-
-        # the report is built here, not by the study, so that its failure is one line
-        _run(ctx, run_reproduce, out, only=only, report=False, with_report=not no_report)
-
-    @app.command()
-    def sweep(
-        ctx: typer.Context,
-        scenario: Annotated[str, typer.Option("--scenario", help="Scenario to sweep.")] = "S2",
-        grid: Annotated[
-            list[str] | None,
-            typer.Option(
-                "--grid", help="key=v1,v2,... (repeatable; the full cartesian product runs)."
-            ),
-        ] = None,
-        seeds: SeedsOpt = DEFAULT_SEEDS,
-        profile: Annotated[
-            str | None, typer.Option("--profile", "-p", help="Channel profile.")
-        ] = None,
-        robots: Annotated[int | None, typer.Option("--robots", "-n", help="Team size.")] = None,
-        sets: Annotated[
-            list[str] | None,
-            typer.Option("--set", help="Override for every cell: key=value (repeatable)."),
-        ] = None,
-        out: Annotated[Path, typer.Option("--out", "-o", help="Result directory.")] = Path("sweep"),
-        executor: ExecutorOpt = "local",
-        jobs: JobsOpt = None,
-        comm_only: CommOnlyOpt = False,
-        horizon_s: HorizonOpt = None,
-        retry_failed: RetryOpt = False,
-    ) -> None:
-        """Run a cartesian grid over one scenario (experiment "sweep"), resumable.
-
-        The reference cell for paired differences is the first value of every axis.
-
-        \b
-        Example:
-          carrynet sweep --grid sampling.kp=0.6,1.2,1.8 --grid channel.p_loss=0.02,0.1
-          carrynet sweep --scenario S1 --profile harsh --grid sampling.ki=0.1,0.2 -R 5
-        """
-        from carrynet.cli import parse_sets
-        from carrynet.experiments.study import sweep as run_sweep
-
-        _run(
-            ctx,
-            run_sweep,
-            scenario,
-            parse_grid(grid),
-            profile=profile,
-            n_robots=robots,
-            out_dir=out,
-            overrides=parse_sets(sets),
-        )
+    app.command()(reproduce)
+    app.command()(sweep)

@@ -1,5 +1,7 @@
 """Offscreen video of one run: ``carrynet render S2 --seed 1 --out s2.mp4``.
 
+It sits beside :mod:`carrynet.api`, not in the report: the report never simulates, this does.
+
 Runs a real simulation (:func:`carrynet.api.run_config`), then poses a MuJoCo model of the
 team frame by frame from the trace (payload pose, robot positions, leader per 10 ms) and renders
 it headless (``MUJOCO_GL=egl`` unless set). The current leader is drawn in orange, the time,
@@ -25,7 +27,9 @@ import sys  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from carrynet.api import run_config  # noqa: E402
 from carrynet.errors import ConfigError, SimulationError  # noqa: E402
+from carrynet.experiments.scenarios import scenario_config  # noqa: E402
 
 LEADER_RGBA = (0.90, 0.45, 0.0, 1.0)
 FOLLOWER_RGBA = (0.2, 0.4, 0.8, 0.8)
@@ -108,7 +112,7 @@ def render_video(scenario: str = "S2", **kw) -> Path:
             else:
                 env.pop("PYOPENGL_PLATFORM", None)
             proc = subprocess.run(
-                [sys.executable, "-m", "carrynet.report.render", payload],
+                [sys.executable, "-m", "carrynet.render", payload],
                 env=env,
                 capture_output=True,
                 text=True,
@@ -139,11 +143,11 @@ def _render_here(
 
     The video has ``round(seconds * fps)`` frames; frame k shows the state at ``t = k / fps``.
     """
+    # mujoco (and the model builder, which imports it) only now: MUJOCO_GL is set above, and a
+    # process that imported mujoco earlier with another backend is detected below
     import mujoco
     from PIL import Image, ImageDraw, ImageFont
 
-    from carrynet.api import run_config
-    from carrynet.experiments.scenarios import scenario_config
     from carrynet.physics.model import build_model
 
     say = progress or (lambda _m: None)

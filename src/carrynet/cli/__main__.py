@@ -1,0 +1,7 @@
+"""``python -m carrynet.cli``: the same as the ``carrynet`` command."""
+
+import sys
+
+from carrynet.cli import main
+
+sys.exit(main())

@@ -1,0 +1,149 @@
+"""``carrynet run SCENARIO`` (one run, its summary as a table or JSON) and ``carrynet config
+show SCENARIO`` (the resolved configuration as TOML): thin commands over :mod:`carrynet.api`."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from carrynet.api import run_config
+from carrynet.cli.common import (
+    CommOnlyOpt,
+    ConfigOpt,
+    ProfileOpt,
+    RobotsOpt,
+    SetOpt,
+    err,
+    parse_sets,
+)
+from carrynet.config import RunConfig
+from carrynet.experiments.scenarios import scenario_config
+
+out = Console(highlight=False)
+config_app = typer.Typer(
+    help="Show or write resolved configurations.", no_args_is_help=True, rich_markup_mode=None
+)
+
+
+def resolve(
+    scenario: str,
+    profile: str | None,
+    robots: int | None,
+    seed: int | None,
+    sets: list[str] | None,
+    config: Path | None,
+) -> RunConfig:
+    """The resolved :class:`RunConfig` of the common command-line options."""
+    return scenario_config(
+        scenario,
+        n_robots=robots,
+        profile=profile,
+        seed=seed,
+        overrides=parse_sets(sets),
+        config_file=config,
+    )
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return "nan" if math.isnan(v) else f"{v:.6g}"
+    if isinstance(v, list):
+        return "[" + ", ".join(_fmt(x) for x in v) + "]"
+    return str(v)
+
+
+def _json_default(o: Any) -> Any:
+    if hasattr(o, "item"):
+        return o.item()
+    raise TypeError(type(o).__name__)
+
+
+def _json_clean(v: Any) -> Any:
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, list):
+        return [_json_clean(x) for x in v]
+    return v
+
+
+def write_json(obj: dict[str, Any], path: str) -> None:
+    """``obj`` as indented JSON (non-finite numbers as null) to ``path``, ``-`` for stdout."""
+    text = json.dumps({k: _json_clean(v) for k, v in obj.items()}, indent=2, default=_json_default)
+    if path == "-":
+        sys.stdout.write(text + "\n")
+    else:
+        Path(path).write_text(text + "\n")
+
+
+def run(
+    scenario: Annotated[str, typer.Argument(help="S0, S1, S2, Baseline or S2-RR.")],
+    profile: ProfileOpt = None,
+    robots: RobotsOpt = None,
+    seed: Annotated[int | None, typer.Option("--seed", "-s", help="Run seed.")] = None,
+    sets: SetOpt = None,
+    config: ConfigOpt = None,
+    comm_only: CommOnlyOpt = False,
+    json_out: Annotated[
+        str | None,
+        typer.Option("--json", help="Write the summary as JSON to FILE ('-' for stdout)."),
+    ] = None,
+    trace: Annotated[
+        Path | None, typer.Option("--trace", help="Write the trace to FILE.parquet.")
+    ] = None,
+    packets: Annotated[
+        Path | None, typer.Option("--packets", help="Write the packet log to FILE.parquet.")
+    ] = None,
+) -> None:
+    """Run one scenario and print its summary.
+
+    Example: carrynet run S2 --profile harsh --robots 8 --seed 2 --json s2.json
+    """
+    cfg = resolve(scenario, profile, robots, seed, sets, config)
+    spinner = err.status(f"running {scenario}", spinner="dots")
+    with spinner if err.is_terminal else contextlib.nullcontext():
+        res = run_config(cfg, comm_only=comm_only)
+    if trace is not None:
+        res.trace.to_parquet(trace, index=False)
+    if packets is not None:
+        res.packets.to_parquet(packets, index=False)
+    if json_out is not None:
+        write_json(res.summary, json_out)
+    if json_out != "-":
+        table = Table(
+            title=f"carrynet {res.config.scenario} · {res.config.channel.profile} · "
+            f"N={res.config.n_robots} · seed {res.config.seed}"
+        )
+        table.add_column("metric")
+        table.add_column("value", justify="right")
+        for k, v in res.summary.items():
+            if k in ("scenario", "profile", "n_robots", "seed") or k.startswith("J_imb_peaks"):
+                continue
+            table.add_row(k, _fmt(v))
+        out.print(table)
+
+
+@config_app.command("show")
+def config_show(
+    scenario: Annotated[str, typer.Argument(help="Scenario name.")],
+    profile: ProfileOpt = None,
+    robots: RobotsOpt = None,
+    seed: Annotated[int | None, typer.Option("--seed", "-s")] = None,
+    sets: SetOpt = None,
+    config: ConfigOpt = None,
+) -> None:
+    """Print the fully resolved configuration of a scenario as TOML."""
+    sys.stdout.write(resolve(scenario, profile, robots, seed, sets, config).to_toml())
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``run`` and the ``config`` group to the carrynet command line."""
+    app.command()(run)
+    app.add_typer(config_app, name="config")

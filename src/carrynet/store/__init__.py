@@ -1,0 +1,20 @@
+"""The result store: one directory per study, one record per run, atomic files.
+
+Modules, one concept each (the layout and columns are described in docs/experiments.md):
+
+- :mod:`.layout`: where each file is, the run key, when a run is complete;
+- :mod:`.files`: atomic writes, canonical and plain JSON;
+- :mod:`.writer`: :class:`StoreWriter`, what a study writes (per-run files, tables, manifest);
+- :mod:`.tables`: the builders of ``runs.parquet`` and ``summary.parquet``;
+- :mod:`.stats`: means, t intervals, paired differences, bands, bootstrap;
+- :mod:`.reader`: :class:`StoreReader`, the read-only view the report uses.
+
+The store sits between the simulation and the experiments: it imports neither
+:mod:`carrynet.api` nor :mod:`carrynet.experiments` (a run's configuration is a plain dict).
+"""
+
+from carrynet.store.layout import Layout, run_key
+from carrynet.store.reader import StoreReader
+from carrynet.store.writer import StoreWriter
+
+__all__ = ["Layout", "StoreReader", "StoreWriter", "run_key"]

@@ -1,0 +1,105 @@
+"""Atomic files and plain JSON: every file of the store is written to a temporary file in the
+same directory, fsynced and moved into place with :func:`os.replace`, so a reader never sees
+half a file and a writer killed at any moment leaves at most a ``.<name>.<random>.tmp`` file.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import IO, Any
+
+import pandas as pd
+
+TMP_SUFFIX = ".tmp"
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+
+
+def _json_default(o: Any) -> Any:
+    if hasattr(o, "item"):  # numpy scalars
+        return o.item()
+    if hasattr(o, "tolist"):
+        return o.tolist()
+    if isinstance(o, tuple):
+        return list(o)
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def canonical_json(obj: Any) -> str:
+    """Canonical JSON: sorted keys, no whitespace, floats by ``repr`` (shortest round trip)."""
+    return json.dumps(
+        obj, sort_keys=True, separators=(",", ":"), allow_nan=True, default=_json_default
+    )
+
+
+def json_clean(v: Any) -> Any:
+    """Plain JSON values: numpy -> Python, non-finite floats -> None, tuples -> lists."""
+    if hasattr(v, "item") and not isinstance(v, (list, dict, str)):
+        v = v.item() if getattr(v, "ndim", 0) == 0 else v.tolist()
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, dict):
+        return {str(k): json_clean(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [json_clean(x) for x in v]
+    return v
+
+
+def _fsync_dir(path: Path) -> None:
+    with contextlib.suppress(OSError):
+        fd = os.open(path, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def atomic_write(path: str | Path, write: Callable[[IO[bytes]], Any]) -> None:
+    """Write ``path`` atomically: ``write(binary file object)`` fills a temporary file in the
+    same directory, which is fsynced and then moved over ``path`` with :func:`os.replace`."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=TMP_SUFFIX, dir=path.parent)
+    try:
+        os.fchmod(fd, 0o666 & ~_UMASK)  # mkstemp makes 0600; results are for sharing
+        with os.fdopen(fd, "wb") as fh:
+            write(fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+    _fsync_dir(path.parent)
+
+
+def atomic_write_text(path: str | Path, text: str) -> None:
+    """:func:`atomic_write` of UTF-8 ``text``."""
+    atomic_write(path, lambda fh: fh.write(text.encode()))
+
+
+def atomic_write_json(path: str | Path, obj: Any) -> None:
+    """:func:`atomic_write` of ``obj`` as indented JSON (:func:`json_clean` first: NaN -> null)."""
+    atomic_write_text(
+        path, json.dumps(json_clean(obj), indent=1, sort_keys=False, allow_nan=False) + "\n"
+    )
+
+
+def atomic_write_parquet(path: str | Path, df: pd.DataFrame) -> None:
+    """:func:`atomic_write` of ``df`` as zstd-compressed Parquet without the index."""
+    atomic_write(path, lambda fh: df.to_parquet(fh, index=False, compression="zstd"))
+
+
+def read_json(path: Path) -> Any | None:
+    """The JSON in ``path``, or None when it is missing or does not parse (a torn file)."""
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None

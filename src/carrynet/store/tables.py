@@ -1,0 +1,241 @@
+"""The study's two tables, rebuilt from the per-run records: ``runs.parquet`` (one row per
+(experiment, cell, seed)) and ``summary.parquet`` (tidy statistics per cell and metric, with
+the paired difference against the cell's reference cell). Columns: docs/experiments.md.
+
+The builders know cells and runs only through the small protocols below (what the experiments
+module's ``Experiment``, ``Cell`` and ``PlannedRun`` provide), and the configuration only as a
+nested dict, flattened whatever its sections are called.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from typing import Any, Protocol
+
+import pandas as pd
+
+from carrynet.store.layout import Layout
+from carrynet.store.stats import mean_ci, paired_diff
+
+# what labels a cell, first in both tables
+CELL_COLUMNS = ("experiment", "cell", "scenario", "profile", "n_robots", "param", "param_value")
+ID_COLUMNS = (*CELL_COLUMNS, "seed", "run_id", "status", "error")
+SUMMARY_COLUMNS = (
+    *CELL_COLUMNS,
+    "metric",
+    "n",
+    "mean",
+    "std",
+    "ci95_lo",
+    "ci95_hi",
+    "ref_cell",
+    "diff_n",
+    "diff_mean",
+    "diff_ci95_lo",
+    "diff_ci95_hi",
+)
+CONFIG_PREFIX = "cfg."
+AIRTIME_PREFIX = "airtime_s_r"
+# summary keys that are run labels (already id columns) or bookkeeping, not metrics
+_LABEL_KEYS = {"scenario", "profile", "n_robots", "seed", "comm_only", "carrynet_version"}
+_NOT_METRICS = {"seed", "n_robots", "param_value", "sim_time_s"}
+
+
+class CellLike(Protocol):
+    """One configuration of an experiment, run for every seed."""
+
+    name: str
+    scenario: str
+    param: str | None
+    param_value: float
+    ref_cell: str | None
+
+
+class ExperimentLike(Protocol):
+    """A named set of cells sharing seeds."""
+
+    name: str
+    cells: Sequence[CellLike]
+
+
+class PlannedRunLike(Protocol):
+    """One (experiment, cell, seed) with its labels and resolved configuration dict."""
+
+    experiment: str
+    cell: CellLike
+    profile: str
+    n_robots: int
+    seed: int
+    run_id: str
+    config: dict[str, Any]
+
+
+def flatten_config(
+    cfg: dict[str, Any], prefix: str = "", *, keep_lists: bool = False
+) -> dict[str, Any]:
+    """``{"a": {"b": {"c": 1}}, "d": 2}`` -> ``{prefix + "a.b.c": 1, prefix + "d": 2}``, at any
+    depth; lists (e.g. channel phases) are left out unless ``keep_lists``."""
+    out: dict[str, Any] = {}
+    for k, v in cfg.items():
+        if isinstance(v, dict):
+            out.update(flatten_config(v, f"{prefix}{k}.", keep_lists=keep_lists))
+        elif keep_lists or not isinstance(v, (list, tuple)):
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def _metrics(summary: dict[str, Any]) -> dict[str, Any]:
+    """The scalar metrics of a run summary (None -> nan) and its ``airtime_s_r{i}``."""
+    metrics: dict[str, Any] = {}
+    airtime: dict[str, Any] = {}
+    for k, v in summary.items():
+        if k in _LABEL_KEYS:
+            continue
+        if isinstance(v, list):
+            if k == "airtime_s":
+                airtime = {
+                    f"{AIRTIME_PREFIX}{i}": (math.nan if x is None else x) for i, x in enumerate(v)
+                }
+            continue
+        metrics[k] = math.nan if v is None else v
+    return {**metrics, **airtime}
+
+
+def _row(r: PlannedRunLike, rec: dict[str, Any] | None, lost_error: str | None) -> dict[str, Any]:
+    c = r.cell
+    row: dict[str, Any] = {
+        "experiment": r.experiment,
+        "cell": c.name,
+        "scenario": c.scenario,
+        "profile": r.profile,
+        "n_robots": r.n_robots,
+        "param": c.param,
+        "param_value": c.param_value,
+        "seed": r.seed,
+        "run_id": r.run_id,
+    }
+    if rec is None:
+        row.update(status="failed", error=lost_error or "run not executed")
+    else:
+        row.update(status=rec["status"], error=rec.get("error"))
+    row.update(_metrics((rec or {}).get("summary") or {}))
+    row["comm_only"] = rec.get("comm_only") if rec else None
+    row["carrynet_version"] = rec.get("carrynet_version") if rec else None
+    row.update(flatten_config(r.config, CONFIG_PREFIX))
+    return row
+
+
+def build_runs_table(
+    layout: Layout, rows: Iterable[PlannedRunLike], lost: dict[str, str] | None = None
+) -> pd.DataFrame:
+    """``runs.parquet``: one row per planned run, from the complete records under ``layout``
+    (a run without one is ``failed`` with ``lost[run_id]`` or "run not executed" as error).
+
+    Columns: the id columns, every scalar summary metric, ``airtime_s_r{i}``, ``comm_only``,
+    ``carrynet_version`` and the flattened configuration ``cfg.<section>.<field>``.
+    """
+    lost = lost or {}
+    cache: dict[str, dict[str, Any] | None] = {}
+    out = []
+    for r in rows:
+        if r.run_id not in cache:
+            cache[r.run_id] = layout.load_record(r.run_id)
+        out.append(_row(r, cache[r.run_id], lost.get(r.run_id)))
+    df = pd.DataFrame(out)
+    if df.empty:
+        return pd.DataFrame(columns=list(ID_COLUMNS))
+    air = sorted(
+        (c for c in df.columns if c.startswith(AIRTIME_PREFIX)),
+        key=lambda c: int(c[len(AIRTIME_PREFIX) :]),
+    )
+    cfg_cols = [c for c in df.columns if c.startswith(CONFIG_PREFIX)]
+    rest = [c for c in df.columns if c not in ID_COLUMNS and c not in air and c not in cfg_cols]
+    df = df[list(ID_COLUMNS) + rest + air + cfg_cols]
+    for col in ("param", "error"):
+        df[col] = df[col].astype("string")
+    return df
+
+
+def metric_columns(runs: pd.DataFrame) -> list[str]:
+    """The numeric metric columns of a runs table (what ``summary.parquet`` aggregates)."""
+    out = []
+    for c in runs.columns:
+        if c in ID_COLUMNS or c in _NOT_METRICS or c.startswith(CONFIG_PREFIX):
+            continue
+        if pd.api.types.is_bool_dtype(runs[c]) or not pd.api.types.is_numeric_dtype(runs[c]):
+            continue
+        out.append(c)
+    return out
+
+
+def _finite(s: pd.Series) -> dict[int, float]:
+    return {int(k): float(v) for k, v in s.items() if pd.notna(v) and math.isfinite(float(v))}
+
+
+_NO_DIFF = {"diff_n": 0, "diff_mean": math.nan, "diff_ci95_lo": math.nan, "diff_ci95_hi": math.nan}
+
+
+def _cell_rows(
+    exp: str,
+    cell: CellLike,
+    label: pd.Series,
+    g: pd.DataFrame | None,
+    ref: pd.DataFrame | None,
+    metrics: list[str],
+) -> list[dict[str, Any]]:
+    """The summary rows of one cell: ``g`` and ``ref`` are the ok runs of the cell and of its
+    reference cell indexed by seed (None when there are none), ``label`` its first runs row."""
+    out = []
+    for m in metrics:
+        vals = g[m] if g is not None else pd.Series(dtype=float)
+        ci = mean_ci(vals.to_numpy(dtype=float))
+        row = {
+            "experiment": exp,
+            "cell": cell.name,
+            "scenario": cell.scenario,
+            "profile": label["profile"],
+            "n_robots": int(label["n_robots"]),
+            "param": cell.param,
+            "param_value": cell.param_value,
+            "metric": m,
+            "n": ci.n,
+            "mean": ci.mean,
+            "std": ci.std,
+            "ci95_lo": ci.lo,
+            "ci95_hi": ci.hi,
+            "ref_cell": cell.ref_cell,
+            **_NO_DIFF,
+        }
+        if ref is not None and g is not None:
+            d = paired_diff(_finite(vals), _finite(ref[m]))
+            row.update(diff_n=d.n, diff_mean=d.mean, diff_ci95_lo=d.lo, diff_ci95_hi=d.hi)
+        out.append(row)
+    return out
+
+
+def build_summary_table(runs: pd.DataFrame, experiments: Iterable[ExperimentLike]) -> pd.DataFrame:
+    """``summary.parquet`` (tidy): per (experiment, cell, metric) over the ok runs: ``n``,
+    ``mean``, ``std`` (ddof = 1), 95 % t interval ``ci95_lo..ci95_hi``, and the paired
+    difference by seed against ``ref_cell`` (``diff_*``), all in the metric's unit. Cells come
+    in the order of ``experiments``; a cell without rows in ``runs`` is left out."""
+    cols = list(SUMMARY_COLUMNS)
+    if runs.empty:
+        return pd.DataFrame(columns=cols)
+    metrics = metric_columns(runs)
+    ok = runs[runs["status"] == "ok"]
+    out: list[dict[str, Any]] = []
+    for exp in experiments:
+        er = ok[ok["experiment"] == exp.name]
+        by_cell = {name: g.set_index("seed") for name, g in er.groupby("cell", sort=False)}
+        for cell in exp.cells:
+            first = runs[(runs["experiment"] == exp.name) & (runs["cell"] == cell.name)]
+            if first.empty:
+                continue
+            g = by_cell.get(cell.name)
+            ref = by_cell.get(cell.ref_cell) if cell.ref_cell else None
+            out += _cell_rows(exp.name, cell, first.iloc[0], g, ref, metrics)
+    df = pd.DataFrame(out, columns=cols)
+    for col in ("param", "ref_cell"):
+        df[col] = df[col].astype("string")
+    return df

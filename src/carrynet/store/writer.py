@@ -1,0 +1,73 @@
+"""Writing a result store: per-run files (trace, packet log, then the record that marks the run
+complete), the two tables and the manifest, every file atomically (:mod:`carrynet.store.files`),
+so a study killed at any moment resumes without loss or corrupt files."""
+
+from __future__ import annotations
+
+import contextlib
+from typing import Any
+
+import pandas as pd
+
+from carrynet.store.files import (
+    TMP_SUFFIX,
+    atomic_write_json,
+    atomic_write_parquet,
+)
+from carrynet.store.layout import RECORD_FORMAT, Layout
+
+
+def compact_trace(trace: pd.DataFrame) -> pd.DataFrame:
+    """The stored trace: float columns as float32 (7 significant digits, half the bytes), except
+    ``time_s``, which stays exact; the metrics are computed before, at full precision."""
+    cols = [c for c in trace.columns if c != "time_s" and trace[c].dtype == "float64"]
+    return trace.astype(dict.fromkeys(cols, "float32"))
+
+
+class StoreWriter(Layout):
+    """A result directory opened for writing (see :mod:`carrynet.store.layout`)."""
+
+    def create(self) -> None:
+        """Make the directories of the layout."""
+        for d in (self.runs_dir, self.traces_dir, self.packets_dir):
+            d.mkdir(parents=True, exist_ok=True)
+
+    def clean_temp(self) -> int:
+        """Remove temporary files left by a killed writer; returns how many. Call only when
+        no study is writing to this store."""
+        n = 0
+        for d in (self.root, self.runs_dir, self.traces_dir, self.packets_dir):
+            if d.is_dir():
+                for p in d.glob(f".*{TMP_SUFFIX}"):
+                    with contextlib.suppress(OSError):
+                        p.unlink()
+                        n += 1
+        return n
+
+    def is_done(self, run_id: str, *, retry_failed: bool = False) -> bool:
+        """True if the run has a complete record (and, with ``retry_failed``, succeeded)."""
+        rec = self.load_record(run_id)
+        return rec is not None and not (retry_failed and rec.get("status") != "ok")
+
+    def write_run(
+        self, record: dict[str, Any], trace: pd.DataFrame | None, packets: pd.DataFrame | None
+    ) -> None:
+        """Write a run's trace (float32, :func:`compact_trace`) and packet log, then its record
+        (``record["run_id"]`` names the files; the record is the completion marker)."""
+        run_id = record["run_id"]
+        if trace is not None:
+            atomic_write_parquet(self.trace_path(run_id), compact_trace(trace))
+        if packets is not None:
+            atomic_write_parquet(self.packets_path(run_id), packets)
+        atomic_write_json(
+            self.record_path(run_id), dict(record, complete=True, record_format=RECORD_FORMAT)
+        )
+
+    def write_tables(self, runs: pd.DataFrame, summary: pd.DataFrame) -> None:
+        """Write ``runs.parquet`` and ``summary.parquet`` (:mod:`carrynet.store.tables`)."""
+        atomic_write_parquet(self.runs_path, runs)
+        atomic_write_parquet(self.summary_path, summary)
+
+    def write_manifest(self, manifest: dict[str, Any]) -> None:
+        """Write ``manifest.json`` (non-finite numbers become null)."""
+        atomic_write_json(self.manifest_path, manifest)
