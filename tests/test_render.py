@@ -10,7 +10,7 @@ pytest.importorskip("carrynet.physics.model")
 def test_render_mp4_frame_count(tmp_path):
     import imageio.v2 as iio
 
-    from carrynet.report.render import render_video
+    from carrynet.render import render_video
 
     out = render_video("S2", seed=1, out=tmp_path / "s2.mp4", seconds=2.0, fps=10)
     reader = iio.get_reader(out, format="FFMPEG")

@@ -19,7 +19,7 @@ import pytest
 
 from carrynet.cli import main
 from carrynet.experiments.study import sweep
-from carrynet.experiments.tables import metric_columns
+from carrynet.store.tables import metric_columns
 
 QUICK = ["--comm-only", "--horizon-s", "20", "--seeds", "2", "--no-report"]
 # the reduced study: main + sens_kp, quick
@@ -248,6 +248,21 @@ def test_policy_that_raises_in_process(tmp_path):
     assert (runs[runs["param_value"] < 0.1]["status"] == "ok").all()
     s = res.summary
     assert s[(s.metric == "mean_ts_s") & (s.param_value == 0.2)]["n"].iloc[0] == 0
+
+
+def test_the_study_writes_no_report_and_the_cli_does(tmp_path):
+    from carrynet.experiments.study import reproduce
+
+    quick = {"seeds": 1, "only": ["sens_kp"], "horizon_s": 20, "comm_only": True, "jobs": 1}
+    res = reproduce(tmp_path / "py", **quick)
+    assert (res.out_dir / "summary.parquet").is_file()
+    assert not (res.out_dir / "report.html").exists() and not (res.out_dir / "report").exists()
+    out = tmp_path / "cli"
+    args = ["--seeds", "1", "--only", "sens_kp", "--horizon-s", "20", "--comm-only", "-j", "1"]
+    assert main(["reproduce", *args, "--out", str(out)]) == 0
+    assert (out / "report.html").is_file() and (out / "report" / "figures").is_dir()
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert set(manifest["scenarios"]) == {"S2"} and manifest["scenarios"]["S2"]
 
 
 def test_usage_errors_exit_2(tmp_path, capsys):

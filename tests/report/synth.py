@@ -1,151 +1,77 @@
-"""A small synthetic result store in the layout ``carrynet reproduce`` writes, made with the
-real simulator (:func:`carrynet.api.run_config`), for the report tests."""
+"""A small result store of runs of our choosing, written by the real code (the experiments'
+:func:`execute_run` per run, :mod:`carrynet.store` for the tables and the layout), for the
+report tests: the plant runs only where asked, the main experiment may include S2-RR, and the
+mission has its full length unless ``n_segments`` says otherwise."""
 
 from __future__ import annotations
 
-import json
-import math
 from pathlib import Path
-from typing import Any
 
-import numpy as np
-import pandas as pd
-
-from carrynet.api import run_config
-from carrynet.experiments.scenarios import scenario_config
-from carrynet.report.store import summarise
-
-SENSITIVITY = {
-    "sensitivity_p_loss": ("channel.p_loss", (0.02, 0.05, 0.10, 0.20)),
-    "sensitivity_t_rot": ("leadership.t_rot_s", (5.0, 10.0, 20.0, 40.0)),
-    "sensitivity_d_max": ("channel.d_max_s", (0.08, 0.15, 0.25, 0.40)),
-    "sensitivity_kp": ("sampling.kp", (0.6, 1.2, 1.8, 2.4)),
-}
+from carrynet.experiments.definitions import Cell, Experiment, paper_experiments
+from carrynet.experiments.executors import execute_run
+from carrynet.experiments.scenarios import SCENARIOS
+from carrynet.experiments.study import PlannedRun, plan
+from carrynet.store.tables import build_runs_table, build_summary_table
+from carrynet.store.writer import StoreWriter
 
 
-def cells(main_scenarios=("S0", "S1", "S2", "Baseline", "S2-RR")) -> list[dict[str, Any]]:
-    """The experiment cells: main (nominal, harsh), scalability, four sensitivity sweeps."""
-    out = []
-    for prof in ("nominal", "harsh"):
-        for sc in main_scenarios:
-            out.append(
-                dict(
-                    experiment="main",
-                    cell=f"{sc}/{prof}",
-                    scenario=sc,
-                    profile=prof,
-                    n_robots=4,
-                    param="",
-                    param_value=math.nan,
-                )
-            )
-    for sc in ("S2", "S2-RR"):
-        for n in (4, 8, 12):
-            out.append(
-                dict(
-                    experiment="scalability",
-                    cell=f"{sc}/N{n}",
-                    scenario=sc,
-                    profile="nominal",
-                    n_robots=n,
-                    param="",
-                    param_value=math.nan,
-                )
-            )
-    for exp, (param, values) in SENSITIVITY.items():
-        for v in values:
-            out.append(
-                dict(
-                    experiment=exp,
-                    cell=f"S2/{param}={v:g}",
-                    scenario="S2",
-                    profile="nominal",
-                    n_robots=4,
-                    param=param,
-                    param_value=v,
-                )
-            )
-    return out
+def experiments(main_scenarios=("S0", "S1", "S2", "Baseline", "S2-RR")) -> list[Experiment]:
+    """main over ``main_scenarios`` (nominal, harsh), scalability, the four ``sens_*``."""
+    main = Experiment(
+        "main",
+        "synthetic main",
+        tuple(
+            Cell(f"{sc}/{prof}", sc, prof, 4, ref_cell=f"S0/{prof}")
+            for prof in ("nominal", "harsh")
+            for sc in main_scenarios
+        ),
+    )
+    others = [e for name, e in paper_experiments().items() if name != "main"]
+    return [main, *others]
 
 
-def _flat(prefix: str, d: dict[str, Any], out: dict[str, Any]) -> None:
-    for k, v in d.items():
-        if isinstance(v, dict):
-            _flat(f"{prefix}{k}.", v, out)
-        elif isinstance(v, (list, tuple)):
-            out[f"{prefix}{k}"] = json.dumps(v)
-        else:
-            out[f"{prefix}{k}"] = v
+def _with_plant(r: PlannedRun, plant: set[str]) -> bool:
+    return r.experiment in plant or f"{r.experiment}/{r.cell.profile}" in plant
 
 
 def write_store(
     root: str | Path,
-    seeds=(0, 1),
+    seeds: int = 2,
     plant: set[str] | None = None,
     main_scenarios=("S0", "S1", "S2", "Baseline", "S2-RR"),
     n_segments: int | None = None,
 ) -> Path:
-    """Write a store under ``root``. ``plant``: experiments whose runs use the physics
-    (``"main/nominal"`` for the nominal main cells only, ``"main"``, ``"scalability"``);
-    everything else is communication-only. ``n_segments`` shortens the mission."""
-    root = Path(root)
+    """Write a store under ``root`` for seeds ``0..seeds-1``. ``plant``: experiments whose runs
+    use the physics (``"main/nominal"`` for the nominal main cells only, ``"main"``,
+    ``"scalability"``); everything else is communication-only."""
     plant = plant or set()
-    for sub in ("traces", "packets", "runs"):
-        (root / sub).mkdir(parents=True, exist_ok=True)
-    rows = []
-    for c in cells(main_scenarios):
-        over = {} if not c["param"] else {c["param"]: c["param_value"]}
-        if n_segments is not None:
-            over["mission.n_segments"] = n_segments
-        with_plant = c["experiment"] in plant or f"{c['experiment']}/{c['profile']}" in plant
-        for seed in seeds:
-            cfg = scenario_config(
-                c["scenario"],
-                n_robots=c["n_robots"],
-                profile=c["profile"],
-                seed=seed,
-                overrides=over,
-            )
-            res = run_config(cfg, comm_only=not with_plant)
-            rid = f"{c['experiment']}-{c['cell'].replace('/', '_')}-s{seed}"
-            res.trace.to_parquet(root / "traces" / f"{rid}.parquet", index=False)
-            res.packets.to_parquet(root / "packets" / f"{rid}.parquet", index=False)
-            summ = {k: (v.item() if hasattr(v, "item") else v) for k, v in res.summary.items()}
-            (root / "runs" / f"{rid}.json").write_text(
-                json.dumps(
-                    {
-                        "summary": summ,
-                        "config": cfg.to_dict(),
-                        "status": "ok",
-                        "error": "",
-                        **c,
-                        "seed": seed,
-                        "run_id": rid,
-                    },
-                    default=float,
-                )
-            )
-            row = {**c, "seed": seed, "run_id": rid, "status": "ok", "error": ""}
-            for k, v in summ.items():
-                if isinstance(v, list):
-                    continue
-                if k not in row:
-                    row[k] = v
-            for i, a in enumerate(summ["airtime_s"]):
-                row[f"airtime_s_r{i}"] = a
-            _flat("cfg.", cfg.to_dict(), row)
-            rows.append(row)
-    runs = pd.DataFrame(rows)
-    runs.to_parquet(root / "runs.parquet", index=False)
-    summarise(runs.drop(columns=[c for c in runs if c.startswith("cfg.")])).to_parquet(
-        root / "summary.parquet", index=False
+    exps = experiments(main_scenarios)
+    over = None if n_segments is None else {"mission.n_segments": n_segments}
+    comm = plan(exps, seeds, comm_only=True, overrides=over)
+    full = plan(exps, seeds, comm_only=False, overrides=over)
+    rows = [f if _with_plant(f, plant) else c for c, f in zip(comm, full, strict=True)]
+    store = StoreWriter(root)
+    store.create()
+    done: set[str] = set()
+    for r in rows:
+        if r.run_id not in done:
+            res = execute_run(r.config, not _with_plant(r, plant), str(store.root))
+            assert res["status"] == "ok", res
+            done.add(r.run_id)
+    runs = build_runs_table(store, rows)
+    store.write_tables(runs, build_summary_table(runs, exps))
+    scenarios = {c.scenario for e in exps for c in e.cells}
+    store.write_manifest(
+        {
+            "seeds": list(range(seeds)),
+            "synthetic": True,
+            "scenarios": {s: SCENARIOS[s].description for s in sorted(scenarios)},
+        }
     )
-    (root / "manifest.json").write_text(json.dumps({"seeds": list(seeds), "synthetic": True}))
-    return root
+    return store.root
 
 
 if __name__ == "__main__":  # python -m tests.report.synth DIR NSEEDS
     import sys
 
-    write_store(sys.argv[1], seeds=tuple(range(int(sys.argv[2]))), plant={"main", "scalability"})
-    print(np.__version__)
+    print(write_store(sys.argv[1], seeds=int(sys.argv[2]), plant={"main", "scalability"}))

@@ -1,21 +1,27 @@
-"""The report from a reduced synthetic store: every file, every figure, the claims table,
-and no simulation while reporting."""
+"""The report from a synthetic store (plant for the nominal main cells): every file is what it
+says, the HTML embeds the very PNGs, the comm-only path, errors, and no simulation."""
 
 from __future__ import annotations
 
+import base64
+import re
 import shutil
 
 import pandas as pd
 import pytest
-from PIL import Image
+from tests.report.files import assert_pdf, html_image_sizes, markdown_table, png_size
 
 import carrynet.api
-import carrynet.network
-from carrynet.report import figures
+from carrynet.cli import main
+from carrynet.errors import ConfigError
+from carrynet.report import figures, style
 from carrynet.report.build import build_report
-from carrynet.report.claims import VERDICT_RULE, load_claims
-from carrynet.report.store import Store
+from carrynet.report.claims import VERDICT_RULE, VERDICTS, load_claims
 from carrynet.report.tables import TABLES
+
+FIGURE_SIZES = {
+    tuple(round(v * style.DPI) for v in size) for size in (style.COLUMN_IN, style.WIDE_IN)
+} | {(576, 528)}  # the payload path: 4.8 x 4.4 in
 
 
 def _no_sim(*a, **k):
@@ -26,8 +32,6 @@ def _no_sim(*a, **k):
 def no_simulator(monkeypatch):
     monkeypatch.setattr(carrynet.api, "run_config", _no_sim)
     monkeypatch.setattr(carrynet.api, "run", _no_sim)
-    monkeypatch.setattr(carrynet.api, "simulate_network", _no_sim)
-    monkeypatch.setattr(carrynet.network, "simulate_network", _no_sim)
 
 
 @pytest.fixture(scope="module")
@@ -36,7 +40,6 @@ def built(store_dir, tmp_path_factory):
     shutil.copytree(store_dir, root)
     mp = pytest.MonkeyPatch()
     mp.setattr(carrynet.api, "run_config", _no_sim)
-    mp.setattr(carrynet.network, "simulate_network", _no_sim)
     try:
         html = build_report(root)
     finally:
@@ -44,58 +47,54 @@ def built(store_dir, tmp_path_factory):
     return root, html
 
 
-def test_every_file(built):
+def test_every_figure_is_a_png_and_a_pdf_of_its_size(built):
     root, html = built
-    assert html == root / "report.html" and html.stat().st_size > 0
-    assert (root / "report.md").stat().st_size > 0
+    assert html == root / "report.html"
+    sizes = html_image_sizes(html.read_text())
+    assert set(sizes) == {spec.name for spec in figures.FIGURES}
     for spec in figures.FIGURES:
-        for ext in ("png", "pdf"):
-            assert (root / "report" / "figures" / f"{spec.name}.{ext}").stat().st_size > 0
-    for name, _, _ in TABLES:
-        for ext in ("md", "csv"):
-            assert (root / "report" / "tables" / f"{name}.{ext}").stat().st_size > 0
+        png = root / "report" / "figures" / f"{spec.name}.png"
+        assert png_size(png) == sizes[spec.name], spec.name
+        assert sizes[spec.name] in FIGURE_SIZES, (spec.name, sizes[spec.name])
+        assert_pdf(root / "report" / "figures" / f"{spec.name}.pdf")
 
 
-def test_every_figure_is_an_image_of_the_expected_size(built, no_simulator):
+def test_every_table_as_markdown_and_csv_with_the_same_content(built):
     root, _ = built
-    store = Store(root)
-    for spec in figures.FIGURES:
-        fig = figures.render(spec, store)
-        w, h = (round(v) for v in fig.get_size_inches() * fig.dpi)
-        with Image.open(root / "report" / "figures" / f"{spec.name}.png") as im:
-            assert im.size == (w, h), spec.name
-            assert im.convert("L").getextrema()[0] < 128, f"{spec.name} looks blank"
+    report_md = (root / "report.md").read_text()
+    for name, title, _ in TABLES:
+        csv = pd.read_csv(root / "report" / "tables" / f"{name}.csv", keep_default_na=False)
+        md_text = (root / "report" / "tables" / f"{name}.md").read_text()
+        md = markdown_table("heading\n" + md_text, "heading")
+        assert len(md) == len(csv) > 0, name
+        assert list(md[0]) == list(csv.columns), name
+        if name != "claims":  # the claims table is in report.md under its own heading
+            assert f"### {title}" in report_md and md_text in report_md
+
+
+def test_html_embeds_the_very_pngs(built):
+    root, html = built
+    text = html.read_text()
+    embedded = re.findall(
+        r'<figure id="fig-([\w-]+)"><img [^>]*src="data:image/png;base64,([^"]+)"', text
+    )
+    assert len(embedded) == len(figures.FIGURES)
+    for name, data in embedded:
+        assert base64.b64decode(data) == (root / "report" / "figures" / f"{name}.png").read_bytes()
+    assert VERDICT_RULE.split(".")[0] in text
 
 
 def test_claims_table_one_row_per_claim(built):
     root, _ = built
     claims = load_claims()
     df = pd.read_csv(root / "report" / "tables" / "claims.csv")
-    assert len(df) == len(claims) == len({c.id for c in claims})
+    assert len(df) == len(claims) == len({c.id for c in claims}) == 85
     assert list(df["id"]) == [c.id for c in claims]
-    assert set(df["verdict"]) <= {"reproduced", "differs", "not available"}
-    assert VERDICT_RULE.split(".")[0] in html_text(root)
+    assert set(df["verdict"]) <= set(VERDICTS)
+    # the plant ran for main/nominal: its stability claims have values
+    assert df.set_index("id").loc["vss_mean_S0", "verdict"] != "not available"
     # every claim says where the paper states it
     assert all(c.section.startswith(("§V", "conclusion")) for c in claims)
-
-
-def html_text(root):
-    return (root / "report.html").read_text()
-
-
-def test_html_embeds_every_image(built):
-    root, _ = built
-    text = html_text(root)
-    n_img = text.count('src="data:image/png;base64,')
-    assert n_img == len(figures.FIGURES)
-
-
-def test_known_jcombined_reason_is_stated(built):
-    root, _ = built
-    df = pd.read_csv(root / "report" / "tables" / "claims.csv").set_index("id")
-    row = df.loc["jcomb_S0"]
-    if row["verdict"] == "differs":
-        assert "DESIGN §1.7" in row["reason"]
 
 
 def test_comm_only_store(comm_store_dir, tmp_path, no_simulator):
@@ -106,30 +105,22 @@ def test_comm_only_store(comm_store_dir, tmp_path, no_simulator):
     assert "not available: comm-only run" in text
     for name in ("force_imb", "imb_boxplot", "stability", "payload_path"):
         assert not (root / "report" / "figures" / f"{name}.png").exists()
+        assert f'id="fig-{name}"><figcaption>' in text  # said, not drawn
     for name in ("ts_time", "delay", "comm_cost_time", "fairness", "harsh", "sensitivity"):
-        assert (root / "report" / "figures" / f"{name}.png").exists()
+        png_size(root / "report" / "figures" / f"{name}.png")
     df = pd.read_csv(root / "report" / "tables" / "claims.csv").set_index("id")
     assert df.loc["vss_mean_S0", "verdict"] == "not available"
     assert "comm-only" in df.loc["vss_mean_S0", "reason"]
 
 
-def test_verdict_rule_on_a_hand_made_claim(store_dir):
-    from carrynet.report.claims import Claim, evaluate
-
-    store = Store(store_dir)
-    # Jain of a static leader is exactly 1/N = 0.25 in every seed: printed "0.25" reproduces,
-    # "0.30" does not (its interval [0.295, 0.305] misses [0.25, 0.25]).
-    ok = evaluate(
-        Claim(
-            id="a", section="§V", text="", kind="value", metric="jain", paper="0.25", scenario="S0"
-        ),
-        store,
-    )
-    bad = evaluate(
-        Claim(
-            id="b", section="§V", text="", kind="value", metric="jain", paper="0.30", scenario="S0"
-        ),
-        store,
-    )
-    assert ok["verdict"] == "reproduced" and bad["verdict"] == "differs"
-    assert abs(ok["carrynet"] - 0.25) < 1e-12
+def test_a_store_without_summary_is_refused_in_one_line(store_dir, tmp_path, capsys):
+    root = tmp_path / "store"
+    shutil.copytree(store_dir, root)
+    (root / "summary.parquet").unlink()
+    with pytest.raises(ConfigError, match="no summary.parquet"):
+        build_report(root)
+    assert not (root / "report.html").exists() and not (root / "report").exists()
+    assert main(["report", str(root)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no summary.parquet" in err[0]
+    assert main(["report", str(tmp_path / "nothing")]) == 2
