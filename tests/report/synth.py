@@ -9,7 +9,7 @@ from pathlib import Path
 
 from carrynet.experiments.definitions import Cell, Experiment, paper_experiments
 from carrynet.experiments.executors import execute_run
-from carrynet.experiments.scenarios import SCENARIOS
+from carrynet.experiments.manifest import describe_scenarios
 from carrynet.experiments.study import PlannedRun, plan
 from carrynet.store.tables import build_runs_table, build_summary_table
 from carrynet.store.writer import StoreWriter
@@ -60,14 +60,8 @@ def write_store(
             done.add(r.run_id)
     runs = build_runs_table(store, rows)
     store.write_tables(runs, build_summary_table(runs, exps))
-    scenarios = {c.scenario for e in exps for c in e.cells}
-    store.write_manifest(
-        {
-            "seeds": list(range(seeds)),
-            "synthetic": True,
-            "scenarios": {s: SCENARIOS[s].description for s in sorted(scenarios)},
-        }
-    )
+    manifest = {"seeds": list(range(seeds)), "scenarios": describe_scenarios(exps)}
+    store.write_manifest({**manifest, "synthetic": True})
     return store.root
 
 

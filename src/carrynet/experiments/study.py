@@ -13,12 +13,8 @@ rebuilt from the records.
 
 from __future__ import annotations
 
-import datetime as _dt
-import importlib.metadata
 import math
 import os
-import platform
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,7 +22,6 @@ from typing import Any, Protocol
 
 import pandas as pd
 
-from carrynet import __version__
 from carrynet.config import MissionConfig
 from carrynet.errors import ConfigError
 from carrynet.experiments.definitions import (
@@ -36,7 +31,12 @@ from carrynet.experiments.definitions import (
     select_experiments,
 )
 from carrynet.experiments.executors import describe_executor, execute_run, make_executor
-from carrynet.experiments.scenarios import SCENARIOS
+from carrynet.experiments.manifest import (
+    describe_experiments,
+    describe_scenarios,
+    environment,
+    now,
+)
 from carrynet.store.layout import run_key
 from carrynet.store.tables import build_runs_table, build_summary_table
 from carrynet.store.writer import StoreWriter
@@ -152,8 +152,8 @@ def run_study(
         unique.setdefault(r.run_id, r.config)
     todo = [rid for rid in unique if not store.is_done(rid, retry_failed=retry_failed)]
     manifest = {
-        **_environment(command),
-        "started": _now(),
+        **environment(command),
+        "started": now(),
         "finished": None,
         "status": "running",
         "seeds": list(range(seeds)),
@@ -161,8 +161,8 @@ def run_study(
         "jobs": jobs or os.cpu_count() or 1,
         "comm_only": comm_only,
         "overrides": overrides or {},
-        "experiments": _describe(experiments),
-        "scenarios": _scenarios(experiments),
+        "experiments": describe_experiments(experiments),
+        "scenarios": describe_scenarios(experiments),
         "n_rows": len(rows),
         "n_unique_runs": len(unique),
         "n_resumed": len(unique) - len(todo),
@@ -177,7 +177,7 @@ def run_study(
     summary = build_summary_table(runs, experiments)
     store.write_tables(runs, summary)
     manifest.update(
-        finished=_now(),
+        finished=now(),
         status="complete",
         wall_s=time.perf_counter() - wall0,
         n_failed=int((runs["status"] != "ok").sum()),
@@ -215,47 +215,6 @@ def _execute(
         if progress is not None:
             progress.stop()
     return lost
-
-
-def _environment(command: list[str] | dict[str, Any] | None) -> dict[str, Any]:
-    """Versions, platform and command line for the manifest."""
-    return {
-        "carrynet_version": __version__,
-        "mujoco_version": _mujoco_version(),
-        "python": sys.version.split()[0],
-        "platform": platform.platform(),
-        "command": command if command is not None else list(sys.argv),
-    }
-
-
-def _describe(experiments: list[Experiment]) -> dict[str, Any]:
-    """Each experiment's description, cells and reference cells, for the manifest."""
-    return {
-        e.name: {
-            "description": e.description,
-            "cells": [c.name for c in e.cells],
-            "reference": {c.name: c.ref_cell for c in e.cells},
-        }
-        for e in experiments
-    }
-
-
-def _scenarios(experiments: list[Experiment]) -> dict[str, str]:
-    """The description of every scenario the study runs, for the manifest (and the report)."""
-    names = dict.fromkeys(c.scenario for e in experiments for c in e.cells)
-    return {n: SCENARIOS[n].description for n in names if n in SCENARIOS}
-
-
-def _now() -> str:
-    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
-
-
-def _mujoco_version() -> str | None:
-    """The installed mujoco's version (from its package metadata: no import needed)."""
-    try:
-        return importlib.metadata.version("mujoco")
-    except importlib.metadata.PackageNotFoundError:  # pragma: no cover - a dependency
-        return None
 
 
 def _named_study(
