@@ -39,7 +39,7 @@ class AlohaConsts(NamedTuple):
     max_slots: int
 
 
-@njit(cache=True)
+@njit  # no cache=True: this file is loaded under more than one module name
 def aloha_transmit(ctx, c, draws):
     """draws = [k, u_1 .. u_{N-1}]: the slot of the attempt (1 = the first slot) and the other
     robots' uniforms; robot i sends in that slot iff u_i < p."""

@@ -93,3 +93,42 @@ def test_runs_from_the_command_line_with_plugin(tmp_path):
     assert proc.returncode == 2
     assert "mac.name='slotted_aloha' is not a registered MAC" in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_a_sweep_hands_the_plugin_to_its_worker_processes(tmp_path):
+    # each worker loads the plugin itself before its runs (needed where workers do not fork
+    # from this process: spawn, forkserver, dask workers), and the manifest records it
+    out = tmp_path / "sw"
+    cmd = [
+        sys.executable,
+        "-m",
+        "carrynet.cli",
+        "sweep",
+        "--scenario",
+        "S0",
+        "--plugin",
+        str(EXAMPLE),
+        "--set",
+        "mac.name=slotted_aloha",
+        "--grid",
+        "mac.params.p=0.2,0.4",
+        "--comm-only",
+        "--horizon-s",
+        "10",
+        "--seeds",
+        "2",
+        "--jobs",
+        "2",
+        "--out",
+        str(out),
+    ]
+    # fmt: skip
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    import pandas as pd
+
+    runs = pd.read_parquet(out / "runs.parquet")
+    assert (runs["status"] == "ok").all() and len(runs) == 4
+    assert set(runs["cfg.mac.params.p"]) == {0.2, 0.4}
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["plugins"] == [str(EXAMPLE)]

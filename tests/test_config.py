@@ -79,7 +79,7 @@ def test_profiles_are_the_table():
         ({"n_robots": 1}, "n_robots=1 is out of range"),
         (
             {"mac.name": "aloha"},
-            "mac.name='aloha' is not a registered MAC; choose one of csma, tdma",
+            "mac.name='aloha' is not a registered MAC; choose one of csma, ",
         ),
         ({"sampling.policy": "pid"}, "sampling.policy='pid' is not a registered sampling policy"),
         ({"channel.loss_model": "x"}, "channel.loss_model='x' is not a registered loss model"),

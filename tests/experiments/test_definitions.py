@@ -26,7 +26,7 @@ def test_experiment_set():
     assert exps["scalability"].cell("S2-RR/N=12").ref_cell == "S2-RR/N=4"
     kp = exps["sens_kp"]
     assert [c.param_value for c in kp.cells] == [0.6, 1.2, 1.8, 2.4]
-    assert {c.ref_cell for c in kp.cells} == {"sampling.kp=1.2"}
+    assert {c.ref_cell for c in kp.cells} == {"sampling.params.kp=1.2"}
     assert [c.param_value for c in exps["sens_d_max"].cells] == [0.08, 0.15, 0.25, 0.40]
 
 
@@ -67,9 +67,11 @@ def test_selection_and_horizon_errors():
 
 
 def test_grid_is_cartesian_with_first_cell_as_reference():
-    exp = grid_experiment("S2", {"sampling.kp": [0.6, 1.2, 1.8], "channel.p_loss": [0.02, 0.1]})
+    exp = grid_experiment(
+        "S2", {"sampling.params.kp": [0.6, 1.2, 1.8], "channel.p_loss": [0.02, 0.1]}
+    )
     assert len(exp.cells) == 6
-    assert exp.cells[0].name == "sampling.kp=0.6,channel.p_loss=0.02"
+    assert exp.cells[0].name == "sampling.params.kp=0.6,channel.p_loss=0.02"
     assert {c.ref_cell for c in exp.cells} == {exp.cells[0].name}
     cfg = exp.cells[-1].config(0)
-    assert (cfg.sampling.kp, cfg.channel.p_loss) == (1.8, 0.1)
+    assert (cfg.sampling.params.kp, cfg.channel.p_loss) == (1.8, 0.1)

@@ -18,8 +18,10 @@ import pandas as pd
 import pytest
 
 from carrynet.cli import main
+from carrynet.errors import SimulationError
 from carrynet.experiments.study import sweep
-from carrynet.experiments.tables import metric_columns
+from carrynet.net.sampling import FixedPeriod, register_sampling
+from carrynet.store.tables import metric_columns
 
 QUICK = ["--comm-only", "--horizon-s", "20", "--seeds", "2", "--no-report"]
 # the reduced study: main + sens_kp, quick
@@ -68,7 +70,7 @@ def test_reproduce_writes_every_file(reduced_study):
         "airtime_s_r0",
         "airtime_s_r3",
         "jain",
-        "cfg.sampling.kp",
+        "cfg.sampling.params.kp",
         "cfg.channel.p_loss",
         "cfg.mission.n_segments",
         "param",
@@ -87,7 +89,7 @@ def test_reproduce_writes_every_file(reduced_study):
     row = summary[(summary.cell == "S2/nominal") & (summary.metric == "loss_rate")].iloc[0]
     assert row["n"] == 2 and row["ref_cell"] == "S0/nominal"
     assert row["ci95_lo"] <= row["mean"] <= row["ci95_hi"]
-    ref = summary[(summary.cell == "sampling.kp=1.2") & (summary.metric == "J_combined")]
+    ref = summary[(summary.cell == "sampling.params.kp=1.2") & (summary.metric == "J_combined")]
     assert ref["diff_mean"].iloc[0] == 0.0
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["status"] == "complete" and manifest["seeds"] == [0, 1]
@@ -179,19 +181,19 @@ def test_resume_after_sigkill(tmp_path):
 
 
 def test_failing_configuration_is_recorded_and_others_go_on(tmp_path, capsys):
-    # sampling.policy is any registered name: "bogus" passes validation and raises at run time
+    # a 5 ms physics step makes the grasp spring unstable: the run fails when it runs (the
+    # configuration itself is valid), and the study records it and goes on
     rc = main(
         [
             "sweep",
             "--scenario",
             "S2",
             "--grid",
-            "sampling.policy=delay_aware,bogus",
+            "plant.timestep_s=0.001,0.005",
             "--grid",
             "channel.p_loss=0.02,0.1",
-            "--comm-only",
             "--horizon-s",
-            "20",
+            "10",
             "--seeds",
             "2",
             "--jobs",
@@ -204,43 +206,50 @@ def test_failing_configuration_is_recorded_and_others_go_on(tmp_path, capsys):
     assert "run failed" in capsys.readouterr().err
     runs = pd.read_parquet(tmp_path / "runs.parquet")
     assert len(runs) == 4 * 2
-    bad = runs[runs["cfg.sampling.policy"] == "bogus"]
+    bad = runs[runs["cfg.plant.timestep_s"] == 0.005]
     assert (bad["status"] == "failed").all() and len(bad) == 4
-    assert bad["error"].str.contains("sampling.policy='bogus'").all()
+    assert bad["error"].str.contains("plant diverged").all()
     assert bad["cfg.channel.p_loss"].notna().all()  # the configuration is recorded
-    good = runs[runs["cfg.sampling.policy"] == "delay_aware"]
+    good = runs[runs["cfg.plant.timestep_s"] == 0.001]
     assert (good["status"] == "ok").all() and good["J_combined"].notna().all()
     rec = json.loads((tmp_path / "runs" / f"{bad['run_id'].iloc[0]}.json").read_text())
-    assert rec["status"] == "failed" and rec["config"]["sampling"]["policy"] == "bogus"
+    assert rec["status"] == "failed" and rec["config"]["plant"]["timestep_s"] == 0.005
     assert (tmp_path / "summary.parquet").exists() and (tmp_path / "manifest.json").exists()
 
 
-def test_policy_that_raises_in_process(tmp_path):
-    """A user policy registered at run time (visible to the in-process executor) that raises
-    for one grid value: that cell fails with the message, the others succeed."""
-    from carrynet.sampling import SAMPLING_POLICIES, FixedPeriod, register_sampling
+def test_unknown_part_is_refused_before_any_run(tmp_path, capsys):
+    rc = main(["sweep", "--scenario", "S2", "--grid", "sampling.policy=delay_aware,bogus",
+               "--comm-only", "--out", str(tmp_path / "x")])  # fmt: skip
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "sampling.policy='bogus' is not a registered sampling policy" in err
+    assert not (tmp_path / "x" / "runs").exists()
 
-    from carrynet.errors import SimulationError
 
-    def picky(cfg):
+class _Picky(FixedPeriod):
+    """A user policy registered at run time (visible to the in-process executor) that refuses
+    periods above 0.1 s when the run starts."""
+
+    def constants(self, params, cfg):
         if cfg.sampling.t_fixed_s > 0.1:
             raise SimulationError(f"picky: period {cfg.sampling.t_fixed_s} too long")
-        return FixedPeriod(cfg)
+        return super().constants(params, cfg)
 
-    register_sampling("picky", picky)
-    try:
-        res = sweep(
-            "S0",
-            {"sampling.t_fixed_s": [0.04, 0.06, 0.2]},
-            seeds=2,
-            jobs=1,
-            comm_only=True,
-            horizon_s=20,
-            overrides={"sampling.policy": "picky"},
-            out_dir=tmp_path,
-        )
-    finally:
-        SAMPLING_POLICIES.pop("picky")
+
+def test_policy_that_raises_in_process(tmp_path):
+    """One grid value makes the user policy raise: that cell fails with the message, the
+    others succeed."""
+    register_sampling("picky", _Picky())
+    res = sweep(
+        "S0",
+        {"sampling.t_fixed_s": [0.04, 0.06, 0.2]},
+        seeds=2,
+        jobs=1,
+        comm_only=True,
+        horizon_s=20,
+        overrides={"sampling.policy": "picky"},
+        out_dir=tmp_path,
+    )
     runs = res.runs
     assert res.n_failed == 2
     bad = runs[runs["param_value"] == 0.2]
@@ -249,6 +258,21 @@ def test_policy_that_raises_in_process(tmp_path):
     assert (runs[runs["param_value"] < 0.1]["status"] == "ok").all()
     s = res.summary
     assert s[(s.metric == "mean_ts_s") & (s.param_value == 0.2)]["n"].iloc[0] == 0
+
+
+def test_the_study_writes_no_report_and_the_cli_does(tmp_path):
+    from carrynet.experiments.study import reproduce
+
+    quick = {"seeds": 1, "only": ["sens_kp"], "horizon_s": 20, "comm_only": True, "jobs": 1}
+    res = reproduce(tmp_path / "py", **quick)
+    assert (res.out_dir / "summary.parquet").is_file()
+    assert not (res.out_dir / "report.html").exists() and not (res.out_dir / "report").exists()
+    out = tmp_path / "cli"
+    args = ["--seeds", "1", "--only", "sens_kp", "--horizon-s", "20", "--comm-only", "-j", "1"]
+    assert main(["reproduce", *args, "--out", str(out)]) == 0
+    assert (out / "report.html").is_file() and (out / "report" / "figures").is_dir()
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert set(manifest["scenarios"]) == {"S2"} and manifest["scenarios"]["S2"]
 
 
 def test_usage_errors_exit_2(tmp_path, capsys):

@@ -1,6 +1,7 @@
 """Where runs execute: in-process, a local process pool, or a Dask cluster.
 
-The unit of work is :func:`execute_run` ``(config dict, comm_only, out_dir) -> small record``:
+The unit of work is :func:`execute_run` ``(config dict, comm_only, out_dir, plugins) -> small
+record``:
 it runs one configuration, writes the run's files to the store itself (results stream to
 disk, nothing big travels back) and returns ``{run_id, status, error, wall_s}``. A run that
 raises is recorded as failed with its error message; it never stops the others.
@@ -30,22 +31,26 @@ from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
 from carrynet._version import __version__
+from carrynet.api import run_config
+from carrynet.config import from_dict
 from carrynet.errors import ConfigError
-from carrynet.experiments.store import Store, json_clean, run_key
+from carrynet.plugins import load_plugins
+from carrynet.store.files import json_clean
+from carrynet.store.layout import run_key
+from carrynet.store.writer import StoreWriter
 
-Task = tuple[dict[str, Any], bool, str]
+Task = tuple[dict[str, Any], bool, str, tuple[str, ...]]
 
 
-def execute_run(config: dict[str, Any], comm_only: bool, out_dir: str) -> dict[str, Any]:
+def execute_run(
+    config: dict[str, Any], comm_only: bool, out_dir: str, plugins: tuple[str, ...] = ()
+) -> dict[str, Any]:
     """Run one configuration and store it; returns ``{run_id, status, error, wall_s}``.
 
     Any exception of the run (bad configuration found at run time, a diverging plant) gives a
     record with ``status="failed"`` and ``error="<ExceptionType>: <message>"``.
     """
-    from carrynet.api import run_config
-    from carrynet.config import from_dict
-
-    store = Store(out_dir)
+    store = StoreWriter(out_dir)
     run_id = run_key(config, comm_only)
     started = time.time()
     record: dict[str, Any] = {
@@ -59,6 +64,7 @@ def execute_run(config: dict[str, Any], comm_only: bool, out_dir: str) -> dict[s
     }
     trace = packets = None
     try:
+        load_plugins(plugins)  # the user's parts, in this worker too (idempotent)
         res = run_config(from_dict(config), comm_only=comm_only)
         summary, trace, packets = res.summary, res.trace, res.packets
         record.update(status="ok", error=None, summary=json_clean(summary))

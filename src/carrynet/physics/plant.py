@@ -23,6 +23,7 @@ from mujoco import rollout as mj_rollout
 
 from carrynet.config import RunConfig
 from carrynet.errors import ConfigError, SimulationError
+from carrynet.mission import command
 from carrynet.physics.model import ROBOT_DOF0, Geometry, build_model, geometry
 
 _FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -339,8 +340,6 @@ class PlantRun:
 
 def mission_commands(cfg: RunConfig, timestep_s: float | None = None) -> np.ndarray:
     """(n_steps, N, 2): every robot applies the mission's ``u_d(k dt)`` (no network)."""
-    from carrynet.mission import command
-
     dt = cfg.plant.timestep_s if timestep_s is None else timestep_s
     n = int(round(cfg.horizon_s / dt))
     ud = command(np.arange(n) * dt, cfg.mission)

@@ -1,4 +1,4 @@
-"""One figure style for every carrynet figure (DESIGN §6: same scenario colours everywhere,
+"""One figure style for every carrynet figure (same scenario colours everywhere,
 readable in greyscale, labelled axes with units).
 
 Each scenario has a fixed colour (Okabe-Ito, colour-blind safe), a line style, a marker and a
