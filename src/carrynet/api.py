@@ -19,7 +19,7 @@ from carrynet.config import RunConfig
 from carrynet.cosim import Plants, cosimulate, summarize, trace_columns
 from carrynet.errors import ConfigError
 from carrynet.net.packets import PacketLog
-from carrynet.scenarios import scenario_config
+from carrynet.scenarios import apply_run_options, scenario_config
 
 
 @dataclass
@@ -84,14 +84,9 @@ def run(
             raise ConfigError(
                 "carrynet.run: config_file applies to a scenario name, not to a RunConfig"
             )
-        explicit: dict[str, Any] = {}
-        if n_robots is not None:
-            explicit["n_robots"] = n_robots
-        if seed is not None:
-            explicit["seed"] = seed
-        if profile is not None:
-            explicit["channel.profile"] = profile
-        cfg = scenario.with_overrides(explicit).with_overrides(overrides)
+        cfg = apply_run_options(
+            scenario, n_robots=n_robots, profile=profile, seed=seed, overrides=overrides
+        )
     else:
         cfg = scenario_config(
             scenario,

@@ -126,6 +126,50 @@ def render_video(scenario: str = "S2", **kw) -> Path:
         ) from first
 
 
+def _check_options(out: Path, fps: int, width: int, height: int) -> None:
+    if fps < 1 or fps > 120:
+        raise ConfigError(f"--fps must be in [1, 120], got {fps}")
+    if width % 16 or height % 16:
+        raise ConfigError("width and height must be multiples of 16")
+    if out.suffix.lower() not in (".mp4", ".gif"):
+        raise ConfigError(f"--out must end in .mp4 or .gif, got {out.name!r}")
+
+
+def _shown_config(cfg, seconds: float | None):
+    """``(cfg simulated only as far as shown, seconds shown)``."""
+    if seconds is None:
+        return cfg, cfg.horizon_s
+    if not (seconds > 0):
+        raise ConfigError(f"--seconds must be positive, got {seconds}")
+    seconds = min(float(seconds), cfg.horizon_s)
+    n_seg = max(1, math.ceil(seconds / cfg.mission.segment_s - 1e-9))
+    return cfg.with_overrides({"mission.n_segments": n_seg}), seconds
+
+
+def _trajectory(tr) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """From the trace: times (T,), payload pose (T, 3), robot positions (T, N, 2), leader (T,)."""
+    if "payload_x_m" not in tr:
+        raise SimulationError("the run has no plant trace to render")
+    n = sum(1 for c in tr.columns if c.startswith("r") and c.endswith("_cmd_age_s"))
+    pose = np.column_stack([tr["payload_x_m"], tr["payload_y_m"], tr["payload_yaw_rad"]])
+    robots = np.stack(
+        [np.column_stack([tr[f"r{i}_x_m"], tr[f"r{i}_y_m"]]) for i in range(n)], axis=1
+    )
+    return tr["time_s"].to_numpy(), pose, robots, tr["leader"].to_numpy(dtype=int)
+
+
+def _camera(mujoco, pose_shown: np.ndarray, n_robots: int):
+    """A fixed camera over the payload path shown, so that the motion is visible."""
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    cam.elevation, cam.azimuth = -55.0, 90.0
+    lo, hi = pose_shown[:, :2].min(axis=0), pose_shown[:, :2].max(axis=0)
+    centre = (lo + hi) / 2.0
+    cam.lookat[:] = (centre[0], centre[1], 0.0)
+    cam.distance = 3.5 + 0.25 * n_robots + 1.3 * float(np.max(hi - lo))
+    return cam
+
+
 def _render_here(
     scenario: str = "S2",
     *,
@@ -146,28 +190,15 @@ def _render_here(
     # mujoco (and the model builder, which imports it) only now: MUJOCO_GL is set above, and a
     # process that imported mujoco earlier with another backend is detected below
     import mujoco
-    from PIL import Image, ImageDraw, ImageFont
 
     from carrynet.physics.model import build_model
 
     say = progress or (lambda _m: None)
     out = Path(out)
-    if fps < 1 or fps > 120:
-        raise ConfigError(f"--fps must be in [1, 120], got {fps}")
-    if width % 16 or height % 16:
-        raise ConfigError("width and height must be multiples of 16")
-    cfg = scenario_config(scenario, n_robots=n_robots, profile=profile, seed=seed)
-    horizon = cfg.horizon_s
-    if seconds is not None:
-        if not (seconds > 0):
-            raise ConfigError(f"--seconds must be positive, got {seconds}")
-        seconds = min(float(seconds), horizon)
-        n_seg = max(1, math.ceil(seconds / cfg.mission.segment_s - 1e-9))
-        cfg = cfg.with_overrides({"mission.n_segments": n_seg})  # simulate only what is shown
-    else:
-        seconds = horizon
-    if out.suffix.lower() not in (".mp4", ".gif"):
-        raise ConfigError(f"--out must end in .mp4 or .gif, got {out.name!r}")
+    _check_options(out, fps, width, height)
+    cfg, seconds = _shown_config(
+        scenario_config(scenario, n_robots=n_robots, profile=profile, seed=seed), seconds
+    )
     if getattr(mujoco, "GLContext", None) is not None and not str(
         mujoco.GLContext.__module__
     ).endswith(("egl", "osmesa")):
@@ -177,68 +208,24 @@ def _render_here(
         f"simulating {cfg.scenario} ({cfg.channel.profile}, N={cfg.n_robots}, seed {seed}, "
         f"{cfg.horizon_s:g} s)"
     )
-    res = run_config(cfg)
-    tr = res.trace
-    if "payload_x_m" not in tr:
-        raise SimulationError("the run has no plant trace to render")
-    t_tr = tr["time_s"].to_numpy()
-    n = cfg.n_robots
-    pose = np.column_stack([tr["payload_x_m"], tr["payload_y_m"], tr["payload_yaw_rad"]])
-    robots = np.stack(
-        [np.column_stack([tr[f"r{i}_x_m"], tr[f"r{i}_y_m"]]) for i in range(n)], axis=1
-    )
-    leader = tr["leader"].to_numpy(dtype=int)
-
-    model = build_model(cfg.plant, n)  # our own model: safe to recolour per frame
+    t_tr, pose, robots, leader = _trajectory(run_config(cfg).trace)
+    model = build_model(cfg.plant, cfg.n_robots)  # our own model: safe to recolour per frame
     model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
     model.vis.global_.offheight = max(model.vis.global_.offheight, height)
-    data = mujoco.MjData(model)
-    robot_geoms = []
-    for i in range(n):
-        bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"robot{i}")
-        robot_geoms.append(np.flatnonzero(model.geom_bodyid == bid))
-    cam = mujoco.MjvCamera()
-    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-    cam.elevation, cam.azimuth = -55.0, 90.0
-    shown = pose[: min(pose.shape[0], int(seconds / max(t_tr[1] - t_tr[0], 1e-9)) + 1)]
-    lo, hi = shown[:, :2].min(axis=0), shown[:, :2].max(axis=0)
-    centre = (lo + hi) / 2.0  # fixed camera over the path shown, so the motion is visible
-    cam.lookat[:] = (centre[0], centre[1], 0.0)
-    cam.distance = 3.5 + 0.25 * n + 1.3 * float(np.max(hi - lo))
     model.vis.headlight.ambient[:] = (0.45, 0.45, 0.45)
     model.vis.headlight.diffuse[:] = (0.6, 0.6, 0.6)
+    shown = pose[: min(pose.shape[0], int(seconds / max(t_tr[1] - t_tr[0], 1e-9)) + 1)]
+    cam = _camera(mujoco, shown, cfg.n_robots)
     try:
         renderer = mujoco.Renderer(model, height=height, width=width)
     except Exception as exc:  # no GL context in this process (mujoco imported earlier)
         raise _NoContext(str(exc)) from exc
-    append, close = _writer(out, fps)
     n_frames = int(round(seconds * fps))
-    try:
-        font = ImageFont.load_default(size=max(12, height // 28))
-    except TypeError:  # Pillow < 10.1
-        font = ImageFont.load_default()
-    phases = cfg.channel.phases
+    frames = _Frames(mujoco, model, renderer, cam, cfg, (t_tr, pose, robots, leader))
+    append, close = _writer(out, fps)
     try:
         for k in range(n_frames):
-            t = k / fps
-            j = min(int(np.searchsorted(t_tr, t - 1e-9)), t_tr.size - 1)
-            qpos = np.concatenate([pose[j], robots[j].ravel()])
-            data.qpos[: qpos.size] = qpos
-            mujoco.mj_kinematics(model, data)
-            for i, g in enumerate(robot_geoms):
-                model.geom_rgba[g] = LEADER_RGBA if i == leader[j] else FOLLOWER_RGBA
-            renderer.update_scene(data, camera=cam)
-            img = Image.fromarray(renderer.render())
-            draw = ImageDraw.Draw(img)
-            label = (
-                f"{cfg.scenario} | {cfg.channel.profile} | t = {t:6.2f} s | phase: "
-                f"{_phase_name(phases, t)} | leader: robot {leader[j]}"
-            )
-            draw.rectangle(
-                [0, 0, width, font.size + 10 if hasattr(font, "size") else 22], fill=(255, 255, 255)
-            )
-            draw.text((8, 4), label, fill=(0, 0, 0), font=font)
-            append(np.asarray(img))
+            append(frames.at(k / fps))
             if k % max(1, n_frames // 10) == 0:
                 say(f"frame {k + 1}/{n_frames}")
     finally:
@@ -246,6 +233,53 @@ def _render_here(
         close()
     say(f"wrote {out} ({n_frames} frames at {fps} fps)")
     return out
+
+
+class _Frames:
+    """Draws the frame at time ``t``: the team posed from the trace, the leader coloured, and
+    a line of text (scenario, profile, time, phase, leader)."""
+
+    def __init__(self, mujoco, model, renderer, cam, cfg, trajectory) -> None:
+        from PIL import ImageFont
+
+        self.mujoco, self.model, self.renderer, self.cam, self.cfg = (
+            mujoco, model, renderer, cam, cfg,
+        )  # fmt: skip
+        self.t_tr, self.pose, self.robots, self.leader = trajectory
+        self.data = mujoco.MjData(model)
+        self.geoms = [
+            np.flatnonzero(
+                model.geom_bodyid == mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"robot{i}")
+            )
+            for i in range(cfg.n_robots)
+        ]
+        size = max(12, renderer.height // 28)
+        try:
+            self.font = ImageFont.load_default(size=size)
+        except TypeError:  # Pillow < 10.1
+            self.font = ImageFont.load_default()
+
+    def at(self, t: float) -> np.ndarray:
+        from PIL import Image, ImageDraw
+
+        j = min(int(np.searchsorted(self.t_tr, t - 1e-9)), self.t_tr.size - 1)
+        qpos = np.concatenate([self.pose[j], self.robots[j].ravel()])
+        self.data.qpos[: qpos.size] = qpos
+        self.mujoco.mj_kinematics(self.model, self.data)
+        for i, g in enumerate(self.geoms):
+            self.model.geom_rgba[g] = LEADER_RGBA if i == self.leader[j] else FOLLOWER_RGBA
+        self.renderer.update_scene(self.data, camera=self.cam)
+        img = Image.fromarray(self.renderer.render())
+        draw = ImageDraw.Draw(img)
+        cfg = self.cfg
+        label = (
+            f"{cfg.scenario} | {cfg.channel.profile} | t = {t:6.2f} s | phase: "
+            f"{_phase_name(cfg.channel.phases, t)} | leader: robot {self.leader[j]}"
+        )
+        top = self.font.size + 10 if hasattr(self.font, "size") else 22
+        draw.rectangle([0, 0, img.width, top], fill=(255, 255, 255))
+        draw.text((8, 4), label, fill=(0, 0, 0), font=self.font)
+        return np.asarray(img)
 
 
 if __name__ == "__main__":  # the subprocess of render_video

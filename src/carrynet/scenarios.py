@@ -91,6 +91,20 @@ def scenario_config(
     if config_file is not None:
         base = merge_dicts(base, load_toml(config_file))
     cfg = from_dict(base).with_overrides(dict(sc.settings, scenario=sc.name))
+    return apply_run_options(cfg, n_robots=n_robots, profile=profile, seed=seed,
+                             overrides=overrides)  # fmt: skip
+
+
+def apply_run_options(
+    cfg: RunConfig,
+    *,
+    n_robots: int | None = None,
+    profile: str | None = None,
+    seed: int | None = None,
+    overrides: dict[str, Any] | None = None,
+) -> RunConfig:
+    """``cfg`` with the team size, profile and seed given (those not None), then the dotted
+    ``overrides``."""
     explicit: dict[str, Any] = {}
     if n_robots is not None:
         explicit["n_robots"] = n_robots
