@@ -83,7 +83,13 @@ def test_reproduce_writes_every_file(reduced_study):
         rec = json.loads((out / "runs" / f"{rid}.json").read_text())
         assert rec["status"] == "ok" and rec["complete"]
         assert len(rec["summary"]["airtime_s"]) == 4 and rec["config"]["seed"] in (0, 1)
-        assert len(pd.read_parquet(out / "traces" / f"{rid}.parquet")) > 0
+        # the lean store (--traces first): the full trace for seed 0, the 0.1 s series and
+        # the packet log for every run, and the record says which it wrote
+        seed0 = rec["config"]["seed"] == 0
+        assert rec["files"] == (["trace"] if seed0 else []) + ["series", "packets"]
+        assert (out / "traces" / f"{rid}.parquet").is_file() == seed0
+        series = pd.read_parquet(out / "series" / f"{rid}.parquet")
+        assert len(series) == 200 and list(series.columns[:3]) == ["time_s", "ts_s", "ts_s_max"]
         assert "status" in pd.read_parquet(out / "packets" / f"{rid}.parquet").columns
     summary = pd.read_parquet(out / "summary.parquet")
     row = summary[(summary.cell == "S2/nominal") & (summary.metric == "loss_rate")].iloc[0]

@@ -69,7 +69,8 @@ def test_record_is_done_only_when_complete(tmp_path):
     store.write_run({"run_id": "abc", "status": "ok"}, df, df)
     assert store.is_done("abc")
     rec = json.loads(store.record_path("abc").read_text())
-    assert rec["complete"] is True and rec["record_format"] == 1
+    assert rec["complete"] is True and rec["record_format"] == 2
+    assert rec["files"] == ["trace", "packets"]  # what was written, in a fixed order
     # the stored trace is float32 except time_s
     trace = pd.read_parquet(store.trace_path("abc"))
     assert str(trace["x"].dtype) == "float32" and str(trace["time_s"].dtype) == "float64"
@@ -77,6 +78,11 @@ def test_record_is_done_only_when_complete(tmp_path):
     assert not store.is_done("abc")
     store.write_run({"run_id": "bad", "status": "failed", "error": "x"}, None, None)
     assert store.is_done("bad") and not store.is_done("bad", retry_failed=True)
+    # a run stored without its trace is done, unless its trace is now wanted
+    store.write_run({"run_id": "lean", "status": "ok"}, None, df, series=df)
+    assert store.is_done("lean") and not store.is_done("lean", need_trace=True)
+    store.series_path("lean").unlink()  # a listed file that is missing: not done
+    assert not store.is_done("lean")
     # a record under another run id (a copied file) is not this run's
     store.record_path("other").write_text(store.record_path("bad").read_text())
     assert not store.is_done("other")

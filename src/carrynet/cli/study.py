@@ -134,7 +134,9 @@ def _command(ctx: typer.Context) -> dict[str, Any]:
 
 # the options reproduce and sweep share, named as the study functions take them: _run reads
 # them from ctx.params, so the commands declare them but do not pass them on
-_STUDY_OPTIONS = ("seeds", "executor", "jobs", "comm_only", "horizon_s", "retry_failed")
+_STUDY_OPTIONS = (
+    "seeds", "executor", "jobs", "comm_only", "horizon_s", "retry_failed", "traces",
+)  # fmt: skip
 
 
 def _run(
@@ -154,6 +156,17 @@ def _run(
     if with_report:
         _report(res.out_dir)
     _finish(res, wall0)
+
+
+TracesOpt = Annotated[
+    str,
+    typer.Option(
+        "--traces",
+        help="Which runs keep their full 10 ms trace: all, first (seed 0 of each "
+        "configuration; the report needs no more) or none. Every run keeps its packet log "
+        "and a 0.1 s series.",
+    ),
+]
 
 
 def parse_grid(items: list[str] | None) -> dict[str, list[Any]]:
@@ -194,12 +207,14 @@ def reproduce(
     no_report: Annotated[
         bool, typer.Option("--no-report", help="Do not build the report at the end.")
     ] = False,
+    traces: TracesOpt = "first",
     plugins: PluginOpt = None,
 ) -> None:
     """Run the paper's experiments for R seeds into a result store (resumable).
 
     Writes DIR/runs.parquet, DIR/summary.parquet, DIR/manifest.json, DIR/runs/*.json,
-    DIR/traces/*.parquet and DIR/packets/*.parquet. Rerunning the same command skips
+    DIR/series/*.parquet, DIR/packets/*.parquet and DIR/traces/*.parquet (seed 0 only by
+    default: --traces). Rerunning the same command skips
     the runs already done.
 
     \b
@@ -231,6 +246,7 @@ def sweep(
     comm_only: CommOnlyOpt = False,
     horizon_s: HorizonOpt = None,
     retry_failed: RetryOpt = False,
+    traces: TracesOpt = "first",
     plugins: PluginOpt = None,
 ) -> None:
     """Run a cartesian grid over one scenario (experiment "sweep"), resumable.

@@ -37,15 +37,23 @@ from carrynet.errors import ConfigError
 from carrynet.plugins import load_plugins
 from carrynet.store.files import json_clean
 from carrynet.store.layout import run_key
+from carrynet.store.series import series_of
 from carrynet.store.writer import StoreWriter
 
-Task = tuple[dict[str, Any], bool, str, tuple[str, ...]]
+Task = tuple[dict[str, Any], bool, str, tuple[str, ...], bool]
 
 
 def execute_run(
-    config: dict[str, Any], comm_only: bool, out_dir: str, plugins: tuple[str, ...] = ()
+    config: dict[str, Any],
+    comm_only: bool,
+    out_dir: str,
+    plugins: tuple[str, ...] = (),
+    keep_trace: bool = True,
 ) -> dict[str, Any]:
     """Run one configuration and store it; returns ``{run_id, status, error, wall_s}``.
+
+    Every run stores its packet log and its binned series (:mod:`carrynet.store.series`);
+    ``keep_trace`` adds the full trace.
 
     Any exception of the run (bad configuration found at run time, a diverging plant) gives a
     record with ``status="failed"`` and ``error="<ExceptionType>: <message>"``.
@@ -62,11 +70,12 @@ def execute_run(
         "pid": os.getpid(),
         "started_unix_s": started,
     }
-    trace = packets = None
+    trace = packets = series = None
     try:
         load_plugins(plugins)  # the user's parts, in this worker too (idempotent)
         res = run_config(from_dict(config), comm_only=comm_only)
-        summary, trace, packets = res.summary, res.trace, res.packets
+        summary, packets, series = res.summary, res.packets, series_of(res.trace)
+        trace = res.trace if keep_trace else None
         record.update(status="ok", error=None, summary=json_clean(summary))
     except Exception as exc:  # noqa: BLE001 - every failure is recorded, the study goes on
         msg = str(exc).splitlines()[0] if str(exc) else ""
@@ -77,7 +86,7 @@ def execute_run(
             traceback=traceback.format_exc(limit=20),
         )
     record["wall_s"] = time.time() - started
-    store.write_run(record, trace, packets)
+    store.write_run(record, trace, packets, series)
     return {
         "run_id": run_id,
         "status": record["status"],

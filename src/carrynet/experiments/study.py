@@ -124,6 +124,16 @@ def plan(
     return rows
 
 
+TRACE_POLICIES = ("all", "first", "none")
+
+
+def keeps_trace(policy: str, config: dict[str, Any]) -> bool:
+    """Whether a run keeps its full trace under ``policy`` (see :func:`run_study`)."""
+    if policy not in TRACE_POLICIES:
+        raise ConfigError(f"--traces={policy!r} is not one of {', '.join(TRACE_POLICIES)}")
+    return policy == "all" or (policy == "first" and config.get("seed") == 0)
+
+
 def run_study(
     experiments: list[Experiment],
     *,
@@ -138,14 +148,20 @@ def run_study(
     command: list[str] | dict[str, Any] | None = None,
     manifest_extra: dict[str, Any] | None = None,
     plugins: tuple[str, ...] = (),
+    traces: str = "first",
 ) -> StudyResult:
     """Run ``experiments`` x seeds into the store at ``out_dir`` and write its tables.
+
+    ``traces``: which runs keep their full 10 ms trace — ``"all"``, ``"first"`` (seed 0 of
+    each configuration, the default: what the report draws single runs from) or ``"none"``.
+    Every run keeps its packet log and its binned series, which the figures need.
 
     Runs already complete in the store are skipped (``retry_failed`` reruns failed ones);
     identical configurations run once. A failed run is recorded and the study goes on.
     ``plugins`` (modules or files, :mod:`carrynet.plugins`) are loaded in every worker
     before its runs; load them in this process first, so that the configurations resolve.
     """
+    keeps_trace(traces, {})  # an unknown policy is refused before anything is written
     rows = plan(experiments, seeds, comm_only=comm_only, overrides=overrides)
     store = StoreWriter(out_dir)
     store.create()
@@ -153,7 +169,12 @@ def run_study(
     unique: dict[str, dict[str, Any]] = {}
     for r in rows:
         unique.setdefault(r.run_id, r.config)
-    todo = [rid for rid in unique if not store.is_done(rid, retry_failed=retry_failed)]
+    keep = {rid: keeps_trace(traces, cfg) for rid, cfg in unique.items()}
+    todo = [
+        rid
+        for rid in unique
+        if not store.is_done(rid, retry_failed=retry_failed, need_trace=keep[rid])
+    ]
     manifest = {
         **environment(command),
         "started": now(),
@@ -165,6 +186,7 @@ def run_study(
         "comm_only": comm_only,
         "overrides": overrides or {},
         "plugins": list(plugins),
+        "traces": traces,
         "experiments": describe_experiments(experiments),
         "scenarios": describe_scenarios(experiments),
         "n_rows": len(rows),
@@ -175,7 +197,9 @@ def run_study(
     }
     store.write_manifest(manifest)
     wall0 = time.perf_counter()
-    tasks = {rid: (unique[rid], comm_only, str(store.root), tuple(plugins)) for rid in todo}
+    tasks = {
+        rid: (unique[rid], comm_only, str(store.root), tuple(plugins), keep[rid]) for rid in todo
+    }
     lost = _execute(tasks, executor, jobs, progress, len(unique))
     runs = build_runs_table(store, rows, lost)
     summary = build_summary_table(runs, experiments)
@@ -191,7 +215,7 @@ def run_study(
 
 
 def _execute(
-    tasks: dict[str, tuple[dict[str, Any], bool, str, tuple[str, ...]]],
+    tasks: dict[str, tuple[dict[str, Any], bool, str, tuple[str, ...], bool]],
     executor: str,
     jobs: int | None,
     progress: Progress | None,
@@ -252,6 +276,7 @@ def reproduce(
     progress: Progress | None = None,
     command: list[str] | dict[str, Any] | None = None,
     plugins: tuple[str, ...] = (),
+    traces: str = "first",
 ) -> StudyResult:
     """Run the paper's experiments (all, or those in ``only``) for seeds ``0..seeds-1``.
 
@@ -274,6 +299,7 @@ def reproduce(
         progress=progress,
         command=command,
         plugins=plugins,
+        traces=traces,
     )
 
 
@@ -294,6 +320,7 @@ def sweep(
     progress: Progress | None = None,
     command: list[str] | dict[str, Any] | None = None,
     plugins: tuple[str, ...] = (),
+    traces: str = "first",
 ) -> StudyResult:
     """Full cartesian ``grid`` (dotted key -> values) over ``scenario``, experiment "sweep";
     ``overrides`` apply to every cell, under the grid values.
@@ -322,4 +349,5 @@ def sweep(
         progress=progress,
         command=command,
         plugins=plugins,
+        traces=traces,
     )

@@ -92,9 +92,16 @@ def atomic_write_json(path: str | Path, obj: Any) -> None:
     )
 
 
-def atomic_write_parquet(path: str | Path, df: pd.DataFrame) -> None:
-    """:func:`atomic_write` of ``df`` as zstd-compressed Parquet without the index."""
-    atomic_write(path, lambda fh: df.to_parquet(fh, index=False, compression="zstd"))
+def atomic_write_parquet(path: str | Path, df: pd.DataFrame, *, floats_split: bool = False) -> None:
+    """Write ``df`` as zstd Parquet, atomically. ``floats_split``: float columns without
+    dictionary encoding and with byte-stream-split encoding, which lets zstd compress float
+    series about three times better (the per-run traces, series and packet logs)."""
+    kw: dict[str, Any] = {}
+    if floats_split:
+        floats = [str(c) for c in df.columns if df[c].dtype.kind == "f"]
+        kw = {"use_dictionary": [str(c) for c in df.columns if c not in floats],
+              "use_byte_stream_split": floats or False}  # fmt: skip
+    atomic_write(path, lambda fh: df.to_parquet(fh, index=False, compression="zstd", **kw))
 
 
 def read_json(path: Path) -> Any | None:

@@ -3,7 +3,8 @@
 Layout of ``DIR``::
 
     runs/<run_id>.json        the per-run record (written last: its presence marks the run done)
-    traces/<run_id>.parquet   the run's time series
+    traces/<run_id>.parquet   the run's full time series (every run, or seed 0 only: --traces)
+    series/<run_id>.parquet   the run's time series binned to 0.1 s (every run)
     packets/<run_id>.parquet  the run's packet log
     runs.parquet              one row per (experiment, cell, seed), rebuilt from runs/*.json
     summary.parquet           tidy statistics per (experiment, cell, metric)
@@ -23,7 +24,9 @@ from typing import Any
 from carrynet._version import __version__
 from carrynet.store.files import canonical_json, read_json
 
-RECORD_FORMAT = 1
+RECORD_FORMAT = 2
+#: The per-run files a record can list under ``files`` (format 1 records had trace + packets).
+RUN_FILES = ("trace", "series", "packets")
 RUNS_TABLE = "runs.parquet"
 SUMMARY_TABLE = "summary.parquet"
 MANIFEST = "manifest.json"
@@ -62,6 +65,10 @@ class Layout:
         return self.root / "packets"
 
     @property
+    def series_dir(self) -> Path:
+        return self.root / "series"
+
+    @property
     def runs_path(self) -> Path:
         return self.root / RUNS_TABLE
 
@@ -82,15 +89,24 @@ class Layout:
     def packets_path(self, run_id: str) -> Path:
         return self.packets_dir / f"{run_id}.parquet"
 
+    def series_path(self, run_id: str) -> Path:
+        return self.series_dir / f"{run_id}.parquet"
+
+    def file_path(self, kind: str, run_id: str) -> Path:
+        """The path of a run's ``kind`` file (one of :data:`RUN_FILES`)."""
+        return {"trace": self.trace_path, "series": self.series_path,
+                "packets": self.packets_path}[kind](run_id)  # fmt: skip
+
     def load_record(self, run_id: str) -> dict[str, Any] | None:
         """The run's record if the run is complete, else None. Complete: the record parses,
-        says ``complete`` under this ``run_id`` and, for an ok run, its trace and packet log
-        exist."""
+        says ``complete`` under this ``run_id`` and, for an ok run, every file it lists under
+        ``files`` exists."""
         rec = read_json(self.record_path(run_id))
         if not isinstance(rec, dict) or not rec.get("complete") or rec.get("run_id") != run_id:
             return None
-        if rec.get("status") == "ok" and not (
-            self.trace_path(run_id).is_file() and self.packets_path(run_id).is_file()
+        files = rec.get("files", ["trace", "packets"])
+        if rec.get("status") == "ok" and not all(
+            self.file_path(f, run_id).is_file() for f in files
         ):
             return None
         return rec

@@ -52,6 +52,7 @@ class StoreReader(Layout):
         if not self.runs_path.is_file():
             raise ConfigError(f"{self.root} is not a carrynet result store (no runs.parquet)")
         self._traces: dict[str, dict[str, Any] | None] = {}
+        self._series: dict[str, pd.DataFrame | None] = {}
         self._packets: dict[str, pd.DataFrame | None] = {}
         self._records: dict[str, dict[str, Any] | None] = {}
 
@@ -129,6 +130,13 @@ class StoreReader(Layout):
             for c in missing:
                 cache[c] = table.column(c).to_numpy()
         return pd.DataFrame({c: cache[c] for c in want})
+
+    def series(self, run_id: str) -> pd.DataFrame | None:
+        """The run's binned series (:mod:`carrynet.store.series`), or None when absent."""
+        if run_id not in self._series:
+            path = self.series_path(run_id)
+            self._series[run_id] = pd.read_parquet(path) if path.is_file() else None
+        return self._series[run_id]
 
     def packets(self, run_id: str) -> pd.DataFrame | None:
         """The run's packet log (one row per packet), or None when absent."""

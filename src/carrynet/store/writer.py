@@ -29,14 +29,14 @@ class StoreWriter(Layout):
 
     def create(self) -> None:
         """Make the directories of the layout."""
-        for d in (self.runs_dir, self.traces_dir, self.packets_dir):
+        for d in (self.runs_dir, self.traces_dir, self.series_dir, self.packets_dir):
             d.mkdir(parents=True, exist_ok=True)
 
     def clean_temp(self) -> int:
         """Remove temporary files left by a killed writer; returns how many. Call only when
         no study is writing to this store."""
         n = 0
-        for d in (self.root, self.runs_dir, self.traces_dir, self.packets_dir):
+        for d in (self.root, self.runs_dir, self.traces_dir, self.series_dir, self.packets_dir):
             if d.is_dir():
                 for p in d.glob(f".*{TMP_SUFFIX}"):
                     with contextlib.suppress(OSError):
@@ -44,23 +44,36 @@ class StoreWriter(Layout):
                         n += 1
         return n
 
-    def is_done(self, run_id: str, *, retry_failed: bool = False) -> bool:
-        """True if the run has a complete record (and, with ``retry_failed``, succeeded)."""
+    def is_done(self, run_id: str, *, retry_failed: bool = False, need_trace: bool = False) -> bool:
+        """True if the run has a complete record (with ``retry_failed``: and succeeded; with
+        ``need_trace``: and kept its full trace, or failed)."""
         rec = self.load_record(run_id)
-        return rec is not None and not (retry_failed and rec.get("status") != "ok")
+        if rec is None or (retry_failed and rec.get("status") != "ok"):
+            return False
+        return not (
+            need_trace and rec.get("status") == "ok" and "trace" not in rec.get("files", [])
+        )
 
     def write_run(
-        self, record: dict[str, Any], trace: pd.DataFrame | None, packets: pd.DataFrame | None
+        self,
+        record: dict[str, Any],
+        trace: pd.DataFrame | None,
+        packets: pd.DataFrame | None,
+        series: pd.DataFrame | None = None,
     ) -> None:
-        """Write a run's trace (float32, :func:`compact_trace`) and packet log, then its record
-        (``record["run_id"]`` names the files; the record is the completion marker)."""
+        """Write a run's files that are given — trace (float32, :func:`compact_trace`), series,
+        packet log — then its record, which lists them under ``files`` (``record["run_id"]``
+        names the files; the record is the completion marker)."""
         run_id = record["run_id"]
-        if trace is not None:
-            atomic_write_parquet(self.trace_path(run_id), compact_trace(trace))
-        if packets is not None:
-            atomic_write_parquet(self.packets_path(run_id), packets)
+        files = []
+        for kind, df in (("trace", trace), ("series", series), ("packets", packets)):
+            if df is not None:
+                frame = compact_trace(df) if kind == "trace" else df
+                atomic_write_parquet(self.file_path(kind, run_id), frame, floats_split=True)
+                files.append(kind)
         atomic_write_json(
-            self.record_path(run_id), dict(record, complete=True, record_format=RECORD_FORMAT)
+            self.record_path(run_id),
+            dict(record, files=files, complete=True, record_format=RECORD_FORMAT),
         )
 
     def write_tables(self, runs: pd.DataFrame, summary: pd.DataFrame) -> None:

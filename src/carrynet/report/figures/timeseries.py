@@ -43,15 +43,29 @@ def _shade(ax, store: StoreReader, df: pd.DataFrame) -> None:
             first = False
 
 
+def _run_series(store: StoreReader, rid: str, column: str, how: str):
+    """``(t, v)`` of ``column`` of one run: its full trace where the store kept it, else its
+    binned series (the bin means, or the bin maxima for ``how="max"``); None if neither."""
+    tr = store.trace(rid, ["time_s", column])
+    if tr is not None and column in tr:
+        return tr["time_s"].to_numpy(), tr[column].to_numpy(dtype=np.float64)
+    se = store.series(rid)
+    name = f"{column}_max" if how == "max" else column
+    if se is None or name not in se:
+        return None
+    return se["time_s"].to_numpy(), se[name].to_numpy(dtype=np.float64)
+
+
 def _binned(store: StoreReader, ids, column: str, bin_s: float, how: str = "mean"):
-    """Per-run series binned to ``bin_s``: ``(t_centre_s, values (runs, bins))``."""
+    """Per-run series binned to ``bin_s``: ``(t_centre_s, values (runs, bins))``. Bins of the
+    series are whole numbers of the stored samples, so a binned series (0.1 s) gives the same
+    means and maxima as the full trace."""
     rows, t_ref = [], None
     for rid in ids:
-        tr = store.trace(str(rid), ["time_s", column])
-        if tr is None or column not in tr:
+        got = _run_series(store, str(rid), column, how)
+        if got is None:
             continue
-        t = tr["time_s"].to_numpy()
-        v = tr[column].to_numpy(dtype=np.float64)
+        t, v = got
         dt = float(t[1] - t[0]) if t.size > 1 else bin_s
         k = max(1, int(round(bin_s / dt)))
         n = (v.size // k) * k
@@ -59,8 +73,8 @@ def _binned(store: StoreReader, ids, column: str, bin_s: float, how: str = "mean
         with np.errstate(all="ignore"), quiet():
             agg = np.nanmax(blk, axis=1) if how == "max" else np.nanmean(blk, axis=1)
         rows.append(agg)
-        if t_ref is None:
-            t_ref = t[:n].reshape(-1, k).mean(axis=1)
+        if t_ref is None:  # bin centres, whichever the source
+            t_ref = t[:n:k] + 0.5 * k * dt
     if not rows:
         return None, None
     m = min(r.size for r in rows)
