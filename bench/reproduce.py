@@ -3,7 +3,10 @@
 Usage: python bench/reproduce.py [--seeds 10] [--comm-only] [--jobs J] [--horizon-s T]
        [--executor local|dask|dask://HOST:PORT] [--keep DIR]
 
-Prints the wall time, the number of runs and runs per second (distinct runs executed).
+Prints the wall time, the number of runs and runs per second (distinct runs executed), the
+sum of the single-run times (each run's ``wall_s``, measured in its worker) divided by the
+number of workers, the ratio of the two (the study's overhead: scheduling, imports, writes;
+target <= 1.15), and the store's size on disk (target <= 100 MB for the default 10 seeds).
 The report is not built (``--no-report``).
 """
 
@@ -53,12 +56,19 @@ def main() -> int:
         rc = subprocess.run(cmd).returncode
         wall_s = time.perf_counter() - t0
         manifest = json.loads((out / "manifest.json").read_text())
-    n_runs = manifest["n_executed"]
+        run_s = sum(json.loads(p.read_text())["wall_s"] for p in (out / "runs").glob("*.json"))
+        size_mb = sum(p.stat().st_size for p in out.rglob("*") if p.is_file()) / 1e6
+    n_runs, jobs = manifest["n_executed"], manifest["jobs"]
     print(
         f"carrynet reproduce --seeds {args.seeds}{' --comm-only' if args.comm_only else ''}"
         f" ({manifest['executor']}): {wall_s:.1f} s wall, {n_runs} runs "
         f"({manifest['n_rows']} table rows), {n_runs / wall_s:.2f} runs/s, "
         f"{manifest.get('n_failed', 0)} failed, exit {rc}"
+    )
+    floor = run_s / jobs
+    print(
+        f"sum of single-run times / {jobs} workers: {floor:.1f} s; wall / that: "
+        f"{wall_s / floor:.2f} (target <= 1.15); store {size_mb:.1f} MB (target <= 100)"
     )
     return rc
 
