@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from carrynet import mission
 from carrynet.config import RunConfig
@@ -74,21 +75,50 @@ def robot_commands(
     packet in use; 0 for the leader; inf before the first packet).
     """
     n = cfg.n_robots
+    avail, newest, offsets = [], [], [0]
+    for i in range(n):  # per robot: availability times, sorted, and the newest generation
+        a, g = _available(log, i)
+        order = np.argsort(a, kind="stable")
+        avail.append(a[order])
+        newest.append(np.maximum.accumulate(g[order]) if g.size else g)
+        offsets.append(offsets[-1] + a.size)
+    before = np.full(n, -np.inf) if newest_before_s is None else np.asarray(newest_before_s)
     u = np.zeros(t_s.shape + (n, 2))
     age = np.zeros(t_s.shape + (n,))
-    leader = log.leader_at(t_s)
-    current = mission.command(t_s, cfg.mission)
-    for i in range(n):  # per robot, vectorised over time (N is small, T is large)
-        gen = newest_generation_s(log, i, t_s)
-        if newest_before_s is not None:
-            gen = np.maximum(gen, newest_before_s[i])
-        has = np.isfinite(gen)
-        u[has, i] = mission.command(gen[has], cfg.mission)
-        age[:, i] = t_s - gen
-        lead = leader == i
-        u[lead, i] = current[lead]
-        age[lead, i] = 0.0
+    _fill_commands(
+        np.asarray(t_s, dtype=np.float64), np.concatenate(avail), np.concatenate(newest),
+        np.array(offsets), before.astype(np.float64), log.leaders, log.t_rot_s,
+        cfg.mission.segment_s, cfg.mission.n_segments, mission.DIRECTIONS, u, age,
+    )  # fmt: skip
     return u, age
+
+
+@njit(cache=True)
+def _fill_commands(t_s, avail, newest, offsets, before, leaders, t_rot_s, segment_s,
+                   n_segments, directions, u, age):  # fmt: skip
+    """The loop of :func:`robot_commands` over robots and times, in one pass: robot ``i``'s
+    packets are ``avail[offsets[i]:offsets[i+1]]`` (sorted availability times) with the
+    newest generation time so far ``newest[...]``; ``u`` (T, N, 2) and ``age`` (T, N) are
+    filled in place. The same arithmetic as :func:`carrynet.mission.command` and
+    :meth:`PacketLog.leader_at`."""
+    n_epochs = leaders.shape[0]
+    for i in range(before.shape[0]):
+        p, end = offsets[i], offsets[i + 1]
+        for k in range(t_s.shape[0]):
+            t = t_s[k]
+            while p < end and avail[p] <= t:
+                p += 1
+            gen = before[i]
+            if p > offsets[i] and newest[p - 1] > gen:
+                gen = newest[p - 1]
+            e = int(np.floor(t / t_rot_s + 1e-12))
+            lead = leaders[min(max(e, 0), n_epochs - 1)]
+            src = t if lead == i else gen
+            if lead == i or np.isfinite(gen):
+                seg = min(max(int(np.floor(src / segment_s)), 0), n_segments - 1)
+                u[k, i, 0] = directions[seg % 4, 0]
+                u[k, i, 1] = directions[seg % 4, 1]
+            age[k, i] = 0.0 if lead == i else t - gen
 
 
 @dataclass(frozen=True)
