@@ -91,6 +91,12 @@ class PlantConfig(_Section):
     max_formation_error_m: float = _f(
         0.25, 0.0, None, lo_open=True, doc="divergence guard on |x_i - x_i^des|"
     )
+    coupling: str = _f(
+        "callback",
+        choices=("callback", "actuators"),
+        doc="how the robot-payload force law is applied: compiled passive callback (exact, "
+        "fast) or MuJoCo site/refsite actuators (the original form)",
+    )
 
 
 @dataclass(frozen=True)

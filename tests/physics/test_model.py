@@ -64,7 +64,7 @@ def test_n4_is_the_square_corners() -> None:
 @pytest.mark.parametrize("n", [4, 8, 12])
 def test_compiled_model(n: int) -> None:
     g = geometry(P, n)
-    m = build_model(P, n)
+    m = build_model(P, n, coupling="actuators")
     assert (m.nq, m.nv, m.nu, m.nsensordata) == (3 + 2 * n, 3 + 2 * n, 4 * n + 1, 2 * n)
     np.testing.assert_allclose(m.body_mass[1:], [g.box_mass_kg] + [5.0] * n)
     assert m.body_inertia[1, 2] == pytest.approx(g.box_yaw_inertia_kg_m2)
@@ -87,4 +87,19 @@ def test_compiled_model(n: int) -> None:
 
 def test_bare_model_has_no_actuators() -> None:
     m = build_model(P, 4, actuators=False)
-    assert m.nu == 0 and m.nsensordata == 0 and m.nv == 11
+    assert m.nu == 0 and m.nsensordata == 0 and m.nv == 11 and m.nuserdata == 0
+
+
+def test_callback_model_is_the_bare_model_with_userdata() -> None:
+    """The callback's model: the same bodies, joints, masses and damping, no actuators."""
+    assert P.coupling == "callback"
+    bare, cb = build_model(P, 12, actuators=False), build_model(P, 12)
+    assert cb.nu == 0 and cb.nsensordata == 0 and cb.nuserdata == 2
+    for name in ("body_mass", "body_inertia", "dof_damping", "qpos0", "jnt_type", "opt.timestep"):
+        obj_b, obj_c = bare, cb
+        for part in name.split(".")[:-1]:
+            obj_b, obj_c = getattr(obj_b, part), getattr(obj_c, part)
+        leaf = name.split(".")[-1]
+        np.testing.assert_array_equal(getattr(obj_b, leaf), getattr(obj_c, leaf))
+    with pytest.raises(ValueError, match="coupling must be"):
+        build_model(P, 4, coupling="tendons")

@@ -45,7 +45,7 @@ def test_native_forces_equal_reference(n: int) -> None:
     """MuJoCo actuator/sensor forces equal the plain formulas at random states."""
     rng = np.random.default_rng(1)
     g = geometry(P, n)
-    m = build_model(P, n)
+    m = build_model(P, n, coupling="actuators")
     d = mujoco.MjData(m)
     for _ in range(20):
         _random_state(rng, n, m, d)
@@ -67,7 +67,7 @@ def test_newtons_third_law() -> None:
     n = 4
     rng = np.random.default_rng(2)
     for kd in (1e3, 0.0):
-        plant = PlantConfig(kd_n_s_per_m=kd)
+        plant = PlantConfig(kd_n_s_per_m=kd, coupling="actuators")
         m = build_model(plant, n)
         d = mujoco.MjData(m)
         yaw = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, "yaw")

@@ -133,9 +133,22 @@ def _g(x: float) -> str:
     return repr(float(x))
 
 
-def model_xml(plant: PlantConfig, n_robots: int, *, actuators: bool = True) -> str:
-    """MJCF of the team. ``actuators=False`` gives the bare bodies/joints/damping model used by
-    the plain reference implementation (forces then come through ``qfrc_applied``)."""
+def model_xml(
+    plant: PlantConfig, n_robots: int, *, actuators: bool = True, coupling: str | None = None
+) -> str:
+    """MJCF of the team, coupled as ``coupling`` (default ``plant.coupling``):
+
+    - ``"actuators"``: the site/refsite spring-damper actuators, yaw actuator, propulsion
+      motors and force sensors described above;
+    - ``"callback"``: the bodies, joints and damping only, with ``nuserdata = 2`` for the
+      compiled coupling callback (:mod:`carrynet.physics.callback`), which applies all forces.
+
+    ``actuators=False`` gives the bare bodies/joints/damping model (any ``coupling``) used by
+    the plain reference implementation (forces then come through ``qfrc_applied``) and as the
+    benchmark's floor."""
+    coupling = plant.coupling if coupling is None else coupling
+    if coupling not in ("actuators", "callback"):
+        raise ValueError(f"coupling must be 'actuators' or 'callback', got {coupling!r}")
     geo = geometry(plant, n_robots)
     half = geo.box_side_m / 2.0
     hh = geo.box_height_m / 2.0
@@ -184,32 +197,42 @@ def model_xml(plant: PlantConfig, n_robots: int, *, actuators: bool = True) -> s
         ]
     lines.append("  </worldbody>")
     if actuators:
-        kp, kd = geo.kp_n_per_m, geo.kd_n_s_per_m
-        lines.append("  <actuator>")
-        for i in range(n_robots):
-            for ax in "xy":
-                lines.append(f'    <motor name="prop{i}_{ax}" joint="robot{i}_{ax}" gear="1"/>')
-        for i in range(n_robots):
-            for ax, gear in (("x", "1 0 0 0 0 0"), ("y", "0 1 0 0 0 0")):
-                lines.append(
-                    f'    <general name="spring{i}_{ax}" site="robot{i}" refsite="attach{i}"'
-                    f' gear="{gear}" gainprm="0" biastype="affine"'
-                    f' biasprm="0 {_g(-kp)} {_g(-kd)}"/>'
-                )
-        lines.append(
-            '    <general name="yaw" joint="payload_yaw" gainprm="0" biastype="affine"'
-            f' biasprm="0 {_g(-geo.kpsi_n_m_per_rad)} {_g(-kd)}"/>'
-        )
-        lines.append("  </actuator>")
-        lines.append("  <sensor>")
-        for i in range(n_robots):
-            for ax in "xy":
-                lines.append(f'    <jointactuatorfrc name="force{i}_{ax}" joint="robot{i}_{ax}"/>')
-        lines.append("  </sensor>")
+        lines += _coupling_xml(geo, coupling)
     lines.append("</mujoco>")
     return "\n".join(lines) + "\n"
 
 
-def build_model(plant: PlantConfig, n_robots: int, *, actuators: bool = True) -> mujoco.MjModel:
+def _coupling_xml(geo: Geometry, coupling: str) -> list[str]:
+    """MJCF lines of the coupling elements after ``</worldbody>``."""
+    if coupling == "callback":
+        return ['  <size nuserdata="2"/>']
+    kp, kd = geo.kp_n_per_m, geo.kd_n_s_per_m
+    lines = ["  <actuator>"]
+    for i in range(geo.n_robots):
+        for ax in "xy":
+            lines.append(f'    <motor name="prop{i}_{ax}" joint="robot{i}_{ax}" gear="1"/>')
+    for i in range(geo.n_robots):
+        for ax, gear in (("x", "1 0 0 0 0 0"), ("y", "0 1 0 0 0 0")):
+            lines.append(
+                f'    <general name="spring{i}_{ax}" site="robot{i}" refsite="attach{i}"'
+                f' gear="{gear}" gainprm="0" biastype="affine"'
+                f' biasprm="0 {_g(-kp)} {_g(-kd)}"/>'
+            )
+    lines.append(
+        '    <general name="yaw" joint="payload_yaw" gainprm="0" biastype="affine"'
+        f' biasprm="0 {_g(-geo.kpsi_n_m_per_rad)} {_g(-kd)}"/>'
+    )
+    lines += ["  </actuator>", "  <sensor>"]
+    for i in range(geo.n_robots):
+        for ax in "xy":
+            lines.append(f'    <jointactuatorfrc name="force{i}_{ax}" joint="robot{i}_{ax}"/>')
+    lines.append("  </sensor>")
+    return lines
+
+
+def build_model(
+    plant: PlantConfig, n_robots: int, *, actuators: bool = True, coupling: str | None = None
+) -> mujoco.MjModel:
     """Compile :func:`model_xml`."""
-    return mujoco.MjModel.from_xml_string(model_xml(plant, n_robots, actuators=actuators))
+    xml = model_xml(plant, n_robots, actuators=actuators, coupling=coupling)
+    return mujoco.MjModel.from_xml_string(xml)

@@ -1,9 +1,17 @@
-"""The fast plant: open-loop MuJoCo rollouts of the team under a per-step command sequence.
+"""The fast plant: open-loop MuJoCo episodes of the team under a per-step command sequence.
 
-The only code outside :mod:`carrynet.physics.reference` that touches ``MjData``. All coupling
-forces are MuJoCo-native actuators (see :mod:`carrynet.physics.model`), so a whole chunk of
-physics steps runs inside ``mujoco.rollout`` with no Python per step; only every
-``stride``-th state is kept. ``docs/model.md`` (section 6) has the equations and the numbers.
+The only code outside :mod:`carrynet.physics.reference` that touches ``MjData``. The coupling
+is chosen by ``plant.coupling`` (``docs/model.md`` section 6 has the equations and numbers):
+
+- ``"callback"`` (default): bodies, joints and drag only; the exact force law, the propulsion,
+  the trace samples and the divergence guard are evaluated by a compiled ``mjcb_passive``
+  callback (:mod:`carrynet.physics.callback`), so a whole call of :meth:`PlantRun.step` is one
+  ``mj_step(m, d, nstep)`` with no Python per step;
+- ``"actuators"``: the original form, all coupling forces as MuJoCo-native site/refsite
+  actuators (see :mod:`carrynet.physics.model`); a whole chunk of physics steps runs inside
+  ``mujoco.rollout`` and every ``stride``-th state is kept.
+
+Both apply the same law to the same state; they agree to rounding (about 1e-14 m over 200 s).
 
 Timing convention: step ``k`` covers ``[k dt, (k+1) dt)``; command ``u_steps[k]`` is applied
 during it. Trace sample ``j`` is the state at ``t_j = j * stride * dt`` together with the force
@@ -117,12 +125,17 @@ class Plant:
     """The team plant for one configuration; build once, simulate many episodes.
 
     Not thread-safe (one ``MjData``); use one ``Plant`` per thread or process. Picklable.
+    With ``plant.coupling = "callback"`` each episode has its own ``MjData`` and the process-wide
+    ``mjcb_passive`` is set only while an episode steps (see :mod:`carrynet.physics.callback`).
     """
 
     def __init__(self, cfg: RunConfig, *, chunk_s: float = 2.0) -> None:
         self.cfg = cfg
         self.n_robots = cfg.n_robots
         self.geometry = geometry(cfg.plant, cfg.n_robots)
+        self.coupling = cfg.plant.coupling
+        if self.coupling == "callback":
+            import carrynet.physics.callback  # noqa: F401 - compiles the callback (once)
         self.model = build_model(cfg.plant, cfg.n_robots)
         self.timestep_s = float(self.model.opt.timestep)
         self.n_steps = int(round(cfg.horizon_s / self.timestep_s))
@@ -193,9 +206,24 @@ class Plant:
 
     def start(self, trace_dt_s: float | None = None) -> PlantRun:
         """An episode from the initial state, to be advanced with :meth:`PlantRun.step`."""
+        if self.coupling == "callback":
+            return _CallbackRun(self, self.stride(trace_dt_s))
         if self._rollout is None:
             self._rollout = mj_rollout.Rollout(nthread=0)
-        return PlantRun(self, self.stride(trace_dt_s))
+        return _ActuatorRun(self, self.stride(trace_dt_s))
+
+    def _coupled(self, data: mujoco.MjData) -> contextlib.AbstractContextManager:
+        """Context in which ``data`` (of :attr:`model`) feels the coupling forces."""
+        if self.coupling != "callback":
+            return contextlib.nullcontext()
+        from carrynet.physics import callback
+
+        ctx = callback.Context(self.geometry, self.cfg.plant.max_formation_error_m, self.timestep_s)
+        return callback.attached(data, ctx)
+
+    def _diverged(self, t_s: float, what: str) -> PlantDiverged:
+        """The one-line divergence error at time ``t_s``."""
+        return PlantDiverged(f"plant diverged at t={t_s:.3f} s: {what}; {self._likely_cause()}")
 
     def _guard(self, states: np.ndarray, start: int) -> None:
         """Raise :class:`PlantDiverged` on the first bad state among the chunk's ``states``
@@ -226,14 +254,15 @@ class Plant:
             bad_rows = ~np.isfinite(q[i, ROBOT_DOF0:].reshape(-1, 2)).all(axis=1)
             robot = int(np.argmax(bad_rows)) if bad_rows.any() else int(np.argmax(err[i - 1]))
             what = f"state turned non-finite (MuJoCo instability) near robot {robot}"
-        raise PlantDiverged(f"plant diverged at t={t_s:.3f} s: {what}; {self._likely_cause()}")
+        raise self._diverged(t_s, what)
 
     def _likely_cause(self) -> str:
         """Linearise one step at the initial state: an unstable step means the timestep."""
         m, d = self.model, mujoco.MjData(self.model)
-        mujoco.mj_forward(m, d)
         a = np.zeros((2 * m.nv + m.na, 2 * m.nv + m.na))
-        mujoco.mjd_transitionFD(m, d, 1e-7, 1, a, None, None, None)
+        with self._coupled(d):
+            mujoco.mj_forward(m, d)
+            mujoco.mjd_transitionFD(m, d, 1e-7, 1, a, None, None, None)
         rho = float(np.max(np.abs(np.linalg.eigvals(a))))
         if rho > 1.0 + 1e-6:
             return (
@@ -267,22 +296,68 @@ class Plant:
 
 class PlantRun:
     """One episode in progress: :meth:`step` advances it by the next commands, :meth:`finish`
-    returns its :class:`PlantTrace`. The physics runs in ``mujoco.rollout`` chunks of at most
-    ``plant.chunk_s``; every call except the last must cover a whole number of trace samples.
+    returns its :class:`PlantTrace`. Every call except the last must cover a whole number of
+    trace samples. (``Plant.start`` returns the subclass of the plant's coupling.)
     """
 
     def __init__(self, plant: Plant, stride: int) -> None:
         self.plant = plant
         self.stride = stride
+        self.steps_done = 0
+        self._warnings: list[str] = []
+
+    @property
+    def qpos(self) -> np.ndarray:
+        """(3 + 2N,) the current positions (payload x, y, yaw, then robot x, y)."""
+        raise NotImplementedError
+
+    @property
+    def qvel(self) -> np.ndarray:
+        """(3 + 2N,) the current velocities, in the layout of :attr:`qpos`."""
+        raise NotImplementedError
+
+    def step(self, u: np.ndarray) -> None:
+        """Advance by ``u.shape[0]`` physics steps; u: (k, N, 2) unit-direction commands."""
+        if self.steps_done % self.stride:
+            raise ValueError("PlantRun.step: the previous call ended between trace samples")
+        if self.steps_done + u.shape[0] > self.plant.n_steps:
+            raise ValueError("PlantRun.step: commands beyond the mission's horizon")
+        if u.shape[0] == 0:
+            return
+        with _captured_mujoco_warnings() as warnings:
+            self._advance(u)
+        self._warnings.extend(warnings)
+
+    def _advance(self, u: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def _trace(self) -> PlantTrace:
+        raise NotImplementedError
+
+    def finish(self) -> PlantTrace:
+        """The trace of the whole episode (all steps must have run)."""
+        if self.steps_done != self.plant.n_steps:
+            raise ValueError(
+                f"PlantRun.finish after {self.steps_done} of {self.plant.n_steps} steps"
+            )
+        if self._warnings:  # the guard did not fire, yet MuJoCo reported trouble
+            raise PlantDiverged(f"plant diverged: MuJoCo warning: {self._warnings[0]}")
+        return self._trace()
+
+
+class _ActuatorRun(PlantRun):
+    """``coupling = "actuators"``: ``mujoco.rollout`` chunks of at most ``plant.chunk_s``, all
+    states kept per chunk and checked by :meth:`Plant._guard`."""
+
+    def __init__(self, plant: Plant, stride: int) -> None:
+        super().__init__(plant, stride)
         n, nr = plant.n_steps, plant.n_robots
         t_count = -(-n // stride)
         self._samples = np.empty((t_count, plant._nstate))
         self._force = np.empty((t_count, nr, 2))
         self._s0 = plant._initial_state[None, :].copy()
         self._chunk = stride * max(1, int(round(plant.chunk_s / (stride * plant.timestep_s))))
-        self.steps_done = 0
         self._j0 = 0
-        self._warnings: list[str] = []
 
     @property
     def qpos(self) -> np.ndarray:
@@ -294,16 +369,9 @@ class PlantRun:
         """(3 + 2N,) the current velocities, in the layout of :attr:`qpos`."""
         return self._s0[0, self.plant._v_sl]
 
-    def step(self, u: np.ndarray) -> None:
-        """Advance by ``u.shape[0]`` physics steps; u: (k, N, 2) unit-direction commands."""
-        if self.steps_done % self.stride:
-            raise ValueError("PlantRun.step: the previous call ended between trace samples")
-        if self.steps_done + u.shape[0] > self.plant.n_steps:
-            raise ValueError("PlantRun.step: commands beyond the mission's horizon")
-        with _captured_mujoco_warnings() as warnings:
-            for start in range(0, u.shape[0], self._chunk):
-                self._run_chunk(u[start : start + self._chunk])
-        self._warnings.extend(warnings)
+    def _advance(self, u: np.ndarray) -> None:
+        for start in range(0, u.shape[0], self._chunk):
+            self._run_chunk(u[start : start + self._chunk])
 
     def _run_chunk(self, u: np.ndarray) -> None:
         p, m = self.plant, self.plant.model
@@ -326,15 +394,83 @@ class PlantRun:
         self._s0[0] = st[0, k - 1]
         self.steps_done += k
 
-    def finish(self) -> PlantTrace:
-        """The trace of the whole episode (all steps must have run)."""
-        if self.steps_done != self.plant.n_steps:
-            raise ValueError(
-                f"PlantRun.finish after {self.steps_done} of {self.plant.n_steps} steps"
-            )
-        if self._warnings:  # the guard did not fire, yet MuJoCo reported trouble
-            raise PlantDiverged(f"plant diverged: MuJoCo warning: {self._warnings[0]}")
+    def _trace(self) -> PlantTrace:
         return self.plant._trace(self._samples, self._force, self.stride)
+
+
+class _CallbackRun(PlantRun):
+    """``coupling = "callback"``: its own ``MjData``; each :meth:`step` is one
+    ``mj_step(nstep)`` under the compiled callback, which also writes the trace arrays and
+    checks the guard at every state (the final one through an ``mj_forward``)."""
+
+    def __init__(self, plant: Plant, stride: int) -> None:
+        from carrynet.physics import callback
+
+        super().__init__(plant, stride)
+        n, nr = plant.n_steps, plant.n_robots
+        t_count = -(-n // stride)
+        self._data = mujoco.MjData(plant.model)
+        self._arrays = [np.empty((t_count, 3)), np.empty((t_count, 3))]
+        self._arrays += [np.empty((t_count, nr, 2)) for _ in range(5)]
+        limit = plant.cfg.plant.max_formation_error_m
+        self._ctx = callback.Context(plant.geometry, limit, plant.timestep_s, stride, t_count)
+        self._ctx.bind_trace(self._arrays)
+        self._attached = callback.attached
+
+    @property
+    def qpos(self) -> np.ndarray:
+        """(3 + 2N,) the current positions (payload x, y, yaw, then robot x, y)."""
+        return self._data.qpos
+
+    @property
+    def qvel(self) -> np.ndarray:
+        """(3 + 2N,) the current velocities, in the layout of :attr:`qpos`."""
+        return self._data.qvel
+
+    def _advance(self, u: np.ndarray) -> None:
+        m, d, k0, k = self.plant.model, self._data, self.steps_done, u.shape[0]
+        self._ctx.set_commands(np.ascontiguousarray(u, dtype=np.float64), k0)
+        try:
+            with self._attached(d, self._ctx):
+                mujoco.mj_step(m, d, nstep=k)
+                mujoco.mj_forward(m, d)  # the guard sees the final state too
+        finally:
+            self._ctx.set_commands(None, 0)
+        self.steps_done += k
+        self._check(k0 + k)
+
+    def _check(self, k_end: int) -> None:
+        """Raise :class:`PlantDiverged` for the first bad state the callback recorded, or when
+        MuJoCo reset the data (its clock then disagrees with ``k_end``)."""
+        p, dt = self.plant, self.plant.timestep_s
+        bad = self._ctx.violation()
+        if bad is not None:
+            step, kind, robot, err = bad
+            limit = p.cfg.plant.max_formation_error_m
+            if kind == 1:
+                what = (
+                    f"robot {robot} formation error {err:.3g} m exceeds "
+                    f"plant.max_formation_error_m={limit:g}"
+                )
+            else:
+                what = f"state turned non-finite (MuJoCo instability) near robot {robot}"
+            raise p._diverged(step * dt, what)
+        if abs(self._data.time - k_end * dt) > 1e-6 * dt + 1e-9 * k_end * dt:
+            what = "MuJoCo found non-finite accelerations and reset the robots and payload"
+            raise p._diverged((self._ctx.last_step + 1) * dt, what)
+
+    def _trace(self) -> PlantTrace:
+        pose, vel, robot_pos, robot_vel, force, pos_err, vel_err = self._arrays
+        return PlantTrace(
+            time_s=np.arange(pose.shape[0]) * (self.stride * self.plant.timestep_s),
+            payload_pose=pose,
+            payload_vel=vel,
+            robot_pos_m=robot_pos,
+            robot_vel_m_s=robot_vel,
+            force_n=force,
+            pos_err_m=pos_err,
+            vel_err_m_s=vel_err,
+        )
 
 
 def mission_commands(cfg: RunConfig, timestep_s: float | None = None) -> np.ndarray:
