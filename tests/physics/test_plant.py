@@ -91,13 +91,15 @@ def test_newtons_third_law() -> None:
                 assert abs(torque_origin) < 1e-9
 
 
-def test_trajectory_matches_reference() -> None:
+@pytest.mark.parametrize("coupling", ["callback", "actuators"])
+def test_trajectory_matches_reference(coupling: str) -> None:
     """2 s of Plant vs the plain Python reference (one follower 0.5 s stale).
 
     Not bitwise: MuJoCo sums the actuator forces in another order and rotates by the
-    quaternion-derived matrix, not cos/sin, so the states differ by rounding (~1e-15 m) that
+    quaternion-derived matrix, not cos/sin; the callback adds its forces to the passive ones
+    (the reference uses ``qfrc_applied``). The states differ by rounding (~1e-15 m) that
     the dynamics do not amplify; 1e-10 m / 1e-8 m/s bound it with a wide margin."""
-    cfg = _cfg(n_segments=2, segment_s=1.0)
+    cfg = _cfg(n_segments=2, segment_s=1.0, coupling=coupling)
     plant = Plant(cfg)
     u = delayed_commands(mission_commands(cfg), robot=2, lag_steps=500)
     tr = plant.simulate(u)
@@ -111,8 +113,9 @@ def test_trajectory_matches_reference() -> None:
     np.testing.assert_allclose(tr.force_n, ref["force_n"], rtol=0, atol=1e-6)
 
 
-def test_trace_layout_and_forces() -> None:
-    cfg = _cfg(n_segments=1, segment_s=1.0)
+@pytest.mark.parametrize("coupling", ["callback", "actuators"])
+def test_trace_layout_and_forces(coupling: str) -> None:
+    cfg = _cfg(n_segments=1, segment_s=1.0, coupling=coupling)
     plant = Plant(cfg)
     u = mission_commands(cfg)
     tr = plant.simulate(u)
@@ -179,8 +182,9 @@ def test_formation_error_bounded() -> None:
     assert err_lag.max() > err.max()
 
 
-def test_same_input_same_trace() -> None:
-    cfg = _cfg(n_segments=2, segment_s=1.5)
+@pytest.mark.parametrize("coupling", ["callback", "actuators"])
+def test_same_input_same_trace(coupling: str) -> None:
+    cfg = _cfg(n_segments=2, segment_s=1.5, coupling=coupling)
     u = delayed_commands(mission_commands(cfg), 3, 120)
     a = Plant(cfg).simulate(u)
     plant = Plant(cfg)
@@ -192,11 +196,12 @@ def test_same_input_same_trace() -> None:
         np.testing.assert_array_equal(getattr(a, name), getattr(c, name))
 
 
-def test_divergence_guard_fires_on_large_timestep(tmp_path, monkeypatch, capfd) -> None:
+@pytest.mark.parametrize("coupling", ["callback", "actuators"])
+def test_divergence_guard_fires_on_large_timestep(tmp_path, monkeypatch, capfd, coupling) -> None:
     monkeypatch.chdir(tmp_path)
     cfg = RunConfig(
         mission=MissionConfig(n_segments=1, segment_s=2.0),
-        plant=PlantConfig(timestep_s=0.02),
+        plant=PlantConfig(timestep_s=0.02, coupling=coupling),
         sim=SimConfig(trace_dt_s=0.02),
     )
     with pytest.raises(PlantDiverged) as info:

@@ -57,9 +57,10 @@ N_USERDATA = 2
 # ---- context layout (float64 indices) ---------------------------------------------------------
 C_N, C_KP, C_KD, C_KPSI, C_KDPSI, C_PROP, C_LIM2, C_DT = range(8)
 C_STRIDE, C_ROWS, C_K0, C_COUNT, C_U = range(8, 13)  # trace stride/rows, command table
-C_BAD_K, C_BAD_KIND, C_BAD_ROBOT, C_BAD_ERR, C_LAST_K = range(13, 18)  # guard result
-C_OUT = 18  # 7 trace array addresses: pose, vel, robot pos, robot vel, force, pos/vel error
-C_R = 25  # 2N body-frame attachment offsets
+C_BAD_K, C_BAD_KIND, C_BAD_ROBOT, C_BAD_ERR = range(13, 17)  # guard: first bad state
+C_LAST_K, C_LAST_WORST = 17, 18  # step of the last state seen, its farthest robot
+C_OUT = 19  # 7 trace array addresses: pose, vel, robot pos, robot vel, force, pos/vel error
+C_R = 26  # 2N body-frame attachment offsets
 BAD_NONE, BAD_FORMATION, BAD_NONFINITE = 0, 1, 2
 
 
@@ -229,6 +230,7 @@ def _couple(ctx, q, v, f, time_s):
     f[0] += fbx
     f[1] += fby
     f[2] += tau
+    ctx[C_LAST_WORST] = worst_i
     if record:
         _write_payload(ctx, k // stride, q, v)
     _guard(ctx, q, v, k, check, worst_e2, worst_i)
@@ -300,7 +302,7 @@ def installed() -> contextlib.AbstractContextManager[None]:
 
 
 class Context:
-    """The float64 context one run's callback reads and writes (``(25 + 2N,)``).
+    """The float64 context one run's callback reads and writes (``(26 + 2N,)``).
 
     geo: team geometry; limit_m: the guard's ``max_formation_error_m``; dt_s: timestep;
     stride, rows: trace stride (steps) and number of trace rows.
@@ -341,10 +343,10 @@ class Context:
             return None
         return int(a[C_BAD_K]), int(a[C_BAD_KIND]), int(a[C_BAD_ROBOT]), float(a[C_BAD_ERR])
 
-    @property
-    def last_step(self) -> int:
-        """Step index of the last state the callback saw."""
-        return int(self.array[C_LAST_K])
+    def last_seen(self) -> tuple[int, int]:
+        """``(step, robot)``: the last state the callback saw and its robot farthest from
+        its grasp."""
+        return int(self.array[C_LAST_K]), int(self.array[C_LAST_WORST])
 
 
 @contextlib.contextmanager

@@ -456,8 +456,9 @@ class _CallbackRun(PlantRun):
                 what = f"state turned non-finite (MuJoCo instability) near robot {robot}"
             raise p._diverged(step * dt, what)
         if abs(self._data.time - k_end * dt) > 1e-6 * dt + 1e-9 * k_end * dt:
-            what = "MuJoCo found non-finite accelerations and reset the robots and payload"
-            raise p._diverged((self._ctx.last_step + 1) * dt, what)
+            step, robot = self._ctx.last_seen()  # MuJoCo reset the data after this step
+            what = f"state turned non-finite (MuJoCo instability) near robot {robot}"
+            raise p._diverged((step + 1) * dt, what)
 
     def _trace(self) -> PlantTrace:
         pose, vel, robot_pos, robot_vel, force, pos_err, vel_err = self._arrays
