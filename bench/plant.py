@@ -1,28 +1,54 @@
-"""Benchmark of the plant: bare MuJoCo stepping vs carrynet's Plant vs the plain reference.
+"""Benchmark of the plant: each coupling and a full episode against the bodies-only floor.
 
-Run: ``python bench/plant.py [--horizon-s 200] [--ref-horizon-s 10] [--repeat 3]``.
+Run: ``python bench/plant.py [--n 4 8 12] [--repeat 3] [--candidates] [--reference]``.
 
-(a) bare: ``mujoco.mj_step(m, d, nstep=n)`` in one call, zero control, same model and timestep;
-(b) carrynet: ``Plant.simulate`` for an N=4 episode of the full mission where the leader
-    applies ``u_d(t)`` and each follower the ``u_d`` of its newest received packet (packets every
-    60 ms, delay U[20, 120] ms, 5 % loss: stale per-robot copies, as the network would give);
-(c) reference: the per-robot Python loop of ``carrynet.physics.reference`` on the same commands,
-    over a shorter horizon, scaled linearly to the full one (its cost per step is constant).
-Times are the best of ``--repeat`` runs.
+For each team size N, on the S2 mission (200 s at 1 ms = 200000 steps):
+
+- floor: the payload and N robots with the same joints, masses, drag and 1 ms Euler step, but
+  no coupling, no actuators and nothing visual: bodies, joints and damping only
+  (``build_model(..., actuators=False, visual=False)``), stepped by one bare
+  ``mujoco.mj_step(m, d, nstep=200000)`` with zero force; ``+vis`` is the same with the light,
+  geoms and sites of ``build_model(..., actuators=False)``;
+- ``Plant.simulate`` for each ``plant.coupling`` (``callback``, ``actuators``) on stale
+  per-robot commands: robot 0 applies ``u_d(t)``, each follower the ``u_d`` of its newest
+  received packet (packets every 60 ms, delay U[20, 120] ms, 5 % loss);
+- a full co-simulated episode, ``run_config(scenario_config("S2", n_robots=N), plants=...)``
+  (network + plant + metrics + trace table; compilation excluded by a warm-up run);
+- what the episode costs besides the plant: the network (``simulate_network``), the per-step
+  commands (``cosim.robot_commands``) and the metrics and trace table (``summarize``,
+  ``trace_columns``).
+
+``--candidates`` adds formulations that are not in carrynet, built here only: fixed tendons per
+robot and axis (linearised in yaw) and robots as children of the payload; their bare stepping
+cost, and the tendons' agreement with the exact plant. ``--reference`` adds the plain Python
+reference loop at N=4 (10 s measured, scaled to 200 s). Every time is the best of
+``--repeat`` rounds, each round running every measurement of that N once (interleaved, so a
+slow spell of the shared machine hits all alike); every ratio is against the floor of the
+same N in the same run.
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Callable
 
 import mujoco
 import numpy as np
+import pandas as pd
 
-from carrynet.config import MissionConfig, RunConfig
+from carrynet.api import run_config
+from carrynet.config import RunConfig
+from carrynet.cosim import Plants, cosimulate, robot_commands, summarize, trace_columns
+from carrynet.metrics import control_metrics
 from carrynet.mission import command
+from carrynet.net.network import simulate_network
+from carrynet.physics.model import build_model, geometry, model_xml
 from carrynet.physics.plant import Plant
 from carrynet.physics.reference import ReferencePlant
+from carrynet.scenarios import scenario_config
+
+COUPLINGS = ("callback", "actuators")
 
 
 def stale_commands(cfg: RunConfig, rng: np.random.Generator, period_s: float = 0.06) -> np.ndarray:
@@ -46,27 +72,7 @@ def stale_commands(cfg: RunConfig, rng: np.random.Generator, period_s: float = 0
     return u
 
 
-def numpy_style_run(ref: ReferencePlant, u_steps: np.ndarray) -> None:
-    """The same loop written the common way, with small numpy arrays per robot (R @ r_i^b)."""
-    geo, m, d = ref.geometry, ref.model, ref.data
-    mujoco.mj_resetData(m, d)
-    for k in range(u_steps.shape[0]):
-        p_b, psi, v_b, w = d.qpos[0:2], d.qpos[2], d.qvel[0:2], d.qvel[2]
-        rot = np.array([[np.cos(psi), -np.sin(psi)], [np.sin(psi), np.cos(psi)]])
-        f_b, tau = np.zeros(2), -geo.kpsi_n_m_per_rad * psi - geo.kd_n_s_per_m * w
-        for i in range(geo.n_robots):
-            r_w = rot @ geo.attach_b_m[i]
-            x_i, v_i = d.qpos[3 + 2 * i : 5 + 2 * i], d.qvel[3 + 2 * i : 5 + 2 * i]
-            v_att = v_b + w * np.array([-r_w[1], r_w[0]])
-            f = -geo.kp_n_per_m * (x_i - p_b - r_w) - geo.kd_n_s_per_m * (v_i - v_att)
-            d.qfrc_applied[3 + 2 * i : 5 + 2 * i] = f + geo.prop_per_robot_n * u_steps[k, i]
-            f_b -= f
-            tau -= r_w[0] * f[1] - r_w[1] * f[0]
-        d.qfrc_applied[0:2], d.qfrc_applied[2] = f_b, tau
-        mujoco.mj_step(m, d)
-
-
-def best_of(repeat: int, fn) -> float:
+def best_of(repeat: int, fn: Callable[[], object]) -> float:
     best = np.inf
     for _ in range(repeat):
         t0 = time.perf_counter()
@@ -75,46 +81,219 @@ def best_of(repeat: int, fn) -> float:
     return best
 
 
+class Stepper:
+    """A model stepped by one bare ``mj_step(nstep)`` from its reset state, zero force."""
+
+    def __init__(self, model: mujoco.MjModel, n_steps: int) -> None:
+        self.model, self.data, self.n = model, mujoco.MjData(model), n_steps
+
+    def __call__(self) -> None:
+        mujoco.mj_resetData(self.model, self.data)
+        mujoco.mj_step(self.model, self.data, nstep=self.n)
+
+
+def floor_model(cfg: RunConfig, visual: bool = False) -> mujoco.MjModel:
+    """The floor: bodies, joints and damping only (``visual=True``: plus the light, geoms and
+    sites of ``build_model(..., actuators=False)``)."""
+    return build_model(cfg.plant, cfg.n_robots, actuators=False, visual=visual)
+
+
+def interleaved(fns: dict[str, Callable[[], object]], repeat: int) -> dict[str, float]:
+    """Best time of each function over ``repeat`` rounds that call every one of them once (so
+    that a slow spell of the shared machine hits all of them alike)."""
+    best = dict.fromkeys(fns, np.inf)
+    for _ in range(repeat):
+        for key, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            best[key] = min(best[key], time.perf_counter() - t0)
+    return best
+
+
+def measure_n(n_robots: int, repeat: int) -> dict[str, float]:
+    """All timings of one team size (s): see the module docstring."""
+    base = scenario_config("S2", n_robots=n_robots)
+    n_steps = int(round(base.horizon_s / base.plant.timestep_s))
+    u = stale_commands(base, np.random.default_rng(0))
+    fns: dict[str, Callable[[], object]] = {
+        "floor": Stepper(floor_model(base), n_steps),
+        "floor_visual": Stepper(floor_model(base, visual=True), n_steps),
+    }
+    for coupling in COUPLINGS:
+        cfg = base.with_overrides({"plant.coupling": coupling})
+        plant, plants = Plant(cfg), Plants()
+        run_config(cfg, plants=plants)  # compiles the network kernel and the plant
+        fns[coupling] = lambda p=plant: p.simulate(u)
+        fns[f"episode_{coupling}"] = lambda c=cfg, p=plants: run_config(c, plants=p)
+    plants = Plants()
+    log = simulate_network(base)
+    res = cosimulate(base, plants=plants)
+    t_steps = np.arange(n_steps) * base.plant.timestep_s
+    fns["network"] = lambda: simulate_network(base)
+    fns["commands"] = lambda: robot_commands(log, base, t_steps)
+    fns["metrics"] = lambda: (summarize(base, res), pd.DataFrame(trace_columns(base, res)))
+    return interleaved(fns, repeat)
+
+
+def print_table(rows: dict[int, dict[str, float]]) -> None:
+    print("S2, 200 s at 1 ms (200000 steps); times in s, (x) = ratio to the floor of that N;")
+    print("floor = bodies, joints, damping, bare mj_step(nstep); +vis = with light, geoms, sites")
+    head = "  N | floor s | +vis  | Plant.simulate callback | actuators      | episode callback "
+    print(head + "| actuators      | rest: network, commands, metrics+trace")
+    for n, r in rows.items():
+        f = r["floor"]
+
+        def x(key: str, r=r, f=f) -> str:
+            return f"{r[key]:6.3f} ({r[key] / f:4.2f}x)"
+
+        rest = r["network"] + r["commands"] + r["metrics"]
+        print(
+            f"{n:3d} | {f:7.3f} | {r['floor_visual'] / f:4.2f}x | {x('callback'):>23} | "
+            f"{x('actuators')} | {x('episode_callback'):>16} | {x('episode_actuators')} | "
+            f"{r['network']:.3f} + {r['commands']:.3f} + {r['metrics']:.3f} = {rest:.3f} "
+            f"({rest / f:4.2f}x)"
+        )
+
+
+# ---- candidate formulations, built here only ---------------------------------------------------
+def tendon_xml(cfg: RunConfig, eulerdamp: bool) -> str:
+    """Bodies + one fixed tendon per robot and axis, ``x_i - p_x + r_y psi`` and
+    ``y_i - p_y - r_x psi`` (small-yaw linearisation of ``x_i - x_att,i``), with native
+    stiffness K_p and damping K_d; the yaw law as hinge stiffness and damping."""
+    g = geometry(cfg.plant, cfg.n_robots)
+    xml = model_xml(cfg.plant, cfg.n_robots, actuators=False)
+    kp, kd = g.kp_n_per_m, g.kd_n_s_per_m
+    lines = ["  <tendon>"]
+    for i, (ax, ay) in enumerate(g.attach_b_m):
+        for name, q, p, coef, rest in (("x", "x", "x", ay, ax), ("y", "y", "y", -ax, ay)):
+            lines.append(
+                f'    <fixed name="t{i}{name}" stiffness="{kp}" damping="{kd}"'
+                f' springlength="{rest}"><joint joint="robot{i}_{q}" coef="1"/>'
+                f'<joint joint="payload_{p}" coef="-1"/>'
+                f'<joint joint="payload_yaw" coef="{coef}"/></fixed>'
+            )
+    lines.append("  </tendon>")
+    xml = xml.replace(
+        '<joint name="payload_yaw" type="hinge" axis="0 0 1"/>',
+        f'<joint name="payload_yaw" type="hinge" axis="0 0 1" stiffness="{g.kpsi_n_m_per_rad}"'
+        f' damping="{kd}"/>',
+    )
+    if not eulerdamp:
+        flag = '<flag contact="disable"/>'
+        xml = xml.replace(flag, flag.replace("/>", ' eulerdamp="disable"/>'))
+    return xml.replace("</worldbody>", "</worldbody>\n" + "\n".join(lines))
+
+
+def child_xml(cfg: RunConfig) -> str:
+    """Robots as children of the payload on slides in its frame with joint stiffness K_p and
+    damping K_d (relative velocity in the rotating frame; the robots' world-frame drag has no
+    native form here and is left out: cost only)."""
+    g = geometry(cfg.plant, cfg.n_robots)
+    hh = cfg.plant.box_height_m / 2
+    xml = model_xml(cfg.plant, cfg.n_robots, actuators=False)
+    head = xml.split('    <body name="robot0"', 1)[0].rstrip()
+    head = head[: head.rindex("</body>")]
+    kids = []
+    for i, (ax, ay) in enumerate(g.attach_b_m):
+        joints = "".join(
+            f'<joint name="robot{i}_{a}" type="slide" axis="{axis}"'
+            f' stiffness="{g.kp_n_per_m}" damping="{g.kd_n_s_per_m}"/>'
+            for a, axis in (("x", "1 0 0"), ("y", "0 1 0"))
+        )
+        kids.append(
+            f'      <body name="robot{i}" pos="{ax} {ay} 0"><inertial pos="0 0 0"'
+            f' mass="{g.robot_mass_kg}" diaginertia="0.05 0.05 0.05"/>{joints}'
+            f'<geom type="cylinder" size="0.15 {hh + 0.02}"/></body>'
+        )
+    head = head.replace(
+        '<joint name="payload_yaw" type="hinge" axis="0 0 1"/>',
+        f'<joint name="payload_yaw" type="hinge" axis="0 0 1" stiffness="{g.kpsi_n_m_per_rad}"'
+        f' damping="{g.kd_n_s_per_m}"/>',
+    )
+    return head + "\n".join(kids) + "\n    </body>\n  </worldbody>\n</mujoco>\n"
+
+
+def tendon_agreement(cfg: RunConfig, u: np.ndarray, eulerdamp: bool) -> dict[str, float]:
+    """Tendon model vs the exact plant on ``u``: payload path difference (m) and relative
+    differences of J_imb_mean, V_ss_mean, V_peak_slope (tendon forces, linearised law)."""
+    exact = Plant(cfg).simulate(u)
+    g = geometry(cfg.plant, cfg.n_robots)
+    m = mujoco.MjModel.from_xml_string(tendon_xml(cfg, eulerdamp))
+    d = mujoco.MjData(m)
+    stride = Plant(cfg).stride()
+    q, v = np.empty((exact.time_s.size, m.nq)), np.empty((exact.time_s.size, m.nv))
+    for j in range(exact.time_s.size):
+        q[j], v[j] = d.qpos, d.qvel
+        for k in range(j * stride, (j + 1) * stride):
+            d.qfrc_applied[3:] = g.prop_per_robot_n * u[k].ravel()
+            mujoco.mj_step(m, d)
+    rb, psi, w = g.attach_b_m, q[:, 2:3], v[:, 2:3]
+    pos_err = np.stack(
+        [q[:, 3::2] - q[:, 0:1] - rb[:, 0] + psi * rb[:, 1],
+         q[:, 4::2] - q[:, 1:2] - rb[:, 1] - psi * rb[:, 0]], axis=-1)  # fmt: skip
+    vel_err = np.stack(
+        [v[:, 3::2] - v[:, 0:1] + w * rb[:, 1], v[:, 4::2] - v[:, 1:2] - w * rb[:, 0]], axis=-1
+    )
+    force = -g.kp_n_per_m * pos_err - g.kd_n_s_per_m * vel_err + g.prop_per_robot_n * u[::stride]
+    a = control_metrics(exact.time_s, exact.force_n, exact.pos_err_m, exact.vel_err_m_s, cfg)
+    b = control_metrics(exact.time_s, force, pos_err, vel_err, cfg)
+    out = {"path_m": float(np.abs(q[:, :2] - exact.payload_pose[:, :2]).max())}
+    out.update({k: abs(b[k] / a[k] - 1.0) for k in ("J_imb_mean", "V_ss_mean", "V_peak_slope")})
+    return out
+
+
+def candidates(ns: list[int], repeat: int) -> None:
+    print("\ncandidates (bare mj_step(nstep), zero force; x = ratio to the floor):")
+    for n in ns:
+        cfg = scenario_config("S2", n_robots=n)
+        n_steps = int(round(cfg.horizon_s / cfg.plant.timestep_s))
+        xmls = {
+            "tendons": tendon_xml(cfg, eulerdamp=False),
+            "tendons+eulerdamp": tendon_xml(cfg, eulerdamp=True),
+            "children": child_xml(cfg),
+        }
+        fns = {"floor": Stepper(floor_model(cfg), n_steps)}
+        for key, xml in xmls.items():
+            fns[key] = Stepper(mujoco.MjModel.from_xml_string(xml), n_steps)
+        t = interleaved(fns, repeat)
+        ratios = " | ".join(f"{k} {t[k] / t['floor']:.2f}x" for k in xmls)
+        print(f"  N={n:2d} floor {t['floor']:.3f} s | {ratios}")
+        u = stale_commands(cfg, np.random.default_rng(0))
+        for eulerdamp in (False, True):
+            agree = tendon_agreement(cfg, u, eulerdamp)
+            print(
+                f"        tendons{'+eulerdamp' if eulerdamp else ''} vs exact: path "
+                f"{agree['path_m']:.1e} m, J_imb_mean {agree['J_imb_mean']:.1e}, V_ss_mean "
+                f"{agree['V_ss_mean']:.1e}, V_peak_slope {agree['V_peak_slope']:.1e} (relative)"
+            )
+
+
+def reference(repeat: int) -> None:
+    cfg = scenario_config("S2", n_robots=4)
+    u = stale_commands(cfg, np.random.default_rng(0))
+    n, n_ref = u.shape[0], 10000
+    ref = ReferencePlant(cfg.plant, cfg.n_robots)
+    t_ref = best_of(max(1, repeat - 1), lambda: ref.run(u[:n_ref], stride=10)) * n / n_ref
+    plant = Plant(cfg)
+    t_plant = best_of(repeat, lambda: plant.simulate(u))
+    print(
+        f"\nreference (Python loop, N=4, 10 s scaled to 200 s) {t_ref:.3f} s = "
+        f"{t_ref / t_plant:.1f}x Plant.simulate ({cfg.plant.coupling})"
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--horizon-s", type=float, default=200.0)
-    ap.add_argument("--ref-horizon-s", type=float, default=10.0)
+    ap.add_argument("--n", type=int, nargs="+", default=[4, 8, 12])
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--candidates", action="store_true")
+    ap.add_argument("--reference", action="store_true")
     args = ap.parse_args()
-    cfg = RunConfig(mission=MissionConfig(n_segments=int(round(args.horizon_s / 10.0))))
-    plant = Plant(cfg)
-    n = plant.n_steps
-    u = stale_commands(cfg, np.random.default_rng(0))
-
-    m = plant.model
-    d = mujoco.MjData(m)
-
-    def bare() -> None:
-        mujoco.mj_resetData(m, d)
-        mujoco.mj_step(m, d, nstep=n)
-
-    t_bare = best_of(args.repeat, bare)
-    t_plant = best_of(args.repeat, lambda: plant.simulate(u))
-
-    n_ref = int(round(args.ref_horizon_s / cfg.plant.timestep_s))
-    ref = ReferencePlant(cfg.plant, cfg.n_robots)
-    t_ref_short = best_of(max(1, args.repeat - 1), lambda: ref.run(u[:n_ref], stride=10))
-    t_ref = t_ref_short * n / n_ref
-
-    t_np_short = best_of(1, lambda: numpy_style_run(ref, u[:n_ref]))
-    t_np = t_np_short * n / n_ref
-
-    print(f"N=4, {args.horizon_s:g} s at dt={plant.timestep_s:g} s ({n} steps)")
-    print(f"(a) bare mj_step(nstep)      {t_bare:8.3f} s  ({1e6 * t_bare / n:.2f} us/step)")
-    print(f"(b) carrynet Plant.simulate  {t_plant:8.3f} s  ({1e6 * t_plant / n:.2f} us/step)")
-    print(
-        f"(c) reference (Python loop)  {t_ref:8.3f} s  (measured {t_ref_short:.3f} s over "
-        f"{args.ref_horizon_s:g} s, scaled x{n / n_ref:g})"
-    )
-    print(f"(c') reference, numpy-per-robot style {t_np:8.3f} s (scaled the same way)")
-    print(f"carrynet / bare      = {t_plant / t_bare:6.3f}   (target <= 1.25)")
-    print(f"reference / carrynet = {t_ref / t_plant:6.1f}   (target >= 8)")
-    print(f"numpy-style reference / carrynet = {t_np / t_plant:6.1f}")
+    print_table({n: measure_n(n, args.repeat) for n in args.n})
+    if args.candidates:
+        candidates(args.n, args.repeat)
+    if args.reference:
+        reference(args.repeat)
 
 
 if __name__ == "__main__":

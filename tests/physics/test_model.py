@@ -103,3 +103,23 @@ def test_callback_model_is_the_bare_model_with_userdata() -> None:
         np.testing.assert_array_equal(getattr(obj_b, leaf), getattr(obj_c, leaf))
     with pytest.raises(ValueError, match="coupling must be"):
         build_model(P, 4, coupling="tendons")
+
+
+def test_visual_false_keeps_the_dynamics() -> None:
+    """Without light, geoms and sites the model has the same bodies, joints and damping (the
+    benchmark's floor, and the callback plant's model); the actuators keep their sites."""
+    full = build_model(P, 4, actuators=False)
+    bare = build_model(P, 4, actuators=False, visual=False)
+    assert bare.ngeom == 0 and bare.nsite == 0 and bare.nlight == 0 and full.ngeom == 6
+    np.testing.assert_array_equal(full.body_mass, bare.body_mass)
+    np.testing.assert_array_equal(full.dof_damping, bare.dof_damping)
+    act = build_model(P, 4, coupling="actuators", visual=False)
+    assert act.ngeom == 0 and act.nsite == 8 and act.nu == 17
+    rng = np.random.default_rng(0)
+    datas = [mujoco.MjData(m) for m in (full, bare)]
+    for _ in range(50):
+        f = rng.normal(size=full.nv)
+        for m, d in zip((full, bare), datas, strict=True):
+            d.qfrc_applied[:] = f
+            mujoco.mj_step(m, d)
+    np.testing.assert_array_equal(datas[0].qpos, datas[1].qpos)

@@ -134,7 +134,12 @@ def _g(x: float) -> str:
 
 
 def model_xml(
-    plant: PlantConfig, n_robots: int, *, actuators: bool = True, coupling: str | None = None
+    plant: PlantConfig,
+    n_robots: int,
+    *,
+    actuators: bool = True,
+    coupling: str | None = None,
+    visual: bool = True,
 ) -> str:
     """MJCF of the team, coupled as ``coupling`` (default ``plant.coupling``):
 
@@ -144,12 +149,15 @@ def model_xml(
       compiled coupling callback (:mod:`carrynet.physics.callback`), which applies all forces.
 
     ``actuators=False`` gives the bare bodies/joints/damping model (any ``coupling``) used by
-    the plain reference implementation (forces then come through ``qfrc_applied``) and as the
-    benchmark's floor."""
+    the plain reference implementation (forces then come through ``qfrc_applied``).
+    ``visual=False`` leaves out what only rendering needs (light, geoms, and the sites unless
+    the actuators use them); the dynamics are unchanged (explicit inertias, no contacts).
+    ``actuators=False, visual=False`` is the benchmark's floor: bodies, joints and damping."""
     coupling = plant.coupling if coupling is None else coupling
     if coupling not in ("actuators", "callback"):
         raise ValueError(f"coupling must be 'actuators' or 'callback', got {coupling!r}")
     geo = geometry(plant, n_robots)
+    sites = visual or (actuators and coupling == "actuators")
     half = geo.box_side_m / 2.0
     hh = geo.box_height_m / 2.0
     izz = geo.box_yaw_inertia_kg_m2
@@ -195,6 +203,10 @@ def model_xml(
             f'      <site name="robot{i}" pos="0 0 0" size="0.03"/>',
             "    </body>",
         ]
+    if not visual:
+        lines = [x for x in lines if not x.lstrip().startswith(("<light", "<geom"))]
+    if not sites:
+        lines = [x for x in lines if not x.lstrip().startswith("<site")]
     lines.append("  </worldbody>")
     if actuators:
         lines += _coupling_xml(geo, coupling)
@@ -231,8 +243,13 @@ def _coupling_xml(geo: Geometry, coupling: str) -> list[str]:
 
 
 def build_model(
-    plant: PlantConfig, n_robots: int, *, actuators: bool = True, coupling: str | None = None
+    plant: PlantConfig,
+    n_robots: int,
+    *,
+    actuators: bool = True,
+    coupling: str | None = None,
+    visual: bool = True,
 ) -> mujoco.MjModel:
     """Compile :func:`model_xml`."""
-    xml = model_xml(plant, n_robots, actuators=actuators, coupling=coupling)
+    xml = model_xml(plant, n_robots, actuators=actuators, coupling=coupling, visual=visual)
     return mujoco.MjModel.from_xml_string(xml)

@@ -136,7 +136,9 @@ class Plant:
         self.coupling = cfg.plant.coupling
         if self.coupling == "callback":
             import carrynet.physics.callback  # noqa: F401 - compiles the callback (once)
-        self.model = build_model(cfg.plant, cfg.n_robots)
+        # the callback needs neither sites nor geoms: only bodies, joints and damping
+        visual = self.coupling != "callback"
+        self.model = build_model(cfg.plant, cfg.n_robots, visual=visual)
         self.timestep_s = float(self.model.opt.timestep)
         self.n_steps = int(round(cfg.horizon_s / self.timestep_s))
         self.chunk_s = chunk_s
