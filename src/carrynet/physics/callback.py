@@ -61,7 +61,7 @@ C_BAD_K, C_BAD_KIND, C_BAD_ROBOT, C_BAD_ERR = range(13, 17)  # guard: first bad 
 C_LAST_K, C_LAST_WORST = 17, 18  # step of the last state seen, its farthest robot
 C_OUT = 19  # 7 trace array addresses: pose, vel, robot pos, robot vel, force, pos/vel error
 C_R = 26  # 2N body-frame attachment offsets
-BAD_NONE, BAD_FORMATION, BAD_NONFINITE = 0, 1, 2
+BAD_FORMATION, BAD_NONFINITE = 1, 2  # C_BAD_KIND
 
 
 class Layout(NamedTuple):
@@ -322,15 +322,23 @@ class Context:
         self.set_commands(None, 0)
 
     def bind_trace(self, arrays: list[np.ndarray]) -> None:
-        """The 7 C-contiguous float64 trace arrays the callback fills (rows = ``rows``)."""
+        """The 7 trace arrays the callback fills, C-contiguous float64: payload pose and
+        velocity (rows, 3), robot position, velocity, force, position and velocity error
+        (rows, N, 2)."""
+        rows, nr = int(self.array[C_ROWS]), int(self.array[C_N])
+        shapes = [(rows, 3)] * 2 + [(rows, nr, 2)] * 5
+        if [a.shape for a in arrays] != shapes or not all(_is_f64_c(a) for a in arrays):
+            raise ValueError(f"Context.bind_trace: need C-contiguous float64 arrays {shapes}")
         for a, arr in enumerate(arrays):
-            assert arr.flags.c_contiguous and arr.dtype == np.float64
             self.array[C_OUT + a] = float(arr.ctypes.data)
         self._keep = list(arrays)
 
     def set_commands(self, u: np.ndarray | None, k0: int) -> None:
-        """Command table ``u`` (k, N, 2) C-contiguous float64 for steps ``k0 .. k0+k-1``
-        (``None``: no propulsion)."""
+        """Command table ``u`` (k, N, 2) C-contiguous float64 (unit directions) for steps
+        ``k0 .. k0+k-1``; ``None``: no propulsion."""
+        nr = int(self.array[C_N])
+        if u is not None and (u.ndim != 3 or u.shape[1:] != (nr, 2) or not _is_f64_c(u)):
+            raise ValueError(f"Context.set_commands: need a C-contiguous float64 (k, {nr}, 2)")
         self._u = np.zeros(2) if u is None else u
         self.array[C_U] = float(self._u.ctypes.data)
         self.array[C_K0] = k0
@@ -347,6 +355,10 @@ class Context:
         """``(step, robot)``: the last state the callback saw and its robot farthest from
         its grasp."""
         return int(self.array[C_LAST_K]), int(self.array[C_LAST_WORST])
+
+
+def _is_f64_c(a: np.ndarray) -> bool:
+    return a.dtype == np.float64 and a.flags.c_contiguous
 
 
 @contextlib.contextmanager

@@ -417,7 +417,6 @@ class _CallbackRun(PlantRun):
         limit = plant.cfg.plant.max_formation_error_m
         self._ctx = callback.Context(plant.geometry, limit, plant.timestep_s, stride, t_count)
         self._ctx.bind_trace(self._arrays)
-        self._attached = callback.attached
 
     @property
     def qpos(self) -> np.ndarray:
@@ -430,10 +429,12 @@ class _CallbackRun(PlantRun):
         return self._data.qvel
 
     def _advance(self, u: np.ndarray) -> None:
+        from carrynet.physics import callback
+
         m, d, k0, k = self.plant.model, self._data, self.steps_done, u.shape[0]
         self._ctx.set_commands(np.ascontiguousarray(u, dtype=np.float64), k0)
         try:
-            with self._attached(d, self._ctx):
+            with callback.attached(d, self._ctx):
                 mujoco.mj_step(m, d, nstep=k)
                 mujoco.mj_forward(m, d)  # the guard sees the final state too
         finally:
@@ -444,12 +445,14 @@ class _CallbackRun(PlantRun):
     def _check(self, k_end: int) -> None:
         """Raise :class:`PlantDiverged` for the first bad state the callback recorded, or when
         MuJoCo reset the data (its clock then disagrees with ``k_end``)."""
+        from carrynet.physics import callback
+
         p, dt = self.plant, self.plant.timestep_s
         bad = self._ctx.violation()
         if bad is not None:
             step, kind, robot, err = bad
             limit = p.cfg.plant.max_formation_error_m
-            if kind == 1:
+            if kind == callback.BAD_FORMATION:
                 what = (
                     f"robot {robot} formation error {err:.3g} m exceeds "
                     f"plant.max_formation_error_m={limit:g}"
