@@ -29,8 +29,9 @@ sees carrynet's callback, which does nothing for it.
 
 The byte offsets of the ``mjData`` / ``mjModel`` fields the callback reads are found once per
 process on a probe model (:func:`probe_layout`, checked against the arrays' addresses) and are
-compiled into the callback as constants; compiling takes about half a second, at the first
-import of this module (no on-disk cache: the constants depend on the MuJoCo build).
+compiled into the thin cfunc as constants, at the first import of this module: about 0.2 s
+once numba is loaded (the force kernel it calls is cached on disk by numba; the cfunc is not,
+since its constants depend on the MuJoCo build).
 """
 
 from __future__ import annotations

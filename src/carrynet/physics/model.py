@@ -9,7 +9,7 @@ conaffinity = 0``); gravity plays no role.
 
     [payload x, payload y, payload yaw, robot0 x, robot0 y, robot1 x, ...]
 
-Actuator layout (``nu = 4 N + 1``)::
+With ``plant.coupling = "actuators"``, actuator layout (``nu = 4 N + 1``)::
 
     [prop0 x, prop0 y, ..., prop(N-1) y,            motors on the robot slides, ctrl = force N
      spring0 x, spring0 y, ..., spring(N-1) y,       site -> refsite spring-dampers [A10]
@@ -17,6 +17,10 @@ Actuator layout (``nu = 4 N + 1``)::
 
 Sensor layout (``nsensordata = 2 N``): ``jointactuatorfrc`` of robot i's x and y slide, i.e.
 the total applied force ``F_i`` (spring-damper + propulsion) in the world frame.
+
+With ``plant.coupling = "callback"`` (default) the model has no actuators or sensors, only
+``nuserdata = 2``: the compiled callback of :mod:`carrynet.physics.callback` applies every
+force.
 """
 
 from __future__ import annotations
