@@ -161,7 +161,21 @@ def model_xml(
     if coupling not in ("actuators", "callback"):
         raise ValueError(f"coupling must be 'actuators' or 'callback', got {coupling!r}")
     geo = geometry(plant, n_robots)
-    sites = visual or (actuators and coupling == "actuators")
+    lines = _bodies_xml(plant, geo)
+    if not visual:
+        lines = [x for x in lines if not x.lstrip().startswith(("<light", "<geom"))]
+    if not (visual or (actuators and coupling == "actuators")):  # sites: only the actuators'
+        lines = [x for x in lines if not x.lstrip().startswith("<site")]
+    lines.append("  </worldbody>")
+    if actuators:
+        lines += _coupling_xml(geo, coupling)
+    lines.append("</mujoco>")
+    return "\n".join(lines) + "\n"
+
+
+def _bodies_xml(plant: PlantConfig, geo: Geometry) -> list[str]:
+    """MJCF lines from ``<mujoco>`` to the last robot body: options, payload, robots (with
+    their light, geoms and sites)."""
     half = geo.box_side_m / 2.0
     hh = geo.box_height_m / 2.0
     izz = geo.box_yaw_inertia_kg_m2
@@ -207,15 +221,7 @@ def model_xml(
             f'      <site name="robot{i}" pos="0 0 0" size="0.03"/>',
             "    </body>",
         ]
-    if not visual:
-        lines = [x for x in lines if not x.lstrip().startswith(("<light", "<geom"))]
-    if not sites:
-        lines = [x for x in lines if not x.lstrip().startswith("<site")]
-    lines.append("  </worldbody>")
-    if actuators:
-        lines += _coupling_xml(geo, coupling)
-    lines.append("</mujoco>")
-    return "\n".join(lines) + "\n"
+    return lines
 
 
 def _coupling_xml(geo: Geometry, coupling: str) -> list[str]:
