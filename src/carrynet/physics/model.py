@@ -9,7 +9,7 @@ conaffinity = 0``); gravity plays no role.
 
     [payload x, payload y, payload yaw, robot0 x, robot0 y, robot1 x, ...]
 
-Actuator layout (``nu = 4 N + 1``)::
+With ``plant.coupling = "actuators"``, actuator layout (``nu = 4 N + 1``)::
 
     [prop0 x, prop0 y, ..., prop(N-1) y,            motors on the robot slides, ctrl = force N
      spring0 x, spring0 y, ..., spring(N-1) y,       site -> refsite spring-dampers [A10]
@@ -17,6 +17,10 @@ Actuator layout (``nu = 4 N + 1``)::
 
 Sensor layout (``nsensordata = 2 N``): ``jointactuatorfrc`` of robot i's x and y slide, i.e.
 the total applied force ``F_i`` (spring-damper + propulsion) in the world frame.
+
+With ``plant.coupling = "callback"`` (default) the model has no actuators or sensors, only
+``nuserdata = 2``: the compiled callback of :mod:`carrynet.physics.callback` applies every
+force.
 """
 
 from __future__ import annotations
@@ -133,10 +137,45 @@ def _g(x: float) -> str:
     return repr(float(x))
 
 
-def model_xml(plant: PlantConfig, n_robots: int, *, actuators: bool = True) -> str:
-    """MJCF of the team. ``actuators=False`` gives the bare bodies/joints/damping model used by
-    the plain reference implementation (forces then come through ``qfrc_applied``)."""
+def model_xml(
+    plant: PlantConfig,
+    n_robots: int,
+    *,
+    actuators: bool = True,
+    coupling: str | None = None,
+    visual: bool = True,
+) -> str:
+    """MJCF of the team, coupled as ``coupling`` (default ``plant.coupling``):
+
+    - ``"actuators"``: the site/refsite spring-damper actuators, yaw actuator, propulsion
+      motors and force sensors described above;
+    - ``"callback"``: the bodies, joints and damping only, with ``nuserdata = 2`` for the
+      compiled coupling callback (:mod:`carrynet.physics.callback`), which applies all forces.
+
+    ``actuators=False`` gives the bare bodies/joints/damping model (any ``coupling``) used by
+    the plain reference implementation (forces then come through ``qfrc_applied``).
+    ``visual=False`` leaves out what only rendering needs (light, geoms, and the sites unless
+    the actuators use them); the dynamics are unchanged (explicit inertias, no contacts).
+    ``actuators=False, visual=False`` is the benchmark's floor: bodies, joints and damping."""
+    coupling = plant.coupling if coupling is None else coupling
+    if coupling not in ("actuators", "callback"):
+        raise ValueError(f"coupling must be 'actuators' or 'callback', got {coupling!r}")
     geo = geometry(plant, n_robots)
+    lines = _bodies_xml(plant, geo)
+    if not visual:
+        lines = [x for x in lines if not x.lstrip().startswith(("<light", "<geom"))]
+    if not (visual or (actuators and coupling == "actuators")):  # sites: only the actuators'
+        lines = [x for x in lines if not x.lstrip().startswith("<site")]
+    lines.append("  </worldbody>")
+    if actuators:
+        lines += _coupling_xml(geo, coupling)
+    lines.append("</mujoco>")
+    return "\n".join(lines) + "\n"
+
+
+def _bodies_xml(plant: PlantConfig, geo: Geometry) -> list[str]:
+    """MJCF lines from ``<mujoco>`` to the last robot body: options, payload, robots (with
+    their light, geoms and sites)."""
     half = geo.box_side_m / 2.0
     hh = geo.box_height_m / 2.0
     izz = geo.box_yaw_inertia_kg_m2
@@ -182,34 +221,45 @@ def model_xml(plant: PlantConfig, n_robots: int, *, actuators: bool = True) -> s
             f'      <site name="robot{i}" pos="0 0 0" size="0.03"/>',
             "    </body>",
         ]
-    lines.append("  </worldbody>")
-    if actuators:
-        kp, kd = geo.kp_n_per_m, geo.kd_n_s_per_m
-        lines.append("  <actuator>")
-        for i in range(n_robots):
-            for ax in "xy":
-                lines.append(f'    <motor name="prop{i}_{ax}" joint="robot{i}_{ax}" gear="1"/>')
-        for i in range(n_robots):
-            for ax, gear in (("x", "1 0 0 0 0 0"), ("y", "0 1 0 0 0 0")):
-                lines.append(
-                    f'    <general name="spring{i}_{ax}" site="robot{i}" refsite="attach{i}"'
-                    f' gear="{gear}" gainprm="0" biastype="affine"'
-                    f' biasprm="0 {_g(-kp)} {_g(-kd)}"/>'
-                )
-        lines.append(
-            '    <general name="yaw" joint="payload_yaw" gainprm="0" biastype="affine"'
-            f' biasprm="0 {_g(-geo.kpsi_n_m_per_rad)} {_g(-kd)}"/>'
-        )
-        lines.append("  </actuator>")
-        lines.append("  <sensor>")
-        for i in range(n_robots):
-            for ax in "xy":
-                lines.append(f'    <jointactuatorfrc name="force{i}_{ax}" joint="robot{i}_{ax}"/>')
-        lines.append("  </sensor>")
-    lines.append("</mujoco>")
-    return "\n".join(lines) + "\n"
+    return lines
 
 
-def build_model(plant: PlantConfig, n_robots: int, *, actuators: bool = True) -> mujoco.MjModel:
+def _coupling_xml(geo: Geometry, coupling: str) -> list[str]:
+    """MJCF lines of the coupling elements after ``</worldbody>``."""
+    if coupling == "callback":
+        return ['  <size nuserdata="2"/>']
+    kp, kd = geo.kp_n_per_m, geo.kd_n_s_per_m
+    lines = ["  <actuator>"]
+    for i in range(geo.n_robots):
+        for ax in "xy":
+            lines.append(f'    <motor name="prop{i}_{ax}" joint="robot{i}_{ax}" gear="1"/>')
+    for i in range(geo.n_robots):
+        for ax, gear in (("x", "1 0 0 0 0 0"), ("y", "0 1 0 0 0 0")):
+            lines.append(
+                f'    <general name="spring{i}_{ax}" site="robot{i}" refsite="attach{i}"'
+                f' gear="{gear}" gainprm="0" biastype="affine"'
+                f' biasprm="0 {_g(-kp)} {_g(-kd)}"/>'
+            )
+    lines.append(
+        '    <general name="yaw" joint="payload_yaw" gainprm="0" biastype="affine"'
+        f' biasprm="0 {_g(-geo.kpsi_n_m_per_rad)} {_g(-kd)}"/>'
+    )
+    lines += ["  </actuator>", "  <sensor>"]
+    for i in range(geo.n_robots):
+        for ax in "xy":
+            lines.append(f'    <jointactuatorfrc name="force{i}_{ax}" joint="robot{i}_{ax}"/>')
+    lines.append("  </sensor>")
+    return lines
+
+
+def build_model(
+    plant: PlantConfig,
+    n_robots: int,
+    *,
+    actuators: bool = True,
+    coupling: str | None = None,
+    visual: bool = True,
+) -> mujoco.MjModel:
     """Compile :func:`model_xml`."""
-    return mujoco.MjModel.from_xml_string(model_xml(plant, n_robots, actuators=actuators))
+    xml = model_xml(plant, n_robots, actuators=actuators, coupling=coupling, visual=visual)
+    return mujoco.MjModel.from_xml_string(xml)
