@@ -6,7 +6,10 @@ redesign (``tests/fixtures``, written by ``carrynet reproduce`` at commit 9ab191
 
 Each row is one run's summary; the run is redone from its experiment cell and compared
 exactly (no tolerance). Cell names follow today's configuration keys (``sampling.kp`` became
-``sampling.params.kp``).
+``sampling.params.kp``). The plant's recorded numbers come from the site/refsite actuator
+coupling, kept as ``plant.coupling = "actuators"``: with it they are bit-identical; the default
+compiled-callback coupling evaluates the same force law in another order, so its numbers agree to
+rounding (``docs/model.md`` §6).
 """
 
 from __future__ import annotations
@@ -35,15 +38,14 @@ def _rows(name: str) -> pd.DataFrame:
     return df
 
 
-def _check(rows: pd.DataFrame, comm_only: bool) -> None:
+def _check(rows: pd.DataFrame, comm_only: bool, extra=None, rel: float = 0.0) -> None:
     exps = paper_experiments()
     plants = Plants()
     metrics = [c for c in rows.columns if c not in _ID]
     for _, row in rows.iterrows():
         cell = exps[row["experiment"]].cell(row["cell"])
-        summary = run_config(
-            cell.config(int(row["seed"])), comm_only=comm_only, plants=plants
-        ).summary
+        cfg = cell.config(int(row["seed"]), extra)
+        summary = run_config(cfg, comm_only=comm_only, plants=plants).summary
         air = summary.pop("airtime_s")
         summary.update({f"airtime_s_r{i}": a for i, a in enumerate(air)})
         for m in metrics:
@@ -52,6 +54,8 @@ def _check(rows: pd.DataFrame, comm_only: bool) -> None:
                 assert got is None or math.isnan(got), (row["cell"], row["seed"], m)
             elif isinstance(want, (list, np.ndarray)):
                 assert list(got) == list(want), (row["cell"], row["seed"], m)
+            elif rel:
+                assert got == pytest.approx(want, rel=rel, abs=1e-15), (row["cell"], m, got, want)
             else:
                 assert got == want, (row["cell"], row["seed"], m, got, want)
 
@@ -61,7 +65,13 @@ def test_every_experiment_comm_only_bit_identical():
 
 
 def test_main_with_plant_bit_identical():
-    _check(_rows("regression_main_2seeds_plant.parquet"), comm_only=False)
+    rows = _rows("regression_main_2seeds_plant.parquet")
+    _check(rows, comm_only=False, extra={"plant.coupling": "actuators"})
+
+
+def test_main_with_the_default_callback_plant_agrees_to_rounding():
+    # measured: worst relative difference 6.5e-10 (V_ss_max); the network numbers are exact
+    _check(_rows("regression_main_2seeds_plant.parquet"), comm_only=False, rel=1e-8)
 
 
 @pytest.mark.parametrize("name", ["regression_all_2seeds_comm.parquet"])
