@@ -29,7 +29,7 @@ sees carrynet's callback, which does nothing for it.
 
 The byte offsets of the ``mjData`` / ``mjModel`` fields the callback reads are found once per
 process on a probe model (:func:`probe_layout`, checked against the arrays' addresses) and are
-compiled into the thin cfunc as constants, at the first import of this module: about 0.2 s
+compiled into the thin cfunc as constants, on the first simulation of the process: about 0.2 s
 once numba is loaded (the force kernel it calls is cached on disk by numba; the cfunc is not,
 since its constants depend on the MuJoCo build).
 """
@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import functools
 import threading
 from collections.abc import Iterator
 from typing import NamedTuple
@@ -263,9 +264,11 @@ def _compile(lay: Layout):
     return passive
 
 
-LAYOUT = probe_layout()
-#: The compiled callback (keep a reference: MuJoCo holds only its address).
-PASSIVE = _compile(LAYOUT)
+@functools.cache
+def passive():
+    """The compiled callback, built on first use (about 0.2 s) and kept for the process:
+    MuJoCo holds only its address, so a reference must live as long as it may be called."""
+    return _compile(probe_layout())
 
 
 # ---- installing -------------------------------------------------------------------------------
@@ -282,7 +285,7 @@ class _Slot:
         with self._lock:
             if self._users == 0:
                 self._previous = mujoco.get_mjcb_passive()
-                mujoco.set_mjcb_passive(PASSIVE.ctypes)
+                mujoco.set_mjcb_passive(passive().ctypes)
             self._users += 1
         try:
             yield

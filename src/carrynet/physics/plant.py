@@ -32,6 +32,7 @@ from mujoco import rollout as mj_rollout
 from carrynet.config import RunConfig
 from carrynet.errors import ConfigError, SimulationError
 from carrynet.mission import command
+from carrynet.physics import callback
 from carrynet.physics.model import ROBOT_DOF0, Geometry, build_model, geometry
 
 _FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -136,7 +137,7 @@ class Plant:
         self.geometry = geometry(cfg.plant, cfg.n_robots)
         self.coupling = cfg.plant.coupling
         if self.coupling == "callback":
-            import carrynet.physics.callback  # noqa: F401 - compiles the callback (once)
+            callback.passive()  # compiles the callback (once per process) on a probe model
         # the callback needs neither sites nor geoms: only bodies, joints and damping
         visual = self.coupling != "callback"
         self.model = build_model(cfg.plant, cfg.n_robots, visual=visual)
@@ -219,8 +220,6 @@ class Plant:
         """Context in which ``data`` (of :attr:`model`) feels the coupling forces."""
         if self.coupling != "callback":
             return contextlib.nullcontext()
-        from carrynet.physics import callback
-
         ctx = callback.Context(self.geometry, self.cfg.plant.max_formation_error_m, self.timestep_s)
         return callback.attached(data, ctx)
 
@@ -407,8 +406,6 @@ class _CallbackRun(PlantRun):
     checks the guard at every state (the final one through an ``mj_forward``)."""
 
     def __init__(self, plant: Plant, stride: int) -> None:
-        from carrynet.physics import callback
-
         super().__init__(plant, stride)
         n, nr = plant.n_steps, plant.n_robots
         t_count = -(-n // stride)
@@ -430,8 +427,6 @@ class _CallbackRun(PlantRun):
         return self._data.qvel
 
     def _advance(self, u: np.ndarray) -> None:
-        from carrynet.physics import callback
-
         m, d, k0, k = self.plant.model, self._data, self.steps_done, u.shape[0]
         self._ctx.set_commands(np.ascontiguousarray(u, dtype=np.float64), k0)
         try:
@@ -446,8 +441,6 @@ class _CallbackRun(PlantRun):
     def _check(self, k_end: int) -> None:
         """Raise :class:`PlantDiverged` for the first bad state the callback recorded, or when
         MuJoCo reset the data (its clock then disagrees with ``k_end``)."""
-        from carrynet.physics import callback
-
         p, dt = self.plant, self.plant.timestep_s
         bad = self._ctx.violation()
         if bad is not None:
