@@ -29,7 +29,8 @@ from carrynet.cli.common import CommOnlyOpt, PluginOpt, err, fail, parse_sets, s
 from carrynet.config import parse_override
 from carrynet.errors import ConfigError
 from carrynet.experiments.definitions import EXPERIMENT_NAMES
-from carrynet.experiments.study import DEFAULT_SEEDS, StudyResult
+from carrynet.experiments.studies import STUDIES, get_study
+from carrynet.experiments.study import DEFAULT_SEEDS, StudyResult, run_named_study
 from carrynet.experiments.study import reproduce as run_reproduce
 from carrynet.experiments.study import sweep as run_sweep
 from carrynet.report.build import build_report
@@ -270,7 +271,48 @@ def sweep(
     )
 
 
+def study(
+    ctx: typer.Context,
+    name: Annotated[str, typer.Argument(help=f"The study: {', '.join(STUDIES)}.")],
+    seeds: SeedsOpt = DEFAULT_SEEDS,
+    out: Annotated[
+        Path | None, typer.Option("--out", "-o", help="Result directory (default study_NAME).")
+    ] = None,
+    executor: ExecutorOpt = "local",
+    jobs: JobsOpt = None,
+    comm_only: Annotated[
+        bool | None,
+        typer.Option(
+            "--comm-only/--with-plant",
+            help="Override the study's choice (the plant runs for 'burst' only).",
+        ),
+    ] = None,
+    horizon_s: HorizonOpt = None,
+    retry_failed: RetryOpt = False,
+    no_report: Annotated[
+        bool, typer.Option("--no-report", help="Do not build the report at the end.")
+    ] = False,
+    traces: TracesOpt = "first",
+    plugins: PluginOpt = None,
+) -> None:
+    """Run a study beyond the paper into a result store (resumable), then its report.
+
+    \b
+    Studies:
+      burst     Gilbert-Elliott bursts 1, 2, 5, 10 packets vs Bernoulli (S0, S1, S2; plant)
+      handover  negotiated slot handover 0, 1, 2, 5 frames vs T_rot 2.5..40 s (S2)
+      clock     clock offset sigma 0..2 guards (S0)
+      oracle    S0, S1 (FF+PI), S2 and the oracle schedule, nominal and harsh
+    \b
+    Example:
+      carrynet study burst --seeds 10 --out burst
+    """
+    get_study(name)  # an unknown name is refused before anything is written
+    _run(ctx, run_named_study, name, out, with_report=not no_report)
+
+
 def register(app: typer.Typer) -> None:
-    """Add ``reproduce`` and ``sweep`` to the carrynet command line."""
+    """Add ``reproduce``, ``sweep`` and ``study`` to the carrynet command line."""
     app.command()(reproduce)
     app.command()(sweep)
+    app.command()(study)

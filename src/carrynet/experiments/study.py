@@ -37,6 +37,7 @@ from carrynet.experiments.manifest import (
     environment,
     now,
 )
+from carrynet.experiments.studies import get_study
 from carrynet.store.layout import run_key
 from carrynet.store.tables import build_runs_table, build_summary_table
 from carrynet.store.writer import StoreWriter
@@ -345,6 +346,42 @@ def sweep(
         executor=executor,
         jobs=jobs,
         comm_only=comm_only,
+        retry_failed=retry_failed,
+        progress=progress,
+        command=command,
+        plugins=plugins,
+        traces=traces,
+    )
+
+
+def run_named_study(
+    name: str,
+    out_dir: str | Path | None = None,
+    *,
+    seeds: int = DEFAULT_SEEDS,
+    executor: str = "local",
+    jobs: int | None = None,
+    comm_only: bool | None = None,
+    horizon_s: float | None = None,
+    retry_failed: bool = False,
+    progress: Progress | None = None,
+    command: list[str] | dict[str, Any] | None = None,
+    plugins: tuple[str, ...] = (),
+    traces: str = "first",
+) -> StudyResult:
+    """Run the study ``name`` of :mod:`carrynet.experiments.studies` (``carrynet study``) into
+    ``out_dir`` (default ``study_<name>``). ``comm_only`` defaults to the study's own choice
+    (the plant runs only for the studies that measure it)."""
+    st = get_study(name)
+    return _named_study(
+        f"study:{name}",
+        st.experiments(),
+        horizon_s=horizon_s,
+        seeds=seeds,
+        out_dir=out_dir or f"study_{name}",
+        executor=executor,
+        jobs=jobs,
+        comm_only=(not st.plant) if comm_only is None else comm_only,
         retry_failed=retry_failed,
         progress=progress,
         command=command,

@@ -20,6 +20,7 @@ import pandas as pd
 from carrynet._version import __version__
 from carrynet.report import figures, tables
 from carrynet.report.claims import DIFFERS, MISSING, REPRODUCED, VERDICT_RULE
+from carrynet.report.findings import findings
 from carrynet.store.reader import StoreReader
 
 
@@ -48,6 +49,16 @@ def build_report(out_dir: str | Path, *, progress: Callable[[str], None] | None 
             entry["missing"] = str(exc)
         figs.append(entry)
         say(f"figure {spec.name}: {entry['missing'] or 'ok'} ({time.perf_counter() - t:.2f} s)")
+    studies = []
+    for spec in figures.STUDY_FIGURES:  # only the studies the store holds
+        try:
+            fig = figures.render(spec, store)
+        except figures.NotAvailable:
+            continue
+        png, pdf = figures.save(fig, fig_dir, spec.name)
+        size = tuple(int(round(v)) for v in fig.get_size_inches() * fig.dpi)
+        studies.append({"spec": spec, "png": png, "pdf": pdf, "missing": None, "size_px": size})
+        say(f"figure {spec.name}: ok")
     tabs: list[dict[str, Any]] = []
     for name, title, fn in tables.TABLES:
         df = fn(store)
@@ -62,6 +73,8 @@ def build_report(out_dir: str | Path, *, progress: Callable[[str], None] | None 
         "plant": store.has_plant,
         "manifest": store.manifest,
         "built_s": time.perf_counter() - t0,
+        "studies": studies,
+        "findings": findings(store),
     }
     (root / "report.md").write_text(_markdown(figs, tabs, claims, meta, root))
     out = root / "report.html"
@@ -87,6 +100,7 @@ def _markdown(figs, tabs, claims, meta, root: Path) -> str:
         f"{'with' if meta['plant'] else 'without'} plant · built in "
         f"{meta['built_s']:.1f} s",
         "",
+        *_studies_markdown(meta, root),
         "## Claims of the paper",
         "",
         f"**Verdict rule.** {VERDICT_RULE}",
@@ -117,6 +131,21 @@ def _markdown(figs, tabs, claims, meta, root: Path) -> str:
             continue
         lines += [f"### {t['title']}", "", tables.to_markdown(t["df"]), ""]
     return "\n".join(lines)
+
+
+def _studies_markdown(meta: dict[str, Any], root: Path) -> list[str]:
+    """The section of the studies beyond the paper (empty when the store has none)."""
+    if not meta["findings"] and not meta["studies"]:
+        return []
+    lines = ["## Studies beyond the paper", ""]
+    lines += [f"- **{name}.** {text}" for name, text in meta["findings"]]
+    lines.append("")
+    for f in meta["studies"]:
+        spec = f["spec"]
+        rel, pdf = (f[k].relative_to(root).as_posix() for k in ("png", "pdf"))
+        lines += [f"### {spec.title} ({spec.paper_ref})", "", f"![{spec.title}]({rel})", "",
+                  f"{_caption(spec)} ([PDF]({pdf}))", ""]  # fmt: skip
+    return lines
 
 
 def _caption(spec: figures.FigureSpec) -> str:
@@ -160,6 +189,33 @@ def _table_html(df: pd.DataFrame, verdict_col: str | None = None) -> str:
     return f"<table><thead><tr>{head}</tr></thead><tbody>{''.join(rows)}</tbody></table>"
 
 
+def _figure_html(f: dict[str, Any]) -> str:
+    spec = f["spec"]
+    title = html.escape(f"{spec.title} ({spec.paper_ref})")
+    data = base64.b64encode(f["png"].read_bytes()).decode("ascii")
+    w, h = f["size_px"]
+    rel_pdf = f"report/figures/{f['pdf'].name}"
+    return (
+        f'<figure id="fig-{spec.name}"><img alt="{html.escape(spec.title)}" '
+        f'width="{w}" height="{h}" src="data:image/png;base64,{data}">'
+        f"<figcaption><b>{title}</b>. {html.escape(_caption(spec))} "
+        f'(<a href="{rel_pdf}">PDF</a>)</figcaption></figure>'
+    )
+
+
+def _studies_html(meta: dict[str, Any]) -> list[str]:
+    if not meta["findings"] and not meta["studies"]:
+        return []
+    items = "".join(
+        f"<li><b>{html.escape(n)}.</b> {html.escape(t)}</li>" for n, t in meta["findings"]
+    )
+    return [
+        '<h2 id="studies">Studies beyond the paper</h2>',
+        f"<ul>{items}</ul>",
+        *(_figure_html(f) for f in meta["studies"]),
+    ]
+
+
 def _html(figs, tabs, claims, meta) -> str:
     parts = [
         "<!DOCTYPE html>",
@@ -171,6 +227,7 @@ def _html(figs, tabs, claims, meta) -> str:
         f"{html.escape(meta['version'])} · {meta['n_runs']} runs · "
         f"{'with' if meta['plant'] else 'without'} plant (MuJoCo) · built in "
         f"{meta['built_s']:.1f} s</p>",
+        *_studies_html(meta),
         '<h2 id="claims">Claims of the paper</h2>',
         f"<p><b>Verdict rule.</b> {html.escape(VERDICT_RULE)}</p>",
         f"<p>{html.escape(_counts(claims))}</p>",
@@ -187,15 +244,7 @@ def _html(figs, tabs, claims, meta) -> str:
                 "</figure>"
             )
             continue
-        data = base64.b64encode(f["png"].read_bytes()).decode("ascii")
-        w, h = f["size_px"]
-        rel_pdf = f"report/figures/{f['pdf'].name}"
-        parts.append(
-            f'<figure id="fig-{spec.name}"><img alt="{html.escape(spec.title)}" '
-            f'width="{w}" height="{h}" src="data:image/png;base64,{data}">'
-            f"<figcaption><b>{title}</b>. {html.escape(_caption(spec))} "
-            f'(<a href="{rel_pdf}">PDF</a>)</figcaption></figure>'
-        )
+        parts.append(_figure_html(f))
     parts.append('<h2 id="tables">Tables</h2>')
     for t in tabs:
         if t["name"] == "claims":

@@ -23,6 +23,7 @@ from carrynet.report.figures.bars import (
 )
 from carrynet.report.figures.common import COMM_ONLY, FigureSpec, NotAvailable, render, save
 from carrynet.report.figures.distributions import fig_delay_phase, fig_imb_box
+from carrynet.report.figures.studies import fig_burst, fig_clock, fig_handover, fig_oracle
 from carrynet.report.figures.sweeps import SENSITIVITY_PANELS, fig_scalability, fig_sensitivity
 from carrynet.report.figures.timeseries import (
     fig_airtime,
@@ -31,6 +32,19 @@ from carrynet.report.figures.timeseries import (
     fig_jimb,
     fig_path,
     fig_ts,
+)
+
+#: Figures of the studies beyond the paper; the report shows those whose study is in the store.
+STUDY_FIGURES: tuple[FigureSpec, ...] = (
+    FigureSpec("study_burst", "Bursty loss", "carrynet study burst", fig_burst),
+    FigureSpec(
+        "study_handover",
+        "Fairness against loss with slot negotiation",
+        "carrynet study handover",
+        fig_handover,
+    ),  # fmt: skip
+    FigureSpec("study_clock", "Clock offset", "carrynet study clock", fig_clock),
+    FigureSpec("study_oracle", "FF+PI against the oracle", "carrynet study oracle", fig_oracle),
 )
 
 FIGURES: tuple[FigureSpec, ...] = (
@@ -59,6 +73,7 @@ FIGURES: tuple[FigureSpec, ...] = (
 __all__ = [
     "COMM_ONLY",
     "FIGURES",
+    "STUDY_FIGURES",
     "SENSITIVITY_PANELS",
     "FigureSpec",
     "NotAvailable",

@@ -1,0 +1,97 @@
+"""Studies beyond the paper, run with ``carrynet study NAME`` (``docs/experiments.md``).
+
+Each study is a set of experiments (cells of one scenario over a swept setting, seeds shared so
+that differences are paired), as data:
+
+- ``burst``: Gilbert-Elliott erasure with mean burst 1, 2, 5 and 10 packets against Bernoulli at
+  equal mean loss, for S0, S1, S2 (with the plant: loss, D_hat, T_s, J_imb, V);
+- ``handover``: S2 with negotiated slot handover (``tdma_negotiated``) costing 0, 1, 2 and 5
+  frames, against T_rot from 2.5 to 40 s (fairness and loss, comm-only);
+- ``clock``: S0 with each robot's clock offset drawn with sigma from 0 to twice the guard
+  (comm-only);
+- ``oracle``: S0, S1 (FF+PI), S2 and the oracle schedule (``sampling.policy = "oracle"``) under
+  both profiles (comm-only).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from carrynet.errors import ConfigError
+from carrynet.experiments.definitions import Cell, Experiment, grid_experiment
+
+BURSTS = (1.0, 2.0, 5.0, 10.0)
+HANDOVER_FRAMES = (0, 1, 2, 5)
+T_ROT_S = (2.5, 5.0, 10.0, 20.0, 40.0)
+#: Clock sigma as multiples of the guard interval (1 ms by default).
+CLOCK_GUARDS = (0.0, 0.25, 0.5, 0.75, 1.0, 1.5, 2.0)
+
+
+@dataclass(frozen=True)
+class Study:
+    """A named study: its experiments and whether it needs the plant."""
+
+    name: str
+    description: str
+    experiments: Callable[[], list[Experiment]]
+    plant: bool
+
+
+def _burst() -> list[Experiment]:
+    out = []
+    for sc in ("S0", "S1", "S2"):
+        cells = [Cell("bernoulli", sc, param="burst_packets", ref_cell="bernoulli")]
+        for b in BURSTS:
+            ov = (("channel.loss_model", "gilbert_elliott"),
+                  ("channel.loss_params.burst_packets", b))  # fmt: skip
+            cells.append(Cell(f"burst={b:g}", sc, param="burst_packets", param_value=b,
+                              overrides=ov, ref_cell="bernoulli"))  # fmt: skip
+        out.append(Experiment(f"burst_{sc}", f"{sc}: Gilbert-Elliott bursts", tuple(cells)))
+    return out
+
+
+def _handover() -> list[Experiment]:
+    grid = {
+        "mac.params.handover_frames": list(HANDOVER_FRAMES),
+        "leadership.t_rot_s": list(T_ROT_S),
+    }
+    base = {"mac.name": "tdma_negotiated", "mac.params.p_collide": 0.1}
+    return [grid_experiment("S2", grid, name="handover", base_overrides=base)]
+
+
+def _clock() -> list[Experiment]:
+    sigmas = [round(g * 0.001, 6) for g in CLOCK_GUARDS]
+    return [grid_experiment("S0", {"mac.params.clock_sigma_s": sigmas}, name="clock")]
+
+
+def _oracle() -> list[Experiment]:
+    cells = []
+    for profile in ("nominal", "harsh"):
+        for name, sc, ov in (
+            ("S0", "S0", ()),
+            ("S1", "S1", ()),
+            ("S2", "S2", ()),
+            ("oracle", "S1", (("sampling.policy", "oracle"),)),
+        ):
+            cells.append(Cell(f"{name}/{profile}", sc, profile, overrides=ov,
+                              ref_cell=f"S0/{profile}"))  # fmt: skip
+    return [Experiment("oracle", "S0, S1, S2 and the oracle schedule", tuple(cells))]
+
+
+STUDIES: dict[str, Study] = {
+    s.name: s
+    for s in (
+        Study("burst", "bursty loss at equal mean loss (S0, S1, S2; plant)", _burst, True),
+        Study("handover", "negotiated slot handover against T_rot (S2)", _handover, False),
+        Study("clock", "clock offset against the guard interval (S0)", _clock, False),
+        Study("oracle", "FF+PI against the oracle schedule (S0, S1, S2)", _oracle, False),
+    )
+}
+
+
+def get_study(name: str) -> Study:
+    try:
+        return STUDIES[name]
+    except KeyError:
+        raise ConfigError(f"unknown study {name!r}; choose one of {', '.join(STUDIES)}") from None

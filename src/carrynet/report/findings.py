@@ -1,0 +1,94 @@
+"""The finding of each study beyond the paper in one or two sentences, with its 95 % interval,
+read from the store's summary (paired differences against each experiment's reference cell)."""
+
+from __future__ import annotations
+
+import math
+
+import pandas as pd
+
+from carrynet.store.reader import StoreReader
+
+
+def _row(s: pd.DataFrame, experiment: str, cell: str, metric: str) -> pd.Series | None:
+    r = s[(s["experiment"] == experiment) & (s["cell"] == cell) & (s["metric"] == metric)]
+    return None if r.empty else r.iloc[0]
+
+
+def _ci(r: pd.Series, key: str = "", scale: float = 1.0, digits: int = 3) -> str:
+    pre = f"{key}_" if key else ""
+    m, lo, hi = (float(r[f"{pre}{k}"]) * scale for k in ("mean", "ci95_lo", "ci95_hi"))
+    if math.isnan(lo):
+        return f"{m:.{digits}g}"
+    return f"{m:.{digits}g} [{lo:.{digits}g}, {hi:.{digits}g}]"
+
+
+def _burst(s: pd.DataFrame) -> str | None:
+    parts = []
+    for sc in ("S0", "S1", "S2"):
+        loss = _row(s, f"burst_{sc}", "burst=10", "loss_rate")
+        dhat = _row(s, f"burst_{sc}", "burst=10", "mean_dhat_s")
+        if loss is None or dhat is None:
+            continue
+        parts.append(f"{sc}: loss {_ci(loss, 'diff')}, mean D̂ {_ci(dhat, 'diff', 1e3)} ms")
+    if not parts:
+        return None
+    return (
+        "Bursts of 10 packets against independent loss at the same mean loss change (paired "
+        "difference, 95 % interval) " + "; ".join(parts) + "."
+    )
+
+
+def _handover(s: pd.DataFrame) -> str | None:
+    worst = "mac.params.handover_frames=5,leadership.t_rot_s=2.5"
+    loss, jain = _row(s, "handover", worst, "loss_rate"), _row(s, "handover", worst, "jain")
+    if loss is None or jain is None:
+        return None
+    return (
+        f"A handover that costs 5 frames changes S2's loss at T_rot = 2.5 s by {_ci(loss, 'diff')} "
+        f"against free handover, at a Jain index of {_ci(jain)}: fast rotation buys fairness "
+        "with loss once slots must be negotiated."
+    )
+
+
+def _clock(s: pd.DataFrame) -> str | None:
+    r = s[(s["experiment"] == "clock") & (s["metric"] == "loss_rate")].sort_values("param_value")
+    if len(r) < 2:
+        return None
+    first, last = r.iloc[0], r.iloc[-1]
+    return (
+        f"S0's loss goes from {_ci(first)} with perfect clocks to {_ci(last)} at a clock offset "
+        f"of sigma = {float(last['param_value']) * 1e3:g} ms (paired difference "
+        f"{_ci(last, 'diff')})."
+    )
+
+
+def _oracle(s: pd.DataFrame) -> str | None:
+    out = []
+    for profile in ("nominal", "harsh"):
+        rows = {
+            n: _row(s, "oracle", f"{n}/{profile}", "J_combined") for n in ("S0", "S1", "oracle")
+        }
+        if any(v is None for v in rows.values()):
+            continue
+        s0, s1, orc = (float(rows[n]["mean"]) for n in ("S0", "S1", "oracle"))
+        share = (s0 - s1) / (s0 - orc) if s0 != orc else math.nan
+        out.append(
+            f"{profile}: J_combined S0 {_ci(rows['S0'])}, FF+PI {_ci(rows['S1'])}, oracle "
+            f"{_ci(rows['oracle'])}; FF+PI achieves {share:.0%} of the oracle's improvement"
+        )
+    return ("; ".join(out) + ".") if out else None
+
+
+FINDINGS = (("burst", _burst), ("handover", _handover), ("clock", _clock), ("oracle", _oracle))
+
+
+def findings(store: StoreReader) -> list[tuple[str, str]]:
+    """``(study, sentence)`` for every study present in the store."""
+    s = store.summary
+    out = []
+    for name, fn in FINDINGS:
+        text = fn(s)
+        if text:
+            out.append((name, text))
+    return out
