@@ -6,4 +6,4 @@ register theirs in, :mod:`carrynet.parts`).
 """
 
 from carrynet.net import leadership, loss, sampling  # noqa: F401  (registers built-ins)
-from carrynet.net.mac import csma, tdma  # noqa: F401  (registers built-ins)
+from carrynet.net.mac import csma, negotiated, tdma  # noqa: F401  (registers built-ins)
