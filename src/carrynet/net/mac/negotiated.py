@@ -7,8 +7,8 @@ announcement collides with probability ``p_collide`` and is repeated, and the le
 ``handover_frames`` successful ones. With ``F`` failures (negative binomial, stream
 ``mac.negotiation``) the slot is acquired at the end of frame ``k0 + h + F - 1``:
 ``t_acq = (k0 + h + F) T_f``. A leader whose acquisition would complete at or after the end
-of its tenure (the next change of leader, or the horizon) never acquires it (``t_acq = inf``). The first
-leader and a leader that keeps the role need no negotiation (``t_acq = t_h``).
+of its tenure (the next change of leader, or the horizon) never acquires it (``t_acq = inf``).
+The first leader and a leader that keeps the role need no negotiation (``t_acq = t_h``).
 
 Packets the leader generates before ``t_acq``: ``while_acquiring = "defer"`` (default) sends
 them in its first slot at or after ``t_acq`` (several deferred packets share it, as TDMA has no
