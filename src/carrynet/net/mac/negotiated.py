@@ -160,7 +160,7 @@ class NegotiatedTdma(MacBase):
 
     def draws(self, params: NegotiatedParams, cfg: RunConfig, capacity: int) -> np.ndarray:
         """``(capacity, n_epochs [+ 2N])``, every row the per-epoch ``t_acq`` (ns) and the
-        clock draws: ``8 (n_epochs + 2N) capacity`` bytes (2.2 MB for S2's 20 epochs)."""
+        clock draws: ``8 (n_epochs + 2N) capacity`` bytes (1.5 MB for S2's 20 epochs)."""
         acq = handovers(params, cfg, _leaders(cfg)).acq_ns
         return np.tile(np.concatenate((acq, clock_draws(params, cfg))), (capacity, 1))
 
