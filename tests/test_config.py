@@ -170,7 +170,9 @@ def test_naming_another_part_drops_the_old_parts_parameters():
     cfg = scenario_config("Baseline", overrides={"mac.params.p_busy": 0.4})
     assert cfg.mac.params.p_busy == 0.4
     tdma = cfg.with_overrides({"mac.name": "tdma"})
-    assert tdma.mac.name == "tdma" and tdma.mac.params.field_names() == []
+    from carrynet.net.mac.tdma import TdmaParams
+
+    assert tdma.mac.name == "tdma" and tdma.mac.params == TdmaParams()  # CSMA's are gone
     # the new part's parameters in the same overrides apply to the new part, in any order
     back = tdma.with_overrides({"mac.params.w0": 4, "mac.name": "csma"})
     assert (back.mac.params.w0, back.mac.params.p_busy) == (4, 0.3)

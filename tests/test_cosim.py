@@ -62,3 +62,13 @@ def test_the_policy_sees_the_plant_at_the_start_of_its_window(pair):
     t_tick, t_view, err, _ = seen[50]
     row = closed.trace[np.isclose(closed.trace["time_s"], t_view)].iloc[0]
     assert row["time_s"] == pytest.approx(t_view)
+
+
+def test_a_run_in_which_no_packet_arrives():
+    # every packet erased: D_hat never exists; the run still completes, with the plant
+    res = carrynet.run("S0", seed=0, overrides={**OV, "channel.p_loss": 1.0})
+    assert res.summary["loss_rate"] == 1.0 and res.summary["packets_delivered"] == 0
+    assert res.trace["dhat_s"].isna().all()
+    assert res.summary["J_D"] == 0.0  # no estimate, no violation (docs/model.md §5)
+    # followers never hear a command: zero propulsion, command age infinite
+    assert np.isinf(res.trace["r1_cmd_age_s"]).all() and (res.trace["r0_cmd_age_s"] == 0).all()

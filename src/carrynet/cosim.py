@@ -238,7 +238,10 @@ def summarize(cfg: RunConfig, res: CoSimResult) -> dict[str, Any]:
 
 
 def _step_values(t_s: np.ndarray, at_s: np.ndarray, v: np.ndarray, before: float) -> np.ndarray:
-    """Sample the step function ``(at_s, v)`` at ``t_s``."""
+    """Sample the step function ``(at_s, v)`` at ``t_s`` (``before`` ahead of its first point,
+    and everywhere when it has none: no packet arrived)."""
+    if at_s.size == 0:
+        return np.full(t_s.shape, before)
     idx = np.searchsorted(at_s, t_s, side="right") - 1
     return np.where(idx >= 0, v[np.maximum(idx, 0)], before)
 

@@ -12,7 +12,10 @@ import zlib
 import numpy as np
 
 #: Streams the built-in model uses; a user part may take any other name.
-STREAMS = ("delay.exp", "delay.jitter", "erasure", "csma.busy", "csma.backoff", "leadership")
+STREAMS = (
+    "delay.exp", "delay.jitter", "erasure", "csma.busy", "csma.backoff", "leadership",
+    "loss.gilbert_elliott", "mac.negotiation", "mac.clock",
+)  # fmt: skip
 
 
 def stream(seed: int, name: str) -> np.random.Generator:
