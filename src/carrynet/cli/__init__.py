@@ -15,7 +15,7 @@ from typing import Annotated
 import typer
 
 from carrynet._version import __version__
-from carrynet.cli import report, run, study
+from carrynet.cli import analyze, report, run, study
 from carrynet.cli.common import say
 from carrynet.errors import CarrynetError, ConfigError, SimulationError
 from carrynet.plugins import load_entry_points
@@ -54,6 +54,7 @@ def _main(
 run.register(app)
 study.register(app)
 report.register(app)
+analyze.register(app)
 
 # Exceptions that are the user's to fix or a run's to report: (type, message prefix, status).
 _ERRORS: tuple[tuple[type[BaseException], str, int], ...] = (

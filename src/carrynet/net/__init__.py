@@ -5,5 +5,6 @@ Importing this package registers the built-in parts (through the same registries
 register theirs in, :mod:`carrynet.parts`).
 """
 
+import carrynet.net.oracle  # noqa: F401  (registers the oracle policy: needs carrynet.analysis)
 from carrynet.net import leadership, loss, sampling  # noqa: F401  (registers built-ins)
 from carrynet.net.mac import csma, tdma  # noqa: F401  (registers built-ins)
