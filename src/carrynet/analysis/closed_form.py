@@ -36,8 +36,8 @@ from carrynet.analysis.distribution import (
 )
 from carrynet.analysis.model import (
     Schedule,
+    generation_schedule,
     packet_leaders,
-    phase_alone_schedule,
     phase_of,
     queue_delay_s,
     slot_wait_ns,
@@ -215,14 +215,23 @@ def phase_result(cfg: RunConfig, ch: PhaseChannel, sched: Schedule, period_s: fl
     )  # fmt: skip
 
 
-def phase_alone(cfg: RunConfig, k: int, period_s: float, p95: bool = False) -> Result | None:
-    """The closed form of phase ``k`` on its own at the fixed period ``period_s``:
-    generations from the phase start, the phase's part of the evaluation window (None when
-    the window misses it). What the oracle minimises and the steady state solves on."""
+def phase_in_schedule(cfg: RunConfig, k: int, periods_s: list[float], tick_ns: int,
+                      p95: bool = False) -> Result | None:  # fmt: skip
+    """The closed form of phase ``k`` alone, in the schedule of the per-phase periods
+    ``periods_s`` (``(n_phases,)`` s, switched as
+    :func:`~carrynet.analysis.model.generation_schedule` says with ``tick_ns``): its packets
+    are those of the whole run, so their slot waits continue from the earlier phases'
+    generation times. None when the evaluation window misses the phase. What the oracle
+    minimises and the steady state solves on, one phase at a time."""
     ch = phase_channels(cfg)[k]
     w0, w1 = cfg.window_s
-    sched = phase_alone_schedule(ch.start_s, ch.end_s, period_s)
-    return phase_result(cfg, ch, sched, period_s, max(ch.start_s, w0), min(ch.end_s, w1), p95)
+    if min(ch.end_s, w1) <= max(ch.start_s, w0):
+        return None
+    starts = np.array([c.start_s for c in phase_channels(cfg)])
+    sched = generation_schedule(to_ns(cfg.horizon_s), starts, periods_s, tick_ns)
+    mask = phase_of(sched.gen_ns, starts) == k
+    sub = dataclasses.replace(sched, gen_ns=sched.gen_ns[mask], period_s=sched.period_s[mask])
+    return phase_result(cfg, ch, sub, periods_s[k], max(ch.start_s, w0), min(ch.end_s, w1), p95)
 
 
 def evaluate(cfg: RunConfig, sched: Schedule, periods_s: list[float]) -> list[Result]:

@@ -120,14 +120,6 @@ def generation_schedule(
     )
 
 
-def phase_alone_schedule(start_s: float, end_s: float, period_s: float) -> Schedule:
-    """One phase on its own at a fixed period: generations from the phase start on
-    (``[start, end)``), the grid the oracle and the steady state evaluate a period on."""
-    t0, t1 = first_tick_ns(start_s, 1, 0), first_tick_ns(end_s, 1, 0)
-    g = np.arange(t0, t1, to_ns(period_s), dtype=np.int64)
-    return Schedule(g, np.full(g.size, period_s), np.array([start_s]), np.array([period_s]))
-
-
 def packet_leaders(cfg: RunConfig, gen_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The sender of each packet as a distribution: ``(leaders (n, m) int, weights (m,))``.
 

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from carrynet.analysis.closed_form import phase_alone, phase_channels
+from carrynet.analysis.closed_form import phase_channels, phase_in_schedule
 from carrynet.analysis.model import slot_periods_s
 from carrynet.config import RunConfig
 
@@ -45,13 +45,14 @@ def feedforward_period_s(cfg: RunConfig) -> float:
     return tf / rho
 
 
-def ffpi_steady_state(cfg: RunConfig, k: int) -> SteadyState:
+def ffpi_steady_state(cfg: RunConfig, k: int, earlier_s: list[float]) -> SteadyState:
     """The steady state of the FF+PI controller (``sampling.params`` of ``delay_aware``) in
-    phase ``k`` (see the module docstring). Ties in ``|e|`` (a MAC whose delay does not depend
-    on the period, CSMA) go to the period nearest the feed-forward ``T_ff``."""
+    phase ``k``, the phases before it at their steady periods ``earlier_s`` (see the module
+    docstring). Ties in ``|e|`` (a MAC whose delay does not depend on the period: CSMA) go
+    to the period nearest the feed-forward ``T_ff``."""
     params = cfg.sampling.params
     periods = slot_periods_s(cfg)
-    err = np.array([_mean_delay(cfg, k, p) - params.target_s for p in periods])
+    err = np.array([_mean_delay(cfg, k, earlier_s, p) - params.target_s for p in periods])
     if not np.isfinite(err).any():
         return SteadyState(float(periods[-1]), "T_max", float("nan"))
     band = params.deadband_s
@@ -65,11 +66,17 @@ def ffpi_steady_state(cfg: RunConfig, k: int) -> SteadyState:
     return SteadyState(float(periods[i]), "root", float(err[i]))
 
 
-def _mean_delay(cfg: RunConfig, k: int, period_s: float) -> float:
-    res = phase_alone(cfg, k, period_s)
+def _mean_delay(cfg: RunConfig, k: int, earlier_s: list[float], period_s: float) -> float:
+    """``E[D]`` of phase ``k`` at ``period_s`` (switched at the phase start)."""
+    n_phases = len(cfg.channel.phases)
+    schedule = [*earlier_s[:k], *([float(period_s)] * (n_phases - k))]
+    res = phase_in_schedule(cfg, k, schedule, 0)
     return res.mean_delay_s if res is not None else float("nan")
 
 
 def ffpi_steady_states(cfg: RunConfig) -> list[SteadyState]:
-    """:func:`ffpi_steady_state` of every phase of ``cfg``."""
-    return [ffpi_steady_state(cfg, k) for k in range(len(phase_channels(cfg)))]
+    """:func:`ffpi_steady_state` of every phase of ``cfg``, in order."""
+    out: list[SteadyState] = []
+    for k in range(len(phase_channels(cfg))):
+        out.append(ffpi_steady_state(cfg, k, [s.period_s for s in out]))
+    return out

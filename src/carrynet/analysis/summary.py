@@ -18,7 +18,7 @@ import numpy as np
 
 from carrynet.analysis.closed_form import Result, check_supported, evaluate, phase_channels
 from carrynet.analysis.model import generation_schedule, to_ns
-from carrynet.analysis.oracle import oracle_periods_s
+from carrynet.analysis.oracle import oracle_periods_s, oracle_tick_ns
 from carrynet.analysis.steady_state import ffpi_steady_states
 from carrynet.config import RunConfig
 
@@ -74,7 +74,7 @@ def analyze(cfg: RunConfig) -> Analysis:
     check_supported(cfg)
     n_phases = len(cfg.channel.phases)
     oracle = oracle_periods_s(cfg)
-    oracle_tick = to_ns(cfg.frame_s)
+    oracle_tick = oracle_tick_ns(cfg)
     notes: list[str] = []
     steady = cfg.sampling.policy == "delay_aware"
     if cfg.sampling.policy == "fixed":
