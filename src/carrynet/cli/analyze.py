@@ -11,7 +11,15 @@ from rich.console import Console
 from rich.table import Table
 
 from carrynet.analysis import Analysis, Result, analyze
-from carrynet.cli.common import ConfigOpt, PluginOpt, ProfileOpt, RobotsOpt, SetOpt, use_plugins
+from carrynet.cli.common import (
+    ConfigOpt,
+    JsonOpt,
+    PluginOpt,
+    ProfileOpt,
+    RobotsOpt,
+    SetOpt,
+    use_plugins,
+)
 from carrynet.cli.run import resolve, write_json
 
 #: Width of the table (characters) when stdout is not a terminal (a terminal's own otherwise).
@@ -91,10 +99,7 @@ def analyze_cmd(
     robots: RobotsOpt = None,
     sets: SetOpt = None,
     config: ConfigOpt = None,
-    json_out: Annotated[
-        str | None,
-        typer.Option("--json", help="Write the closed form as JSON to FILE ('-' for stdout)."),
-    ] = None,
+    json_out: JsonOpt = None,
     plugins: PluginOpt = None,
 ) -> None:
     """The closed form of a scenario's communication metrics, per phase and for the whole

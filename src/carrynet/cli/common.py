@@ -49,6 +49,10 @@ CommOnlyOpt = Annotated[
     bool, typer.Option("--comm-only", help="Communication layer only, no physics (fast).")
 ]
 QuietOpt = Annotated[bool, typer.Option("--quiet", "-q", help="No progress on stderr.")]
+JsonOpt = Annotated[
+    str | None,
+    typer.Option("--json", help="Write the result as JSON to FILE ('-' for stdout)."),
+]
 PluginOpt = Annotated[
     list[str] | None,
     typer.Option(

@@ -18,6 +18,7 @@ from carrynet.api import run_config
 from carrynet.cli.common import (
     CommOnlyOpt,
     ConfigOpt,
+    JsonOpt,
     PluginOpt,
     ProfileOpt,
     RobotsOpt,
@@ -93,10 +94,7 @@ def run(
     sets: SetOpt = None,
     config: ConfigOpt = None,
     comm_only: CommOnlyOpt = False,
-    json_out: Annotated[
-        str | None,
-        typer.Option("--json", help="Write the summary as JSON to FILE ('-' for stdout)."),
-    ] = None,
+    json_out: JsonOpt = None,
     trace: Annotated[
         Path | None, typer.Option("--trace", help="Write the trace to FILE.parquet.")
     ] = None,

@@ -159,6 +159,9 @@ def _run(
     _finish(res, wall0)
 
 
+NoReportOpt = Annotated[
+    bool, typer.Option("--no-report", help="Do not build the report at the end.")
+]
 TracesOpt = Annotated[
     str,
     typer.Option(
@@ -205,9 +208,7 @@ def reproduce(
     ] = None,
     horizon_s: HorizonOpt = None,
     retry_failed: RetryOpt = False,
-    no_report: Annotated[
-        bool, typer.Option("--no-report", help="Do not build the report at the end.")
-    ] = False,
+    no_report: NoReportOpt = False,
     traces: TracesOpt = "first",
     plugins: PluginOpt = None,
 ) -> None:
@@ -289,9 +290,7 @@ def study(
     ] = None,
     horizon_s: HorizonOpt = None,
     retry_failed: RetryOpt = False,
-    no_report: Annotated[
-        bool, typer.Option("--no-report", help="Do not build the report at the end.")
-    ] = False,
+    no_report: NoReportOpt = False,
     traces: TracesOpt = "first",
     plugins: PluginOpt = None,
 ) -> None:
