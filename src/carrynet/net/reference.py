@@ -130,6 +130,43 @@ class ReferenceLoop:
             self._generate()
         self._process_until(stop - 1)
 
+    def advance_to_tick(self, plant: Any = None) -> int | None:
+        """Advance to the policy's next tick and stop just before it: every packet due before
+        the tick generated, every arrival at or before it processed (at equal times an
+        arrival comes first), the tick itself not yet run. Returns the tick's time (ns), or
+        None (nothing done) when the policy never ticks or its next tick is not before the
+        horizon. The tick runs on the next :meth:`advance` past it, for example
+        ``advance(t + 1)``: a caller can read the state the tick will see (``dhat``,
+        ``rows``) and set the policy's state before it runs. The event order, and so the
+        result, is that of an uninterrupted run."""
+        t = self.next_tick_ns
+        if t is None or t >= self.horizon_ns:
+            return None
+        self.advance(t, plant)
+        limit_s = t * 1e-9
+        while self.events and self.events[0][1] == _ARRIVAL and self.events[0][0] <= limit_s:
+            t_ev, _, _, d = heapq.heappop(self.events)
+            self.dhat = ewma(self.dhat, d, self.ep.cfg.sampling.alpha_l)
+            self.dh_t.append(t_ev)
+            self.dh_v.append(self.dhat)
+        return t
+
+    def set_leader(self, epoch: int, robot: int) -> None:
+        """Make ``robot`` the leader of rotation epoch ``epoch`` (of ``leadership.t_rot_s``),
+        replacing the drawn schedule's entry (``ep.leaders``, which the log carries too).
+        Only an epoch that no generated packet has used yet may be set: a caller decides the
+        schedule epoch by epoch, each before advancing into it."""
+        leaders = self.ep.leaders
+        last = len(leaders) - 1
+        if not 0 <= epoch <= last:
+            raise ValueError(f"epoch={epoch} is out of range: allowed [0, {last}]")
+        n = self.ep.cfg.n_robots
+        if not 0 <= robot < n:
+            raise ValueError(f"robot={robot} is out of range: allowed [0, {n - 1}]")
+        if self.rows and min(self.rows[-1][0] // self.trot_ns, last) >= epoch:
+            raise ValueError(f"epoch {epoch} has begun: its packets already have a leader")
+        leaders[epoch] = robot
+
     def first_generated_from(self, t_ns: int, start: int = 0) -> int:
         """Index of the first packet generated at or after ``t_ns`` (searching from
         ``start``; the packet count if none)."""

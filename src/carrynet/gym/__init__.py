@@ -1,0 +1,45 @@
+"""Gymnasium environments for learning sampling and leadership policies (``docs/gym.md``).
+
+Importing this package registers:
+
+- ``carrynet/SamplingPeriod-v0`` (:class:`SamplingPeriodEnv`): the action is the next
+  sampling period, one step per controller update; ``gymnasium.make_vec(...,
+  vectorization_mode="vector_entry_point")`` gives :class:`SamplingPeriodVecEnv`, a batched
+  compiled form for the communication-only mode;
+- ``carrynet/Leadership-v0`` (:class:`LeadershipEnv`): the action is the leader of the next
+  rotation epoch.
+
+Needs the optional extra: ``pip install -e ".[gym]"``.
+"""
+
+from gymnasium.envs.registration import register, registry
+
+from carrynet.gym.baselines import FfpiPolicy
+from carrynet.gym.batched import SamplingPeriodVecEnv
+from carrynet.gym.leadership_env import LeadershipEnv
+from carrynet.gym.options import SAMPLING_WEIGHTS, sampling_options
+from carrynet.gym.sampling_env import SamplingPeriodEnv, observation_names
+
+SAMPLING_ID = "carrynet/SamplingPeriod-v0"
+LEADERSHIP_ID = "carrynet/Leadership-v0"
+
+if SAMPLING_ID not in registry:
+    register(
+        id=SAMPLING_ID,
+        entry_point="carrynet.gym.sampling_env:SamplingPeriodEnv",
+        vector_entry_point="carrynet.gym.batched:SamplingPeriodVecEnv",
+    )
+if LEADERSHIP_ID not in registry:
+    register(id=LEADERSHIP_ID, entry_point="carrynet.gym.leadership_env:LeadershipEnv")
+
+__all__ = [
+    "LEADERSHIP_ID",
+    "SAMPLING_ID",
+    "SAMPLING_WEIGHTS",
+    "FfpiPolicy",
+    "LeadershipEnv",
+    "SamplingPeriodEnv",
+    "SamplingPeriodVecEnv",
+    "observation_names",
+    "sampling_options",
+]

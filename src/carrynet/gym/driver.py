@@ -1,0 +1,66 @@
+"""One episode being stepped, shared by the environments: the network's reference event loop
+alone (communication only) or in the co-simulation's closed loop with the plant
+(:class:`carrynet.cosim.ClosedLoop`), both advanced to a tick or to a time and paused there.
+"""
+
+from __future__ import annotations
+
+from carrynet.config import RunConfig
+from carrynet.cosim import ClosedLoop, CoSimResult, Plants, PlantView
+from carrynet.net.episode import prepare
+from carrynet.net.packets import PacketLog
+from carrynet.net.reference import ReferenceLoop
+
+
+class EpisodeRun:
+    """``cfg``'s episode, paused between calls. ``loop``: its :class:`ReferenceLoop` (the
+    packet rows, the ``D_hat`` series, the policy's state); ``closed``: the closed loop with
+    the plant, or None for communication only. A plant divergence raises ``PlantDiverged``
+    from the call that ran the window."""
+
+    def __init__(self, cfg: RunConfig, *, comm_only: bool, plants: Plants | None) -> None:
+        self.cfg = cfg
+        self.ep = prepare(cfg)
+        self.loop = ReferenceLoop(self.ep)
+        self.closed = None if comm_only else ClosedLoop(cfg, (plants or Plants(1)).get(cfg),
+                                                        self.loop)  # fmt: skip
+        self.result: CoSimResult | None = None
+
+    @property
+    def view(self) -> PlantView | None:
+        """The plant as a tick now sees it (start of the open window), or None."""
+        return None if self.closed is None else self.closed.open_view()
+
+    def until_tick(self) -> int | None:
+        """Advance to just before the sampling policy's next tick; its time (ns), or None
+        when none is left before the horizon."""
+        if self.closed is None:
+            return self.loop.advance_to_tick()
+        return self.closed.until_tick()
+
+    def pass_tick(self, t_ns: int) -> None:
+        """Run the tick at ``t_ns`` where :meth:`until_tick` stopped."""
+        if self.closed is None:
+            self.loop.advance(t_ns + 1)
+        else:
+            self.closed.pass_tick(t_ns)
+
+    def until(self, t_ns: int) -> None:
+        """Advance to ``t_ns`` (a window boundary with the plant): every packet generated
+        before it."""
+        if self.closed is None:
+            self.loop.advance(t_ns)
+        else:
+            self.closed.until(t_ns)
+
+    def finish(self) -> PacketLog:
+        """Run to the horizon; the whole packet log (``result`` holds the plant's trace)."""
+        if self.closed is None:
+            self.result = CoSimResult(self.loop.finish())
+        else:
+            self.result = self.closed.finish()
+        return self.result.log
+
+    def samples(self, start: int) -> list[tuple[float, float, float]]:
+        """``(time_s, J_imb, V)`` of the plant's trace samples from number ``start`` on."""
+        return [] if self.closed is None else self.closed.samples[start:]
