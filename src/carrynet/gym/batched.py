@@ -191,7 +191,8 @@ class SamplingPeriodVecEnv(VectorEnv):
             if a.shape != (n,) or a.dtype.kind not in "iu" or a.min() < 0 or a.max() >= k:
                 raise ValueError(f"actions: expected {n} integers in [0, {k - 1}], shape ({n},)")
             return opts.periods_s[a]
-        a = np.asarray(actions, dtype=np.float64)
+        a = np.asarray(actions)
+        a = a.astype(np.float64) if a.dtype.kind in "iuf" else np.full(n + 1, np.nan)
         if a.shape not in ((n,), (n, 1)) or not np.isfinite(a).all():
             raise ValueError(f"actions: expected {n} finite periods (s), shape ({n}, 1)")
         s = opts.cfg.sampling

@@ -200,7 +200,8 @@ def period_of(action: Any, opts: SamplingOptions) -> tuple[float, bool]:
         if a.shape != () or a.dtype.kind not in "iu" or not 0 <= int(a) < n:
             raise ValueError(f"action={action!r}: expected an integer in [0, {n - 1}]")
         return float(opts.periods_s[int(a)]), False
-    a = np.asarray(action, dtype=np.float64)
+    a = np.asarray(action)
+    a = a.astype(np.float64) if a.dtype.kind in "iuf" else np.array([np.nan, np.nan])
     if a.shape not in ((), (1,)) or not np.isfinite(a).all():
         raise ValueError(f"action={action!r}: expected one finite period in seconds, shape (1,)")
     p = float(a.reshape(()))

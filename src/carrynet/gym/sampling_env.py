@@ -97,7 +97,11 @@ class SamplingPeriodEnv(CarrynetEnv):
         self.plant_terms = PlantTerms(run)
         self._prev = (0.0, 0.0, 0.0, 0.0)
         self._prev_plant = (0.0, 0.0)
-        self.t_ns = run.until_tick()
+        self._pending = None  # a divergence before the first decision ends the first step
+        try:
+            self.t_ns = run.until_tick()
+        except PlantDiverged as err:
+            self._pending, self.t_ns = err, self._reached_ns()
         self.ledger.update(run.loop, self.t_ns)
         return self._observe(), self._info()
 
@@ -106,17 +110,12 @@ class SamplingPeriodEnv(CarrynetEnv):
         the horizon). Returns ``(obs, reward, terminated, False, info)``."""
         run = self._check_running()
         period, clipped = period_of(action, self.opts)
-        run.loop.sampling_state[0] = period
-        exc = None
-        try:
-            run.pass_tick(self.t_ns)
-            self.ledger.period_s = period
-            t_next = run.until_tick()
-            if t_next is None:
-                run.finish()
-            t_end = to_ns(run.cfg.horizon_s) if t_next is None else t_next
-        except PlantDiverged as err:
-            exc, t_next, t_end = err, None, self._reached_ns()
+        exc, t_next, t_end = self._pending, None, self.t_ns
+        if exc is None:
+            try:
+                t_next, t_end = self._advance(run, period)
+            except PlantDiverged as err:
+                exc, t_next, t_end = err, None, self._reached_ns()
         self.t_ns = t_end
         self.ledger.update(run.loop, t_end)
         reward, parts = self._reward(exc is not None)
@@ -124,6 +123,18 @@ class SamplingPeriodEnv(CarrynetEnv):
         if t_next is None:
             self._end_info(info, exc)
         return self._observe(), reward, t_next is None, False, info
+
+    def _advance(self, run, period: float) -> tuple[int | None, int]:
+        """Run the tick with ``period`` and on to the next decision: ``(its time or None at
+        the horizon, the time reached)`` in ns."""
+        run.loop.sampling_state[0] = period
+        run.pass_tick(self.t_ns)
+        self.ledger.period_s = period
+        t_next = run.until_tick()
+        if t_next is None:
+            run.finish()
+            return None, to_ns(run.cfg.horizon_s)
+        return t_next, t_next
 
     # ---- observation, reward, info ------------------------------------------------------------
     def _reward(self, diverged: bool) -> tuple[float, dict[str, float]]:

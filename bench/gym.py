@@ -1,0 +1,98 @@
+"""Environment steps per second of ``carrynet/SamplingPeriod-v0``, communication only (S1,
+nominal, N=4, 200 s episodes with their resets), in every form:
+
+- the single environment (:class:`carrynet.gym.SamplingPeriodEnv`: the reference event loop,
+  plain Python), bare and as ``gymnasium.make`` returns it (with its checker wrappers);
+- ``gymnasium.vector.SyncVectorEnv`` and ``AsyncVectorEnv`` (one process per core) of it;
+- the batched compiled form (:class:`carrynet.gym.SamplingPeriodVecEnv`, ``make_vec(...,
+  vectorization_mode="vector_entry_point")``) at several batch sizes.
+
+    python bench/gym.py [--seconds 3]
+
+Target: at least 20,000 steps/s on a 2-core machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import gymnasium
+import numpy as np
+
+import carrynet.gym  # noqa: F401  (registers the environments)
+from carrynet.gym import SAMPLING_ID, SamplingPeriodEnv
+
+TARGET = 20_000
+
+
+def _actions(n: int | None) -> np.ndarray:
+    """A fixed random sequence of periods (s), ``(1000, n, 1)`` or ``(1000, 1)``."""
+    rng = np.random.default_rng(0)
+    shape = (1000, 1) if n is None else (1000, n, 1)
+    return rng.uniform(0.024, 0.12, size=shape)
+
+
+def single_rate(env, seconds: float) -> float:
+    """Steps/s of one environment, resetting at the end of each episode."""
+    acts = _actions(None)
+    env.reset(seed=0)
+    steps, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        for k in range(200):
+            _, _, term, _, _ = env.step(acts[(steps + k) % 1000])
+            if term:
+                env.reset()
+        steps += 200
+    return steps / (time.perf_counter() - t0)
+
+
+def vector_rate(envs, seconds: float) -> float:
+    """Steps/s (summed over the sub-environments) of a vector environment (autoreset)."""
+    n = envs.num_envs
+    acts = _actions(n)
+    envs.reset(seed=0)
+    envs.step(acts[0])  # warm up (compiles, starts workers)
+    steps, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        for k in range(20):
+            envs.step(acts[k % 1000])
+        steps += 20 * n
+    rate = steps / (time.perf_counter() - t0)
+    envs.close()
+    return rate
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=3.0, help="per measurement")
+    a = ap.parse_args()
+    sec, cores = a.seconds, os.cpu_count() or 1
+    make_one = lambda: SamplingPeriodEnv("S1")  # noqa: E731
+    rows = {
+        "single env (bare)": single_rate(make_one(), sec),
+        "single env (gymnasium.make, with checkers)": single_rate(
+            gymnasium.make(SAMPLING_ID, scenario="S1"), sec
+        ),
+        "SyncVectorEnv, 8 envs": vector_rate(gymnasium.vector.SyncVectorEnv([make_one] * 8), sec),
+        f"AsyncVectorEnv, {cores} envs ({cores} processes)": vector_rate(
+            gymnasium.vector.AsyncVectorEnv([make_one] * cores), sec
+        ),
+        f"AsyncVectorEnv, {8 * cores} envs ({8 * cores} processes)": vector_rate(
+            gymnasium.vector.AsyncVectorEnv([make_one] * (8 * cores)), sec
+        ),
+    }
+    for n in (1, 16, 64, 256, 1024):
+        envs = gymnasium.make_vec(SAMPLING_ID, num_envs=n, vectorization_mode="vector_entry_point",
+                                  scenario="S1")  # fmt: skip
+        rows[f"batched (compiled), {n} envs"] = vector_rate(envs, sec)
+    for name, rate in rows.items():
+        print(f"{name:52s} {rate:12,.0f} steps/s")
+    best = max(rows.values())
+    verdict = "met" if best >= TARGET else "NOT met"
+    print(f"target >= {TARGET:,} steps/s: best {best:,.0f} ({verdict})")
+
+
+if __name__ == "__main__":
+    main()
