@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from carrynet.config import RunConfig
@@ -31,7 +29,5 @@ class FfpiPolicy:
 
     def __call__(self, info: dict) -> np.ndarray:
         """The next period ``(1,)`` s from ``info["t_s"]`` and ``info["dhat_s"]``."""
-        dhat = float(info["dhat_s"])
-        period = ffpi_tick.py_func(float(info["t_s"]), math.nan if math.isnan(dhat) else dhat,
-                                   self.state, self.consts)  # fmt: skip
-        return np.array([period])
+        t_s, dhat_s = float(info["t_s"]), float(info["dhat_s"])
+        return np.array([ffpi_tick.py_func(t_s, dhat_s, self.state, self.consts)])

@@ -109,7 +109,7 @@ class LeadershipEnv(CarrynetEnv):
     def _airtime(self) -> np.ndarray:
         """Each robot's airtime so far ``(N,)`` s, charged by the run's MAC (as the metrics)."""
         cfg = self.run.cfg
-        log = self.packet_log() if self.run.result is not None else self.run.loop.log()
+        log = self.packet_log()
         w0, w1 = cfg.window_s
         sel = (log.gen_time_s >= w0) & (log.gen_time_s < w1)
         return np.asarray(cfg.mac.part.impl.airtime_s(cfg.mac.params, cfg, log, sel), float)
