@@ -91,14 +91,17 @@ def tune(args: argparse.Namespace, env_kwargs: dict) -> tuple[np.ndarray, list[f
 
 
 def baselines(seeds: list[int], env_kwargs: dict) -> dict[str, np.ndarray]:
-    """FF+PI (S1) and the fixed period (S0) on ``seeds`` with the environment's mission:
+    """FF+PI (S1), the fixed period (S0) and the oracle schedule (``sampling.policy =
+    "oracle"``, which knows the phases in advance) on ``seeds`` with the environment's mission:
     J_combined per seed."""
     cfg = SamplingPeriodVecEnv(1, **env_kwargs).opts.cfg
     ov = {"mission.n_segments": cfg.mission.n_segments}
     out = {}
-    for name, sc in (("FF+PI (S1)", "S1"), ("fixed (S0)", "S0")):
+    oracle = {**ov, "sampling.policy": "oracle"}  # knows the channel's phases in advance
+    for name, sc, o in (("FF+PI (S1)", "S1", ov), ("fixed (S0)", "S0", ov),
+                        ("oracle schedule", "S1", oracle)):  # fmt: skip
         runs = [carrynet.run(sc, seed=s, comm_only=True, profile=cfg.channel.profile,
-                             overrides=ov) for s in seeds]  # fmt: skip
+                             overrides=o) for s in seeds]  # fmt: skip
         out[name] = np.array([r.summary["J_combined"] for r in runs])
     return out
 
