@@ -176,24 +176,20 @@ def run_study(
         for rid in unique
         if not store.is_done(rid, retry_failed=retry_failed, need_trace=keep[rid])
     ]
+    jobs_n = jobs or os.cpu_count() or 1
     manifest = {
         **environment(command),
         "started": now(),
         "finished": None,
         "status": "running",
         "seeds": list(range(seeds)),
-        "executor": describe_executor(executor, jobs or os.cpu_count() or 1),
-        "jobs": jobs or os.cpu_count() or 1,
+        "executor": describe_executor(executor, jobs_n),
+        "jobs": jobs_n,
         "comm_only": comm_only,
         "overrides": overrides or {},
         "plugins": list(plugins),
         "traces": traces,
-        "experiments": describe_experiments(experiments),
-        "scenarios": describe_scenarios(experiments),
-        "n_rows": len(rows),
-        "n_unique_runs": len(unique),
-        "n_resumed": len(unique) - len(todo),
-        "n_executed": len(todo),
+        **_counts(experiments, rows, len(unique), len(todo)),
         **(manifest_extra or {}),
     }
     store.write_manifest(manifest)
@@ -213,6 +209,18 @@ def run_study(
     )
     store.write_manifest(manifest)
     return StudyResult(store.root, runs, summary, manifest)
+
+
+def _counts(experiments: list[Experiment], rows: list, n_unique: int, n_todo: int) -> dict:
+    """The manifest's description of the experiments and its run counts."""
+    return {
+        "experiments": describe_experiments(experiments),
+        "scenarios": describe_scenarios(experiments),
+        "n_rows": len(rows),
+        "n_unique_runs": n_unique,
+        "n_resumed": n_unique - n_todo,
+        "n_executed": n_todo,
+    }
 
 
 def _execute(
