@@ -8,7 +8,15 @@ import math
 import pandas as pd
 import pytest
 
-from carrynet.report.claims import DIFFERS, MISSING, REPRODUCED, Claim, evaluate, load_claims
+from carrynet.report.claims import (
+    CONSISTENT,
+    DIFFERS,
+    MISSING,
+    REPRODUCED,
+    Claim,
+    evaluate,
+    load_claims,
+)
 from carrynet.store.reader import StoreReader
 
 CELL = {"experiment": "main", "scenario": "S2", "profile": "nominal", "n_robots": 4}
@@ -117,3 +125,48 @@ def test_known_jcombined_reason_is_stated(tmp_path):
     row = evaluate(claim, store)
     assert row["verdict"] == DIFFERS
     assert row["reason"].startswith(claim.reason + "; carrynet is lower than the paper")
+
+
+def _seeded(tmp_path, metric: str, values: list[float], scenario: str = "S2", extra=()):
+    """A store whose runs hold ``values`` per seed (and ``extra`` rows) and whose summary is
+    their mean and t-interval, as the study writes it."""
+    from carrynet.store.stats import mean_ci
+
+    runs = [{**CELL, "scenario": scenario, "cell": f"{scenario}/nominal", "seed": k,
+             "run_id": f"{scenario}{k}", "status": "ok", metric: v}
+            for k, v in enumerate(values)] + list(extra)  # fmt: skip
+    ci = mean_ci(values)
+    return _store(tmp_path, {metric: (ci.mean, ci.lo, ci.hi, ci.n)}, runs)
+
+
+def test_prediction_interval_by_hand():
+    from carrynet.store.stats import prediction_interval
+
+    # values 0.16, 0.17, 0.18: mean 0.17, sd 0.01, t_{0.975,2} = 4.302653; half-width
+    # 4.302653 * 0.01 * sqrt(1 + 1/3) = 0.0496828
+    lo, hi = prediction_interval(0.17, 0.01, 3)
+    assert (lo, hi) == (pytest.approx(0.17 - 0.0496828, abs=1e-7), pytest.approx(0.2196828))
+    assert all(math.isnan(v) for v in prediction_interval(0.17, 0.01, 1))
+
+
+def test_three_verdicts_on_known_data(tmp_path):
+    # 10 seeds: 0.160, 0.162, ..., 0.178; mean 0.169, sd = 0.0060553 (step 0.002, n = 10);
+    # CI half-width t_{.975,9} 2.262157 * 0.0060553 / sqrt 10 = 0.0043316 -> [0.16467, 0.17333];
+    # PI half-width 2.262157 * 0.0060553 * sqrt(1.1) = 0.0143666 -> [0.15463, 0.18337]
+    values = [0.160 + 0.002 * k for k in range(10)]
+    store = _seeded(tmp_path, "loss_rate", values)
+    reproduced = evaluate(_claim(metric="loss_rate", paper="0.17"), store)  # [0.165, 0.175]
+    assert reproduced["verdict"] == REPRODUCED
+    one_run = evaluate(_claim(metric="loss_rate", paper="0.18"), store)  # [0.175, 0.185]
+    assert one_run["verdict"] == CONSISTENT
+    assert one_run["pi95_lo"] == pytest.approx(0.169 - 0.0143666, abs=1e-6)
+    assert one_run["reason"].startswith("within run-to-run spread")
+    differs = evaluate(_claim(metric="loss_rate", paper="0.19"), store)  # [0.185, 0.195]
+    assert differs["verdict"] == DIFFERS
+
+
+def test_a_bound_claim_has_no_one_run_tier(tmp_path):
+    # [0, 0.004] is not inside [-0.001, 0.001]; no prediction interval is asked of a bound
+    store = _seeded(tmp_path, "V_peak_slope", [0.0, 0.002, 0.004])
+    row = evaluate(_claim("bound", "V_peak_slope", paper_lo="-0.001", paper_hi="0.001"), store)
+    assert row["verdict"] == DIFFERS and math.isnan(row["pi95_lo"])

@@ -19,7 +19,7 @@ import pandas as pd
 
 from carrynet._version import __version__
 from carrynet.report import figures, tables
-from carrynet.report.claims import DIFFERS, MISSING, REPRODUCED, VERDICT_RULE
+from carrynet.report.claims import CONSISTENT, DIFFERS, MISSING, REPRODUCED, VERDICT_RULE
 from carrynet.report.findings import findings
 from carrynet.store.reader import StoreReader
 
@@ -87,6 +87,7 @@ def _counts(claims: pd.DataFrame) -> str:
     v = claims["verdict"].value_counts()
     return (
         f"{len(claims)} claims: {int(v.get(REPRODUCED, 0))} reproduced, "
+        f"{int(v.get(CONSISTENT, 0))} consistent with one run, "
         f"{int(v.get(DIFFERS, 0))} differ, {int(v.get(MISSING, 0))} not available"
     )
 
@@ -161,7 +162,8 @@ h1{font-size:1.6em} h2{border-bottom:1px solid #ccc;padding-bottom:.2em;margin-t
 table{border-collapse:collapse;font-size:12px;margin:.5em 0}
 th,td{border:1px solid #ddd;padding:3px 6px;text-align:left;vertical-align:top}
 th{background:#f3f3f3} tr.reproduced td.verdict{background:#dff0d8}
-tr.differs td.verdict{background:#f8e0c8} tr.missing td.verdict{background:#eee}
+tr.differs td.verdict{background:#f8e0c8} tr.consistent td.verdict{background:#fdf3c8}
+tr.missing td.verdict{background:#eee}
 figure{margin:1em 0} figure img{max-width:100%;height:auto;border:1px solid #eee}
 figcaption{font-size:13px;color:#444} .na{color:#a00;font-style:italic}
 .meta{color:#555;font-size:13px}
@@ -180,7 +182,9 @@ def _table_html(df: pd.DataFrame, verdict_col: str | None = None) -> str:
         cls = ""
         if verdict_col:
             v = rec.get(verdict_col, "")
-            cls = {REPRODUCED: "reproduced", DIFFERS: "differs"}.get(v, "missing")
+            cls = {REPRODUCED: "reproduced", CONSISTENT: "consistent", DIFFERS: "differs"}.get(
+                v, "missing"
+            )
         tds = "".join(
             f'<td class="{"verdict" if c == verdict_col else ""}">{cell(x)}</td>'
             for c, x in rec.items()

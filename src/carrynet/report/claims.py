@@ -7,7 +7,11 @@ overlaps carrynet's 95 % interval of the mean over seeds (the t-interval of
 seed, for a reduction or change, :func:`carrynet.store.stats.paired_bootstrap`); with a single
 seed, when the carrynet value itself lies in the printed interval. A ``range`` claim is
 reproduced when carrynet's interval overlaps the stated range; a ``bound`` claim when the
-whole interval lies inside the bound. Nothing is tuned to match.
+whole interval lies inside the bound. A value, reduction or change claim that is not
+reproduced is *consistent with one run* when the printed interval overlaps carrynet's 95 %
+prediction interval for a single seed (:func:`carrynet.store.stats.prediction_interval` over
+the per-seed values): one seed of carrynet could have printed the paper's number, which is one
+run. Otherwise it *differs*. Nothing is tuned to match.
 """
 
 from __future__ import annotations
@@ -23,7 +27,7 @@ import numpy as np
 import pandas as pd
 
 from carrynet.store.reader import StoreReader
-from carrynet.store.stats import paired_bootstrap
+from carrynet.store.stats import paired_bootstrap, prediction_interval
 
 VERDICT_RULE = (
     "A printed number stands for the interval of half a unit in its last digit (0.25 means "
@@ -31,10 +35,15 @@ VERDICT_RULE = (
     "over seeds (Student-t for values; paired bootstrap over seeds, 4000 resamples, for "
     "relative reductions/changes). Range claims: carrynet's interval overlaps the stated range. "
     "Bound claims: carrynet's whole interval lies inside the bound. With one seed the point "
-    "value is used. Otherwise: differs."
+    "value is used. Consistent with one run: not reproduced, but the printed interval overlaps "
+    "carrynet's 95 % prediction interval for one seed (mean +- t sd sqrt(1 + 1/n) of the "
+    "per-seed values), so one seed of carrynet could have printed it, as the paper's single run "
+    "did. Otherwise: differs."
 )
-REPRODUCED, DIFFERS, MISSING = "reproduced", "differs", "not available"
-VERDICTS = (REPRODUCED, DIFFERS, MISSING)
+REPRODUCED, CONSISTENT, DIFFERS, MISSING = (
+    "reproduced", "consistent with one run", "differs", "not available",
+)  # fmt: skip
+VERDICTS = (REPRODUCED, CONSISTENT, DIFFERS, MISSING)
 #: Summary metrics that exist only when the plant ran.
 PLANT_METRICS = ("J_imb_mean", "J_imb_peak_mean", "V_ss_mean", "V_ss_max", "V_peak_slope")
 #: Claim metrics that are not in the store but follow from one that is: ``success_rate`` is
@@ -165,6 +174,8 @@ def evaluate(claim: Claim, store: StoreReader) -> dict[str, Any]:
         "ci95_lo": math.nan,
         "ci95_hi": math.nan,
         "n_seeds": 0,
+        "pi95_lo": math.nan,
+        "pi95_hi": math.nan,
         "verdict": MISSING,
         "reason": "",
     }
@@ -181,12 +192,45 @@ def evaluate(claim: Claim, store: StoreReader) -> dict[str, Any]:
     c0, c1 = (lo, hi) if has_ci else (m, m)
     inside = p0 <= c0 and c1 <= p1
     ok = inside if claim.kind == "bound" else _overlap(p0, p1, c0, c1)
-    row["verdict"] = REPRODUCED if ok else DIFFERS
-    if not ok:
+    q0, q1 = (math.nan, math.nan) if ok else _one_run_interval(claim, store)
+    row.update(pi95_lo=q0 * s, pi95_hi=q1 * s)
+    one_run = not ok and math.isfinite(q0) and _overlap(p0, p1, q0 * s, q1 * s)
+    row["verdict"] = REPRODUCED if ok else CONSISTENT if one_run else DIFFERS
+    if one_run:
+        row["reason"] = _consistent_reason(claim, m, p0, p1)
+    elif not ok:
         row["reason"] = _differs_reason(claim, m, p0, p1)
     elif claim.note:
         row["reason"] = f"note: {claim.note}"
     return row
+
+
+def _one_run_interval(claim: Claim, store: StoreReader) -> tuple[float, float]:
+    """carrynet's 95 % prediction interval for one seed (unscaled): of the per-seed values for
+    a value claim, of the per-seed ratios ``1 - a/b`` or ``a/b - 1`` (paired by seed) for a
+    reduction or change; nan for a range or bound claim, or fewer than two seeds."""
+    if claim.kind in ("range", "bound"):
+        return math.nan, math.nan
+    a = _samples(store, claim.cell(), claim.metric)
+    if claim.kind in ("reduction", "change"):
+        b = _samples(store, claim.cell(**claim.ref), claim.metric)
+        seeds = sorted(set(a) & set(b))
+        sign = -1.0 if claim.kind == "reduction" else 1.0
+        x = np.array([sign * (a[k] / b[k] - 1.0) for k in seeds if b[k] != 0])
+    else:
+        x = np.array(list(a.values()), dtype=np.float64)
+    if x.size < 2:
+        return math.nan, math.nan
+    return prediction_interval(float(x.mean()), float(x.std(ddof=1)), int(x.size))
+
+
+def _consistent_reason(claim: Claim, m: float, p0: float, p1: float) -> str:
+    mid = 0.5 * (p0 + p1)
+    rel = f" ({(m - mid) / abs(mid):+.0%})" if mid != 0 else ""
+    parts = [f"within run-to-run spread: the mean over seeds{rel} differs, one seed could not"]
+    if claim.note:
+        parts.append(f"note: {claim.note}")
+    return "; ".join(parts)
 
 
 def _carrynet_value(claim: Claim, store: StoreReader) -> tuple[float, float, float, int] | None:

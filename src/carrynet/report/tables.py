@@ -201,6 +201,10 @@ def claims_frame(store: StoreReader) -> pd.DataFrame:
         fmt_ci(m, lo, hi)
         for m, lo, hi in zip(df["carrynet"], df["ci95_lo"], df["ci95_hi"], strict=True)
     ]
+    out["one seed [95% PI]"] = [
+        "" if not math.isfinite(lo) else f"[{lo:.3g}, {hi:.3g}]"
+        for lo, hi in zip(df["pi95_lo"], df["pi95_hi"], strict=True)
+    ]
     out["seeds"] = df["n_seeds"]
     out["verdict"] = df["verdict"]
     out["reason"] = df["reason"]

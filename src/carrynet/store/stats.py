@@ -64,6 +64,17 @@ def paired_diff(
     return mean_ci(d, level)
 
 
+def prediction_interval(
+    mean: float, std: float, n: int, level: float = LEVEL
+) -> tuple[float, float]:
+    """The ``level`` interval in which one more run (one seed) falls, from ``n`` runs with
+    sample ``std``: ``mean +- t_{(1+level)/2, n-1} * std * sqrt(1 + 1/n)``; nan for n < 2."""
+    if n < 2 or not math.isfinite(std):
+        return math.nan, math.nan
+    half = float(student_t.ppf(0.5 + level / 2.0, n - 1)) * std * math.sqrt(1.0 + 1.0 / n)
+    return mean - half, mean + half
+
+
 def t_band(values: np.ndarray, level: float = LEVEL) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Mean over runs and its t-band, per time bin: ``values`` has shape ``(runs, bins)``;
     returns ``(mean, lo, hi)``, each ``(bins,)``. Non-finite entries are left out per bin; a
