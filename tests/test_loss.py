@@ -80,3 +80,26 @@ def test_unreachable_loss_and_bad_burst_are_one_line_errors():
         simulate_network(_cfg(1.0, loss=0.6))
     with pytest.raises(ConfigError, match=r"burst_packets=0\.5 is out of range"):
         _cfg(0.5)
+
+
+@pytest.mark.parametrize(
+    "sets, message",
+    [
+        (["channel.loss_model=gilbert_elliott", "channel.loss_params.burst_packets=0.5"],
+         "channel.loss_params.burst_packets=0.5 is out of range"),
+        (["mac.params.clock_sigma_s=-0.001"], "mac.params.clock_sigma_s=-0.001 is out of range"),
+        (["mac.name=tdma_negotiated", "mac.params.handover_frames=-1"],
+         "mac.params.handover_frames=-1 is out of range"),
+        (["mac.name=tdma_negotiated", "mac.params.p_collide=1.5"],
+         "mac.params.p_collide=1.5 is out of range"),
+    ],
+)  # fmt: skip
+def test_bad_values_of_the_new_parts_are_one_line_usage_errors(sets, message, capsys):
+    from carrynet.cli import main
+
+    args = ["run", "S2", "--comm-only"]
+    for s in sets:
+        args += ["--set", s]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1
