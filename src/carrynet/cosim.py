@@ -33,7 +33,7 @@ from carrynet.config import RunConfig
 from carrynet.metrics import comm_metrics, control_metrics, force_imbalance, lyapunov
 from carrynet.net.episode import prepare
 from carrynet.net.mac.tdma import to_ns
-from carrynet.net.network import simulate_network
+from carrynet.net.network import run_open_loop, simulate_network
 from carrynet.net.packets import DELIVERED, DROPPED, PacketLog
 from carrynet.net.reference import ReferenceLoop
 from carrynet.physics.plant import (
@@ -183,7 +183,7 @@ def cosimulate(cfg: RunConfig, *, comm_only: bool = False, plants: Plants | None
     ep = prepare(cfg)
     if ep.reads_plant:
         return _closed_loop(cfg, plant, ReferenceLoop(ep))
-    log = simulate_network(cfg)
+    log = run_open_loop(ep)  # the episode prepared above: its draws are made once
     t_steps = np.arange(plant.n_steps) * plant.timestep_s
     u_steps, age_steps = robot_commands(log, cfg, t_steps)
     return CoSimResult(log, plant, plant.simulate(u_steps, cfg.sim.trace_dt_s), age_steps)

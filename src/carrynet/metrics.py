@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from carrynet.config import RunConfig
+from carrynet.net.mac.base import packet_airtime_s
 from carrynet.net.packets import DELIVERED, DROPPED, ERASED, LATE, PacketLog
 
 
@@ -50,8 +51,7 @@ def airtime_s(log: PacketLog, n_robots: int, slot_s: float, t0: float, t1: float
     """Airtime of each robot ``(n_robots,)``: one slot per packet it transmitted in the window
     (a CSMA packet dropped before transmission uses none). ``comm_metrics`` asks the run's MAC
     instead, which charges TDMA and CSMA this way (CSMA with its ``airtime_s`` per packet)."""
-    sel = _in_window(log, t0, t1) & (log.status != DROPPED)
-    return np.bincount(log.sender[sel], minlength=n_robots).astype(np.float64) * slot_s
+    return packet_airtime_s(log, n_robots, _in_window(log, t0, t1), slot_s)
 
 
 def _in_window(log: PacketLog, t0: float, t1: float) -> np.ndarray:

@@ -76,7 +76,12 @@ def run_compiled(ep: Episode) -> PacketLog:
 def simulate_network(cfg: RunConfig, *, force_reference: bool = False) -> PacketLog:
     """Run the communication layer of ``cfg`` alone (no plant): the packet log. A policy
     that reads the plant needs the co-simulation (:mod:`carrynet.cosim`) instead."""
-    ep = prepare(cfg)
+    return run_open_loop(prepare(cfg), force_reference=force_reference)
+
+
+def run_open_loop(ep: Episode, *, force_reference: bool = False) -> PacketLog:
+    """The packet log of a prepared episode whose parts do not read the plant: compiled when
+    every part has a compiled form (and not ``force_reference``), else the plain loop."""
     if ep.reads_plant:
         raise SimulationError(
             f"{ep.sampling.part.label} reads the plant: run it with the plant (not comm-only)"
