@@ -48,9 +48,11 @@ def test_missing_plugins_are_one_line_errors(spec, message):
 def test_a_plugin_that_raises_is_one_line(tmp_path):
     bad = tmp_path / "bad.py"
     bad.write_text("raise RuntimeError('boom')\n")
+    before = set(sys.modules)
     with pytest.raises(ConfigError, match=r"loading failed: RuntimeError: boom"):
         plugins.load_plugin(str(bad))
-    assert not any(m.startswith("carrynet_plugin_") and "bad" in m for m in sys.modules)
+    # the half-imported module is not left behind in sys.modules
+    assert set(sys.modules) - before == set()
 
 
 def test_entry_points_are_loaded_and_called(monkeypatch, tmp_path):
