@@ -3,8 +3,9 @@
 The kernel (:mod:`carrynet.net.kernel`) is compiled once and cached on disk; it calls each part
 through a C function pointer of one fixed signature, so that a user's MAC or policy needs no
 recompilation of the kernel (and no change to it). A part author writes an ordinary ``@njit``
-function with typed arguments; :func:`mac_cfunc`, :func:`sampling_cfunc` and
-:func:`loss_cfunc` wrap it once per process into a ``numba.cfunc`` of :data:`SIGNATURE`:
+function with typed arguments; :func:`mac_cfunc`, :func:`sampling_cfunc`, :func:`loss_cfunc`
+and :func:`leadership_cfunc` (a dynamic leadership policy) wrap it once per process into a
+``numba.cfunc`` of :data:`SIGNATURE`:
 
 - the part's constants, a :class:`typing.NamedTuple` of numbers that the part builds from its
   parameters (``constants(params, cfg)``), cross the boundary as a float64 array (``pack``)
@@ -136,6 +137,24 @@ def loss_cfunc(fn: Callable, consts_type: type) -> Any:
         row = carray(draws, (j + 1) * k)[j * k :]
         erased = fn(j, a[1], a[2], carray(state, int64(a[3])), unpack(carray(consts, nc)), row)
         return int64(1) if erased else int64(0)
+
+    return wrapper
+
+
+@functools.cache
+def leadership_cfunc(fn: Callable, consts_type: type) -> Any:
+    """Wrap a dynamic leadership policy ``fn(t_s, leader, airtime_s: (N,), window_start_s,
+    window_end_s, state: (S,), c: consts_type) -> leader``. The kernel passes ``args = [t_s,
+    leader, window_start_s, window_end_s, N, S]``, the per-robot airtime so far in the
+    ``draws`` slot, and reads the returned leader (0-based); ``state`` persists."""
+    unpack, nc = unpacker(consts_type), _n_consts(consts_type)
+
+    @cfunc(SIGNATURE)
+    def wrapper(args, consts, draws, state, out):  # pragma: no cover - compiled
+        a = carray(args, N_ARGS)
+        air = carray(draws, int64(a[4]))
+        st = carray(state, int64(a[5]))
+        return int64(fn(a[0], int64(a[1]), air, a[2], a[3], st, unpack(carray(consts, nc))))
 
     return wrapper
 

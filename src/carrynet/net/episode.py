@@ -1,5 +1,6 @@
 """One run of the network, prepared: its parts resolved from the registry, their constants,
-states and random draws, the leader schedule and the phase table. Both event loops (the
+states and random draws, the leader schedule (or the dynamic leadership policy) and the phase
+table. Both event loops (the
 compiled kernel and the plain reference loop) start from an :class:`Episode`.
 """
 
@@ -13,7 +14,8 @@ import numpy as np
 
 from carrynet.config import RunConfig
 from carrynet.net.channel import PhaseTable
-from carrynet.net.leadership import leader_schedule
+from carrynet.net.leadership import is_dynamic, leader_schedule
+from carrynet.net.mac.tdma import to_ns
 from carrynet.net.packets import ChannelDraws
 from carrynet.params import Params
 from carrynet.parts import Part
@@ -48,6 +50,10 @@ class Episode:
     draws: ChannelDraws
     leaders: np.ndarray
     phases: PhaseTable
+    #: A dynamic leadership policy as the run uses it (None: a schedule policy, whose
+    #: ``leaders`` were drawn before the run). With one, ``leaders`` ``(n_frames,)`` starts
+    #: undecided (-1) and each event loop fills its own copy frame by frame.
+    leadership: PartRun | None = None
 
     @property
     def compiled(self) -> bool:
@@ -56,8 +62,24 @@ class Episode:
             self.mac.part.compiled
             and self.loss.part.compiled
             and self.sampling.part.compiled
+            and (self.leadership is None or self.leadership.part.compiled)
             and not self.reads_plant
         )
+
+    @property
+    def epoch_ns(self) -> int:
+        """Length of one entry of ``leaders``: ``t_rot`` for a schedule policy, the TDMA frame
+        for a dynamic one."""
+        cfg = self.cfg
+        return to_ns(cfg.frame_s if self.leadership is not None else cfg.leadership.t_rot_s)
+
+    @property
+    def epoch_s(self) -> float:
+        """:attr:`epoch_ns` in seconds as the packet log carries it (``t_rot_s`` itself for a
+        schedule policy)."""
+        if self.leadership is None:
+            return self.cfg.leadership.t_rot_s
+        return self.epoch_ns * 1e-9
 
     @property
     def reads_plant(self) -> bool:
@@ -99,9 +121,15 @@ def prepare(cfg: RunConfig) -> Episode:
     mac = part_run(cfg.mac.part, cfg.mac.params, with_state=False)
     loss = part_run(cfg.channel.part, cfg.channel.loss_params, with_state=True)
     sampling = part_run(samp, s_params, with_state=True)
-    leaders = leader_schedule(
-        cfg.leadership, cfg.n_robots, cfg.horizon_s, stream(cfg.seed, "leadership")
-    )
+    lead_part = cfg.leadership.part
+    leadership = None
+    if is_dynamic(lead_part):
+        leadership = part_run(lead_part, cfg.leadership.params, with_state=True)
+        leaders = np.full(-(-to_ns(cfg.horizon_s) // to_ns(cfg.frame_s)), -1, dtype=np.int64)
+    else:
+        leaders = leader_schedule(
+            cfg.leadership, cfg.n_robots, cfg.horizon_s, stream(cfg.seed, "leadership")
+        )
     p_mac = mac.impl.independent_loss(mac.params, cfg)
     phases = PhaseTable.from_phases(cfg.channel.phases, cfg.channel.p_loss, p_mac)
     if hasattr(loss.impl, "check"):  # a loss model may refuse phases it cannot produce
@@ -115,4 +143,5 @@ def prepare(cfg: RunConfig) -> Episode:
         draws=ChannelDraws.draw(cfg.seed, capacity),
         leaders=leaders,
         phases=phases,
+        leadership=leadership,
     )

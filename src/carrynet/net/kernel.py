@@ -32,6 +32,10 @@ class KernelParams(NamedTuple):
     """The episode's fixed numbers. Times in integer ns where the schedule must be exact.
 
     tick_ns: interval of the sampling policy's ticks (0: it never ticks).
+    trot_ns: length of one entry of ``leaders`` (the TDMA frame for a dynamic policy).
+    lead_dynamic: 1 when a dynamic leadership policy decides at the first generation of each
+    frame (starting from leader ``lead0``, airtime counted over ``[win0_ns, win1_ns)`` at
+    ``slot_s`` per transmitted packet); 0 for a schedule drawn before the run.
     """
 
     horizon_ns: int
@@ -45,6 +49,11 @@ class KernelParams(NamedTuple):
     period0_s: float
     period0_ns: int
     tick_ns: int
+    lead_dynamic: int = 0
+    lead0: int = 0
+    win0_ns: int = 0
+    win1_ns: int = 0
+    slot_s: float = 0.0
 
 
 @njit(cache=True)
@@ -79,12 +88,17 @@ def run_episode(
     samp_fn,
     samp_consts,
     samp_state,
+    lead_fn,
+    lead_consts,
+    lead_state,
 ):
     """Run one episode.
 
     kp: :class:`KernelParams`; phase arrays (start_s, jitter_lo_s, jitter_hi_s, exp_mean_s,
-    p_erase): ``(n_phases,)``; leaders: ``(n_epochs,)``; exp_std, jitter_u, erase_u: ``(P,)``
-    channel draws (``P`` = packet capacity). Each part (MAC, loss model, sampling policy) comes
+    p_erase): ``(n_phases,)``; leaders: ``(n_epochs,)`` (a dynamic policy's frames are
+    filled in place); exp_std, jitter_u, erase_u: ``(P,)``
+    channel draws (``P`` = packet capacity). Each part (MAC, loss model, sampling policy,
+    leadership policy) comes
     as its function pointer (:data:`carrynet.net.compiled.PART_TYPE`), packed constants
     ``(C,)``, draws ``(P, K)`` and state ``(S,)`` (the kernel updates the state in place).
     Arguments are flat (no tuples) because numba types flat arrays fastest at each call.
@@ -103,6 +117,11 @@ def run_episode(
     mac_c, mac_d = mac_consts.ctypes, mac_draws.ctypes
     loss_c, loss_s, loss_d = loss_consts.ctypes, loss_state.ctypes, loss_draws.ctypes
     samp_c, samp_s = samp_consts.ctypes, samp_state.ctypes
+    lead_c, lead_s = lead_consts.ctypes, lead_state.ctypes
+    air = np.zeros(kp.n_robots)  # airtime so far in the window, for a dynamic policy
+    air_p = air.ctypes
+    lead_now = kp.lead0
+    last_e = -1
 
     gen_ns = np.empty(cap, np.int64)
     sender = np.empty(cap, np.int64)
@@ -167,7 +186,24 @@ def run_episode(
         if n >= cap:
             raise ValueError("packet capacity exceeded: a period below the policy's minimum")
         t_s = t_ns * 1e-9
-        lead = leaders[min(t_ns // kp.trot_ns, leaders.shape[0] - 1)]
+        if kp.lead_dynamic:  # consulted at the first generation of each frame
+            e = t_ns // kp.trot_ns
+            if e > last_e:
+                leaders[last_e + 1 : e] = lead_now
+                args[0] = e * kp.trot_ns * 1e-9
+                args[1] = lead_now
+                args[2] = kp.win0_ns * 1e-9
+                args[3] = kp.win1_ns * 1e-9
+                args[4] = kp.n_robots
+                args[5] = lead_state.shape[0]
+                lead_now = lead_fn(args_p, lead_c, air_p, lead_s, out_p)
+                if not 0 <= lead_now < kp.n_robots:
+                    raise IndexError("it returned a leader out of range")
+                leaders[e] = lead_now
+                last_e = e
+            lead = lead_now
+        else:
+            lead = leaders[min(t_ns // kp.trot_ns, leaders.shape[0] - 1)]
         ph = phase_index_nb(t_s, phase_start)
         base = base_delay_s_nb(exp_std[n], jitter_u[n], exp_mean[ph], jit_lo[ph], jit_hi[ph])
         gen_ns[n] = t_ns
@@ -205,8 +241,12 @@ def run_episode(
                 npend += 1
         delay_s[n] = d
         status[n] = st
+        if st != DROPPED and kp.win0_ns <= t_ns < kp.win1_ns:
+            air[lead] += kp.slot_s
         n += 1
         t_ns += period_ns
+    if kp.lead_dynamic:
+        leaders[last_e + 1 :] = lead_now
     return n, gen_ns, sender, tx_s, delay_s, status, n_ts, ts_t, ts_v, n_dh, dh_t, dh_v
 
 

@@ -7,11 +7,21 @@ every part, otherwise in the plain reference loop (:mod:`carrynet.net.reference`
 
 from __future__ import annotations
 
+import numpy as np
+
 from carrynet.config import RunConfig
 from carrynet.errors import SimulationError
 from carrynet.net import kernel
-from carrynet.net.compiled import loss_cfunc, mac_cfunc, pack, sampling_cfunc
+from carrynet.net.compiled import (
+    NoConstants,
+    leadership_cfunc,
+    loss_cfunc,
+    mac_cfunc,
+    pack,
+    sampling_cfunc,
+)
 from carrynet.net.episode import Episode, PartRun, prepare
+from carrynet.net.leadership import keep_leader
 from carrynet.net.mac.tdma import to_ns
 from carrynet.net.packets import PacketLog
 from carrynet.net.reference import run_reference
@@ -28,11 +38,12 @@ def run_compiled(ep: Episode) -> PacketLog:
     cfg = ep.cfg
     tick_s = ep.tick_s
     period0 = ep.initial_period_s
+    win0_s, win1_s = cfg.window_s
     kp = kernel.KernelParams(
         horizon_ns=to_ns(cfg.horizon_s),
         frame_ns=to_ns(cfg.frame_s),
         slot_ns=to_ns(cfg.frame.slot_s),
-        trot_ns=to_ns(cfg.leadership.t_rot_s),
+        trot_ns=ep.epoch_ns,
         n_robots=cfg.n_robots,
         frame_s=cfg.frame_s,
         d_max_s=cfg.channel.d_max_s,
@@ -40,23 +51,37 @@ def run_compiled(ep: Episode) -> PacketLog:
         period0_s=period0,
         period0_ns=to_ns(period0),
         tick_ns=to_ns(tick_s) if tick_s else 0,
+        lead_dynamic=int(ep.leadership is not None),
+        lead0=cfg.leadership.static_leader,
+        win0_ns=to_ns(win0_s),
+        win1_ns=to_ns(win1_s),
+        slot_s=cfg.frame.slot_s,
     )
     ph, dr = ep.phases, ep.draws
     mac_fn, mac_c, mac_d, _ = _part_args(ep.mac, mac_cfunc)  # a MAC keeps no state
     samp_fn, samp_c, _, samp_s = _part_args(ep.sampling, sampling_cfunc)  # nor draws
+    if ep.leadership is not None:
+        lead_fn, lead_c, _, lead_s = _part_args(ep.leadership, leadership_cfunc)
+    else:  # a schedule policy: the kernel reads ``leaders`` and never calls this
+        lead_fn = leadership_cfunc(keep_leader, NoConstants)
+        lead_c, lead_s = pack(NoConstants()), np.zeros(1)
+    leaders = ep.leaders.copy() if ep.leadership is not None else ep.leaders
     try:
         (n, gen_ns, sender, tx_s, delay_s, status, n_ts, ts_t, ts_v, n_dh, dh_t, dh_v) = (
             kernel.run_episode(
                 kp,
                 *(ph.start_s, ph.jitter_lo_s, ph.jitter_hi_s, ph.exp_mean_s, ph.p_erase),
-                *(ep.leaders, dr.exp_std, dr.jitter_u, dr.erase_u),
+                *(leaders, dr.exp_std, dr.jitter_u, dr.erase_u),
                 *(mac_fn, mac_c, mac_d),
                 *_part_args(ep.loss, loss_cfunc),
                 *(samp_fn, samp_c, samp_s),
+                *(lead_fn, lead_c, lead_s),
             )
         )
     except ValueError as exc:  # raised inside the kernel: a part broke its contract
         raise SimulationError(f"{ep.sampling.part.label}: {exc}") from None
+    except IndexError as exc:  # the dynamic leadership policy named no robot
+        raise SimulationError(f"{ep.leadership.part.label}: {exc}") from None
     return PacketLog(
         gen_time_s=gen_ns[:n] * 1e-9,
         sender=sender[:n],
@@ -67,8 +92,8 @@ def run_compiled(ep: Episode) -> PacketLog:
         ts_s=ts_v[:n_ts],
         dhat_time_s=dh_t[:n_dh],
         dhat_s=dh_v[:n_dh],
-        leaders=ep.leaders,
-        t_rot_s=cfg.leadership.t_rot_s,
+        leaders=leaders,
+        t_rot_s=ep.epoch_s,
         horizon_s=cfg.horizon_s,
     )
 

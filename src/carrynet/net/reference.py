@@ -36,7 +36,14 @@ class ReferenceLoop:
         cfg = ep.cfg
         self.horizon_ns = to_ns(cfg.horizon_s)
         self.frame_ns, self.slot_ns = to_ns(cfg.frame_s), to_ns(cfg.frame.slot_s)
-        self.trot_ns = to_ns(cfg.leadership.t_rot_s)
+        self.trot_ns = ep.epoch_ns
+        # a dynamic leadership policy fills its own copy of the frames' leaders as it decides
+        self.leaders = ep.leaders if ep.leadership is None else ep.leaders.copy()
+        self.lead_state = None if ep.leadership is None else ep.leadership.state.copy()
+        self.lead_now = cfg.leadership.static_leader
+        self.last_epoch = -1
+        self.airtime_s = np.zeros(cfg.n_robots)
+        self.window_ns = tuple(to_ns(t) for t in cfg.window_s)
         tick_s = ep.tick_s
         self.tick_ns = to_ns(tick_s) if tick_s else None
         self.period_s = ep.initial_period_s
@@ -92,7 +99,7 @@ class ReferenceLoop:
             )
         ph, dr = ep.phases, ep.draws
         t_s = t_ns * 1e-9
-        lead = int(ep.leaders[min(t_ns // self.trot_ns, len(ep.leaders) - 1)])
+        lead = self._leader(t_ns)
         k = phase_index(t_s, ph.start_s)
         base = base_delay_s(
             dr.exp_std[j], dr.jitter_u[j], ph.exp_mean_s[k], ph.jitter_lo_s[k], ph.jitter_hi_s[k]
@@ -114,8 +121,31 @@ class ReferenceLoop:
                     status = LATE
                 heapq.heappush(self.events, (t_s + d, _ARRIVAL, j, d))
         self.rows.append((t_ns, lead, tx, d, int(status)))
+        if status != DROPPED and self.window_ns[0] <= t_ns < self.window_ns[1]:
+            self.airtime_s[lead] += cfg.frame.slot_s
         self.j += 1
         self.t_ns += self.period_ns
+
+    def _leader(self, t_ns: int) -> int:
+        """The sender of a packet generated at ``t_ns``: the schedule's entry, or a dynamic
+        policy's decision at the first generation of each frame."""
+        e = t_ns // self.trot_ns
+        if self.lead_state is None:
+            return int(self.leaders[min(e, len(self.leaders) - 1)])
+        if e > self.last_epoch:
+            lp, cfg = self.ep.leadership, self.ep.cfg
+            self.leaders[self.last_epoch + 1 : e] = self.lead_now
+            lead = lp.impl.decide(e * self.trot_ns * 1e-9, self.lead_now, self.airtime_s,
+                                  self.window_ns[0] * 1e-9, self.window_ns[1] * 1e-9,
+                                  self.lead_state, lp.consts)  # fmt: skip
+            if not 0 <= lead < cfg.n_robots:
+                raise SimulationError(
+                    f"{lp.part.label}: it returned a leader out of range ({lead!r})"
+                )
+            self.lead_now = int(lead)
+            self.leaders[e] = self.lead_now
+            self.last_epoch = e
+        return self.lead_now
 
     # ---- driving --------------------------------------------------------------------------
     def advance(self, t1_ns: int, plant: Any = None) -> None:
@@ -155,8 +185,11 @@ class ReferenceLoop:
         """Make ``robot`` the leader of rotation epoch ``epoch`` (of ``leadership.t_rot_s``),
         replacing the drawn schedule's entry (``ep.leaders``, which the log carries too).
         Only an epoch that no generated packet has used yet may be set: a caller decides the
-        schedule epoch by epoch, each before advancing into it."""
-        leaders = self.ep.leaders
+        schedule epoch by epoch, each before advancing into it. A dynamic leadership policy
+        decides itself: its run refuses this."""
+        if self.lead_state is not None:
+            raise ValueError(f"{self.ep.leadership.part.label} decides during the run")
+        leaders = self.leaders
         last = len(leaders) - 1
         if not 0 <= epoch <= last:
             raise ValueError(f"epoch={epoch} is out of range: allowed [0, {last}]")
@@ -195,10 +228,19 @@ class ReferenceLoop:
             ts_s=np.array(self.ts_v if series else self.ts_v[:1]),
             dhat_time_s=np.array(self.dh_t if series else []),
             dhat_s=np.array(self.dh_v if series else []),
-            leaders=ep.leaders,
-            t_rot_s=cfg.leadership.t_rot_s,
+            leaders=self._leaders_so_far(),
+            t_rot_s=ep.epoch_s,
             horizon_s=cfg.horizon_s,
         )
+
+    def _leaders_so_far(self) -> np.ndarray:
+        """``leaders`` with a dynamic policy's undecided frames (after the last generation)
+        held by the current leader; the schedule itself for a schedule policy."""
+        if self.lead_state is None:
+            return self.leaders
+        out = self.leaders.copy()
+        out[self.last_epoch + 1 :] = self.lead_now
+        return out
 
     def finish(self, plant: Any = None) -> PacketLog:
         """Run to the horizon and return the whole packet log."""
