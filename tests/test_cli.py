@@ -32,6 +32,7 @@ JSON_KEYS = [
     "jain",
     "gini",
     "cov",
+    "leader_stints",
 ]
 
 

@@ -54,13 +54,23 @@ def airtime_s(log: PacketLog, n_robots: int, slot_s: float, t0: float, t1: float
     return packet_airtime_s(log, n_robots, _in_window(log, t0, t1), slot_s)
 
 
+def leader_stints(leaders: np.ndarray, epoch_s: float, t0: float, t1: float) -> int:
+    """Leadership stints in the window ``[t0, t1)``: maximal runs of one leader over the epochs
+    (of ``epoch_s``; ``leaders`` ``(n_epochs,)``) that overlap the window. A schedule that
+    draws the same robot twice in a row makes one stint of the two epochs."""
+    lo = int(np.floor(t0 / epoch_s + 1e-9))
+    hi = int(np.ceil(t1 / epoch_s - 1e-9))
+    seg = leaders[max(lo, 0) : min(hi, leaders.shape[0])]
+    return 1 + int(np.count_nonzero(seg[1:] != seg[:-1])) if seg.size else 0
+
+
 def _in_window(log: PacketLog, t0: float, t1: float) -> np.ndarray:
     return (log.gen_time_s >= t0) & (log.gen_time_s < t1)
 
 
 def comm_metrics(log: PacketLog, cfg: RunConfig) -> dict[str, float | int | list[float]]:
     """Packet counts, loss, delay statistics, ``J_D``, ``J_rate``, ``C_comm`` parts,
-    ``J_combined``, and airtime fairness over the evaluation window."""
+    ``J_combined``, airtime fairness and the leadership stints over the evaluation window."""
     t0, t1 = cfg.window_s
     m = cfg.metrics
     sel = _in_window(log, t0, t1)
@@ -109,6 +119,7 @@ def comm_metrics(log: PacketLog, cfg: RunConfig) -> dict[str, float | int | list
         "jain": jain(air),
         "gini": gini(air),
         "cov": cov(air),
+        "leader_stints": leader_stints(log.leaders, log.t_rot_s, t0, t1),
     }
 
 
