@@ -1,4 +1,4 @@
-"""Leadership policies: dynamic policies decided by airtime (``airtime_deficit``, [A20]) in
+"""Leadership policies: dynamic policies decided by airtime (``airtime_deficit``, [A14]) in
 both event loops, the stint count, and the parts' contracts."""
 
 from __future__ import annotations

@@ -43,8 +43,9 @@ def test_a_reduced_study_and_its_report(tmp_path, capsys):
 
 def test_unknown_study_is_refused_before_anything_is_written(tmp_path, capsys):
     assert main(["study", "nosuch", "--out", str(tmp_path / "x")]) == 2
-    assert "unknown study 'nosuch'; choose one of burst, handover, clock, oracle" in (
-        capsys.readouterr().err
+    assert (
+        "unknown study 'nosuch'; choose one of burst, handover, clock, oracle, fairness, t_rot"
+        in (capsys.readouterr().err)
     )
     assert not (tmp_path / "x").exists()
     with pytest.raises(Exception, match="unknown study"):

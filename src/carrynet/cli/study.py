@@ -302,6 +302,8 @@ def study(
       handover  negotiated slot handover 0, 1, 2, 5 frames vs T_rot 2.5..40 s (S2)
       clock     clock offset sigma 0..2 guards (S0)
       oracle    S0, S1 (FF+PI), S2 and the oracle schedule, nominal and harsh
+      fairness  leadership random, round_robin, airtime_deficit at N = 4..16 (S2)
+      t_rot     S2's Jain against T_rot 2.5..40 s, run to run (use --seeds 20)
     \b
     Example:
       carrynet study burst --seeds 10 --out burst

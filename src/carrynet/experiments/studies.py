@@ -10,7 +10,11 @@ that differences are paired), as data:
 - ``clock``: S0 with each robot's clock offset drawn with sigma from 0 to twice the guard
   (comm-only);
 - ``oracle``: S0, S1 (FF+PI), S2 and the oracle schedule (``sampling.policy = "oracle"``) under
-  both profiles (comm-only).
+  both profiles (comm-only);
+- ``fairness``: S2 (FF+PI) with the leadership policies ``random``, ``round_robin`` and
+  ``airtime_deficit`` at N = 4 to 16, both profiles (Jain and leadership stints, comm-only);
+- ``t_rot``: S2 (random rotation, nominal, N=4) at T_rot from 2.5 to 40 s, the paper's
+  fairness-against-T_rot sweep with run-to-run spread (comm-only; run it with 20 seeds or more).
 """
 
 from __future__ import annotations
@@ -24,6 +28,8 @@ from carrynet.experiments.definitions import Cell, Experiment, grid_experiment
 BURSTS = (1.0, 2.0, 5.0, 10.0)
 HANDOVER_FRAMES = (0, 1, 2, 5)
 T_ROT_S = (2.5, 5.0, 10.0, 20.0, 40.0)
+FAIRNESS_N = (4, 6, 8, 10, 12, 14, 16)
+FAIRNESS_POLICIES = ("random", "round_robin", "airtime_deficit")
 #: Clock sigma as multiples of the guard interval (1 ms by default).
 CLOCK_GUARDS = (0.0, 0.25, 0.5, 0.75, 1.0, 1.5, 2.0)
 
@@ -79,6 +85,34 @@ def _oracle() -> list[Experiment]:
     return [Experiment("oracle", "S0, S1, S2 and the oracle schedule", tuple(cells))]
 
 
+def _fairness() -> list[Experiment]:
+    cells = []
+    for profile in ("nominal", "harsh"):
+        for policy in FAIRNESS_POLICIES:
+            for n in FAIRNESS_N:
+                cells.append(Cell(f"{policy}/{profile}/N={n}", "S2", profile, n, param="n_robots",
+                                  param_value=float(n),
+                                  overrides=(("leadership.policy", policy),),
+                                  ref_cell=f"round_robin/{profile}/N={n}"))  # fmt: skip
+    return [Experiment("fairness", "leadership policies against team size (S2)", tuple(cells))]
+
+
+def _t_rot() -> list[Experiment]:
+    key = "leadership.t_rot_s"
+    cells = tuple(
+        Cell(
+            f"{key}={v:g}",
+            "S2",
+            param=key,
+            param_value=v,
+            overrides=((key, v),),
+            ref_cell=f"{key}=10",
+        )  # fmt: skip
+        for v in T_ROT_S
+    )
+    return [Experiment("t_rot", "S2's fairness against the rotation period", cells)]
+
+
 STUDIES: dict[str, Study] = {
     s.name: s
     for s in (
@@ -86,6 +120,8 @@ STUDIES: dict[str, Study] = {
         Study("handover", "negotiated slot handover against T_rot (S2)", _handover, False),
         Study("clock", "clock offset against the guard interval (S0)", _clock, False),
         Study("oracle", "FF+PI against the oracle schedule (S0, S1, S2)", _oracle, False),
+        Study("fairness", "leadership policies against team size (S2)", _fairness, False),
+        Study("t_rot", "S2's fairness against T_rot, run to run (20+ seeds)", _t_rot, False),
     )
 }
 

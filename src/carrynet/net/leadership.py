@@ -6,7 +6,7 @@ Two kinds of policy, told apart by what is registered (:func:`is_dynamic`):
   leader of every rotation epoch before the episode;
 - a **dynamic** policy (an object with the :class:`DynamicLeadership` methods, registered with
   :func:`register_dynamic_leadership`) decides during the run, from the airtime each robot has
-  spent so far ([A20], ``docs/model.md``): the network consults it at the first packet
+  spent so far ([A14], ``docs/model.md``): the network consults it at the first packet
   generation of every TDMA frame, so handovers fall on frame boundaries, and the run's
   ``leaders`` array then holds one entry per frame.
 
@@ -184,7 +184,7 @@ def deficit_passes(params: DeficitParams, cfg: RunConfig) -> int:
 
 @njit(cache=True)
 def deficit_decide(t_s, leader, airtime_s, window_start_s, window_end_s, state, c):
-    """Deficit round robin by airtime ([A20]). ``state = [k]``: the current stint's index.
+    """Deficit round robin by airtime ([A14]). ``state = [k]``: the current stint's index.
 
     The team's airtime over the window is projected from the mean rate so far,
     ``A = sum(a) (t1 - t0) / (t - t0)``; stint ``k`` (pass ``p = k // N``) ends once the leader's
@@ -217,7 +217,7 @@ def deficit_decide(t_s, leader, airtime_s, window_start_s, window_end_s, state, 
 
 
 class AirtimeDeficit(DynamicBase):
-    """Hand the role over by airtime, not by the clock ([A20])."""
+    """Hand the role over by airtime, not by the clock ([A14])."""
 
     Params = DeficitParams
     compiled = deficit_decide

@@ -7,7 +7,8 @@ whose data the store lacks raises :class:`NotAvailable` (for example the plant f
 communication-only store).
 
 Modules: :mod:`.timeseries` (over mission time), :mod:`.bars` (per-scenario statistics),
-:mod:`.distributions` (box plots, violins), :mod:`.sweeps` (sensitivity, scalability) and
+:mod:`.distributions` (box plots, violins), :mod:`.sweeps` (sensitivity, scalability),
+:mod:`.studies` and :mod:`.rotation` (the studies beyond the paper) and
 :mod:`.common` (what they share, rendering and saving).
 """
 
@@ -23,6 +24,7 @@ from carrynet.report.figures.bars import (
 )
 from carrynet.report.figures.common import COMM_ONLY, FigureSpec, NotAvailable, render, save
 from carrynet.report.figures.distributions import fig_delay_phase, fig_imb_box
+from carrynet.report.figures.rotation import fig_fairness_n, fig_fairness_stints, fig_t_rot
 from carrynet.report.figures.studies import fig_burst, fig_clock, fig_handover, fig_oracle
 from carrynet.report.figures.sweeps import SENSITIVITY_PANELS, fig_scalability, fig_sensitivity
 from carrynet.report.figures.timeseries import (
@@ -45,6 +47,19 @@ STUDY_FIGURES: tuple[FigureSpec, ...] = (
     ),  # fmt: skip
     FigureSpec("study_clock", "Clock offset", "carrynet study clock", fig_clock),
     FigureSpec("study_oracle", "FF+PI against the oracle", "carrynet study oracle", fig_oracle),
+    FigureSpec(
+        "study_fairness",
+        "Jain against N by leadership policy",
+        "carrynet study fairness",
+        fig_fairness_n,
+    ),  # fmt: skip
+    FigureSpec(
+        "study_fairness_stints",
+        "Fairness against leadership stints",
+        "carrynet study fairness",
+        fig_fairness_stints,
+    ),  # fmt: skip
+    FigureSpec("study_t_rot", "Jain against T_rot, run to run", "carrynet study t_rot", fig_t_rot),
 )
 
 FIGURES: tuple[FigureSpec, ...] = (
