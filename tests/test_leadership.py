@@ -3,10 +3,12 @@ both event loops, the stint count, and the parts' contracts."""
 
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 import pytest
 from numba import njit
 
+import carrynet.gym as cg
 from carrynet.errors import ConfigError, SimulationError
 from carrynet.metrics import comm_metrics, leader_stints
 from carrynet.net.episode import prepare
@@ -165,3 +167,12 @@ def test_schedule_policies_report_their_stints():
     for policy, want in (("round_robin", 20), ("static", 1)):
         cfg = scenario_config("S2", seed=0, overrides={"leadership.policy": policy})
         assert comm_metrics(simulate_network(cfg), cfg)["leader_stints"] == want
+
+
+def test_the_gym_environments_that_need_a_schedule_refuse_a_dynamic_policy():
+    ov = {"leadership.policy": "airtime_deficit"}
+    with pytest.raises(ValueError, match="decides during the run"):
+        gym.make(cg.LEADERSHIP_ID, overrides=ov)
+    with pytest.raises(ValueError, match="decides during the run"):
+        gym.make_vec(cg.SAMPLING_ID, num_envs=2, vectorization_mode="vector_entry_point",
+                     overrides=ov)  # fmt: skip

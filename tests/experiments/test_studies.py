@@ -80,3 +80,38 @@ def test_burst_finding_reports_the_paired_difference():
         "Bursts of 10 packets against independent loss at the same mean loss change (paired "
         "difference, 95 % interval) S1: loss 0.02 [0.01, 0.03], mean D̂ 1 [0, 2] ms."
     )
+
+
+def test_rotation_studies_cells():
+    fair = STUDIES["fairness"].experiments()[0]
+    assert len(fair.cells) == 2 * 3 * 7  # profiles x policies x N = 4, 6, ..., 16
+    cfg = fair.cell("airtime_deficit/harsh/N=16").config(0)
+    assert (cfg.leadership.policy, cfg.n_robots, cfg.channel.profile) == (
+        "airtime_deficit", 16, "harsh",
+    )  # fmt: skip
+    t_rot = STUDIES["t_rot"].experiments()[0]
+    assert [c.config(0).leadership.t_rot_s for c in t_rot.cells] == [2.5, 5.0, 10.0, 20.0, 40.0]
+    assert not STUDIES["fairness"].plant and not STUDIES["t_rot"].plant
+
+
+def test_a_reduced_t_rot_study_and_its_figure(tmp_path, capsys):
+    out = tmp_path / "t_rot"
+    rc = main(["study", "t_rot", "--seeds", "3", "--horizon-s", "40", "-j", "1",
+               "--out", str(out)])  # fmt: skip
+    assert rc == 0, capsys.readouterr().err
+    assert (out / "report" / "figures" / "study_t_rot.png").is_file()
+    s = pd.read_parquet(out / "summary.parquet")
+    stints = s[(s["metric"] == "leader_stints") & (s["cell"] == "leadership.t_rot_s=40")]
+    assert float(stints["mean"].iloc[0]) == 1.0  # one epoch covers the 40 s mission
+
+
+def test_a_reduced_fairness_study_and_its_figures(tmp_path, capsys):
+    out = tmp_path / "fairness"
+    rc = main(["study", "fairness", "--seeds", "1", "--horizon-s", "20", "-j", "1",
+               "--out", str(out)])  # fmt: skip
+    assert rc == 0, capsys.readouterr().err
+    for name in ("study_fairness", "study_fairness_stints"):
+        assert (out / "report" / "figures" / f"{name}.png").is_file()
+    runs = pd.read_parquet(out / "runs.parquet")
+    rr = runs[runs["cell"].str.startswith("round_robin/")]
+    assert (rr["leader_stints"] == 2).all()  # 20 s of T_rot = 10 s: two epochs, two leaders

@@ -117,6 +117,9 @@ class SamplingPeriodVecEnv(VectorEnv):
             if not run.part.compiled:
                 raise ValueError(f"{run.part.label} has no compiled form: the batched form "
                                  "needs one; use gymnasium.vector.SyncVectorEnv")  # fmt: skip
+        if ep.leadership is not None:  # its kernel reads a leader schedule drawn in advance
+            raise ValueError(f"{ep.leadership.part.label} decides during the run: the batched "
+                             "form needs a schedule; use SyncVectorEnv")  # fmt: skip
         self._mac = (mac_cfunc(type(ep.mac.impl).compiled, type(ep.mac.consts)),
                      pack(ep.mac.consts))  # fmt: skip
         self._loss = (loss_cfunc(type(ep.loss.impl).compiled, type(ep.loss.consts)),

@@ -28,6 +28,7 @@ from carrynet.gym.options import (
     resolve_config,
 )
 from carrynet.metrics import jain
+from carrynet.net.leadership import is_dynamic
 from carrynet.net.mac.tdma import to_ns
 
 
@@ -56,6 +57,9 @@ class LeadershipEnv(CarrynetEnv):
                              overrides=overrides, sampling_policy=None)  # fmt: skip
         if comm_only and getattr(cfg.sampling.part.impl, "reads_plant", False):
             raise ValueError(f"{cfg.sampling.part.label} reads the plant: use comm_only=False")
+        if is_dynamic(cfg.leadership.part):
+            raise ValueError(f"{cfg.leadership.part.label} decides during the run: this "
+                             "environment chooses the leaders (use a schedule policy)")  # fmt: skip
         super().__init__(cfg, bool(comm_only), plants)
         self.weights = check_weights(reward_weights, LEADERSHIP_WEIGHTS, bool(comm_only))
         self.n_epochs = max(1, math.ceil(cfg.horizon_s / cfg.leadership.t_rot_s - 1e-12))
