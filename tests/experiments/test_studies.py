@@ -10,7 +10,7 @@ import pytest
 
 from carrynet.cli import main
 from carrynet.experiments.studies import STUDIES, get_study
-from carrynet.report.findings import _burst, _oracle
+from carrynet.report.findings import _burst, _fairness, _oracle, _t_rot
 
 
 def test_every_study_resolves_its_cells():
@@ -115,3 +115,27 @@ def test_a_reduced_fairness_study_and_its_figures(tmp_path, capsys):
     runs = pd.read_parquet(out / "runs.parquet")
     rr = runs[runs["cell"].str.startswith("round_robin/")]
     assert (rr["leader_stints"] == 2).all()  # 20 s of T_rot = 10 s: two epochs, two leaders
+
+
+def test_fairness_and_t_rot_findings_by_hand():
+    nan = math.nan
+    s = _summary([
+        ("fairness", "random/nominal/N=16", "jain", 0.6, 0.55, 0.65, nan, nan, nan),
+        ("fairness", "random/nominal/N=16", "leader_stints", 19.2, 19, 19.4, nan, nan, nan),
+        ("fairness", "airtime_deficit/nominal/N=16", "jain", 0.999, 0.998, 1.0, nan, nan, nan),
+        ("fairness", "airtime_deficit/nominal/N=16", "leader_stints", 31, 31, 31, nan, nan, nan),
+    ])  # fmt: skip
+    s["param_value"] = 16.0
+    assert _fairness(s) == (
+        "Jain index (leadership stints) at the largest team, nominal N=16: random 0.6 [0.55, "
+        "0.65] (19.2 stints), airtime_deficit 0.999 [0.998, 1] (31 stints)."
+    )
+    t = _summary([
+        ("t_rot", "leadership.t_rot_s=2.5", "jain", 0.97, 0.96, 0.98, nan, nan, nan),
+        ("t_rot", "leadership.t_rot_s=40", "jain", 0.58, 0.52, 0.64, nan, nan, nan),
+    ])  # fmt: skip
+    t["param_value"], t["n"] = [2.5, 40.0], 20
+    assert _t_rot(t).startswith(
+        "S2's Jain index goes from 0.97 [0.96, 0.98] at T_rot = 2.5 s to 0.58 [0.52, 0.64] at "
+        "40 s (20 seeds)"
+    )

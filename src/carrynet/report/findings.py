@@ -80,7 +80,42 @@ def _oracle(s: pd.DataFrame) -> str | None:
     return ("; ".join(out) + ".") if out else None
 
 
-FINDINGS = (("burst", _burst), ("handover", _handover), ("clock", _clock), ("oracle", _oracle))
+def _fairness(s: pd.DataFrame) -> str | None:
+    f = s[(s["experiment"] == "fairness") & (s["metric"] == "jain")]
+    out = []
+    for profile in ("nominal", "harsh"):
+        sub = f[f["cell"].str.contains(f"/{profile}/", regex=False)]
+        if sub.empty:
+            continue
+        n = int(sub["param_value"].max())
+        parts = []
+        for policy in ("random", "round_robin", "airtime_deficit"):
+            cell = f"{policy}/{profile}/N={n}"
+            j, st = _row(s, "fairness", cell, "jain"), _row(s, "fairness", cell, "leader_stints")
+            if j is not None and st is not None:
+                parts.append(f"{policy} {_ci(j)} ({float(st['mean']):.3g} stints)")
+        if parts:
+            out.append(f"{profile} N={n}: " + ", ".join(parts))
+    if not out:
+        return None
+    return "Jain index (leadership stints) at the largest team, " + "; ".join(out) + "."
+
+
+def _t_rot(s: pd.DataFrame) -> str | None:
+    r = s[(s["experiment"] == "t_rot") & (s["metric"] == "jain")].sort_values("param_value")
+    if len(r) < 2:
+        return None
+    first, last = r.iloc[0], r.iloc[-1]
+    return (
+        f"S2's Jain index goes from {_ci(first)} at T_rot = {float(first['param_value']):g} s to "
+        f"{_ci(last)} at {float(last['param_value']):g} s ({int(r['n'].max())} seeds); the "
+        "figure shows the paper's single run at each T_rot against the central 95 % of "
+        "carrynet's single runs."
+    )
+
+
+FINDINGS = (("burst", _burst), ("handover", _handover), ("clock", _clock), ("oracle", _oracle),
+            ("fairness", _fairness), ("t_rot", _t_rot))  # fmt: skip
 
 
 def findings(store: StoreReader) -> list[tuple[str, str]]:
