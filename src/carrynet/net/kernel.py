@@ -95,12 +95,12 @@ def run_episode(
     """Run one episode.
 
     kp: :class:`KernelParams`; phase arrays (start_s, jitter_lo_s, jitter_hi_s, exp_mean_s,
-    p_erase): ``(n_phases,)``; leaders: ``(n_epochs,)`` (a dynamic policy's frames are
-    filled in place); exp_std, jitter_u, erase_u: ``(P,)``
-    channel draws (``P`` = packet capacity). Each part (MAC, loss model, sampling policy,
-    leadership policy) comes
-    as its function pointer (:data:`carrynet.net.compiled.PART_TYPE`), packed constants
-    ``(C,)``, draws ``(P, K)`` and state ``(S,)`` (the kernel updates the state in place).
+    p_erase): ``(n_phases,)``; leaders: ``(n_epochs,)`` (a dynamic policy's frames are filled
+    in place); exp_std, jitter_u, erase_u: ``(P,)`` channel draws (``P`` = packet capacity).
+    Each part (MAC, loss model, sampling policy, leadership policy) comes as its function
+    pointer (:data:`carrynet.net.compiled.PART_TYPE`), packed constants ``(C,)``, draws
+    ``(P, K)`` and state ``(S,)`` (the kernel updates the state in place); a dynamic leadership
+    policy gets the per-robot airtime ``(N,)`` in place of draws.
     Arguments are flat (no tuples) because numba types flat arrays fastest at each call.
 
     Returns ``(n, gen_ns, sender, tx_s, delay_s, status, n_ts, ts_t_s, ts_s, n_dh, dh_t_s,

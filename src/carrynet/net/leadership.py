@@ -176,7 +176,7 @@ class DeficitConsts(NamedTuple):
 
 def deficit_passes(params: DeficitParams, cfg: RunConfig) -> int:
     """``m = max(1, floor(budget / N))`` with the budget ``max_stints`` (default
-    ``2 ceil(window / t_rot)``)."""
+    ``2 ceil(window / t_rot)``): one pass (``N`` stints) at least, even on a smaller budget."""
     t0, t1 = cfg.window_s
     budget = params.max_stints or 2 * max(1, math.ceil((t1 - t0) / cfg.leadership.t_rot_s - 1e-9))
     return max(1, budget // cfg.n_robots)
@@ -191,9 +191,11 @@ def deficit_decide(t_s, leader, airtime_s, window_start_s, window_end_s, state, 
     airtime reaches ``(p + 1) / m`` of its share ``A / N``, and the robot with the least airtime
     (the furthest below its share; ties: the first after the leader, cyclically) leads next,
     unless the leader still has the least. Stint ``m N - 1``, the last, runs to the end, so a
-    run has at most ``m N`` stints. Before the window and before any airtime nothing changes.
+    run has at most ``m N`` stints. Outside the window and before any airtime nothing changes.
     """
     n = c.n_robots
+    if t_s >= window_end_s:
+        return leader
     elapsed_s = t_s - window_start_s
     total_s = 0.0
     for i in range(n):
