@@ -176,6 +176,11 @@ class SamplingConfig(_PartSection):
             )
 
 
+#: ``leadership.handover``: what the sampling controller's state does when the leader changes
+#: (docs/model.md §3); the index is the kernel's code.
+HANDOVER_MODES = ("shared", "per_robot", "reset")
+
+
 @dataclass(frozen=True)
 class LeadershipConfig(_PartSection):
     """Who leads: static, random (the paper's S2, [A9]), round_robin or a user's, §III-E."""
@@ -185,6 +190,13 @@ class LeadershipConfig(_PartSection):
     policy: str = _f("static", doc="registered leadership policy: static, random, ...")
     t_rot_s: float = _f(10.0, 0.0, None, lo_open=True)
     static_leader: int = _f(0, 0, 10000, doc="0-based index of the static leader (robot 1)")
+    handover: str = _f(
+        "shared",
+        choices=HANDOVER_MODES,
+        doc="controller state (T_s, filter, integral, D_hat) at a change of leader: one state "
+        "passed on (shared), one per robot frozen while it does not lead (per_robot), or the "
+        "initial state for each new leader (reset)",
+    )
     params: Any = None
 
 

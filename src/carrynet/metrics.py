@@ -80,7 +80,10 @@ def comm_metrics(log: PacketLog, cfg: RunConfig) -> dict[str, float | int | list
     mean_d = float(np.mean(d)) if d.size else float("nan")
     p95_d = float(np.percentile(d, 95)) if d.size else float("nan")
     loss_rate = n_lost / n_total if n_total else float("nan")
-    viol = np.maximum(0.0, log.dhat_s - m.d_star_s) ** 2
+    # D_hat is nan where the controller has no estimate yet (before the first arrival, and
+    # after a handover to a leader without one): no violation, 0 in the mean
+    dhat = np.nan_to_num(log.dhat_s, nan=0.0)
+    viol = np.fmax(0.0, log.dhat_s - m.d_star_s) ** 2
     j_d = m.w_d * step_mean(log.dhat_time_s, viol, t0, t1)
     j_rate = m.w_rate * step_mean(
         log.ts_time_s, cfg.frame_s / log.ts_s, t0, t1, before=cfg.frame_s / log.ts_s[0]
@@ -98,7 +101,7 @@ def comm_metrics(log: PacketLog, cfg: RunConfig) -> dict[str, float | int | list
         "mean_delay_s": mean_d,
         "p95_delay_s": p95_d,
         "mean_ts_s": step_mean(log.ts_time_s, log.ts_s, t0, t1, before=log.ts_s[0]),
-        "mean_dhat_s": step_mean(log.dhat_time_s, log.dhat_s, t0, t1),
+        "mean_dhat_s": step_mean(log.dhat_time_s, dhat, t0, t1),
         "J_D": j_d,
         "J_rate": j_rate,
         "C_loss": c_loss,

@@ -51,17 +51,24 @@ class Episode:
 
     @property
     def compiled(self) -> bool:
-        """True when every part has a compiled form and none reads the plant."""
+        """True when every part has a compiled form, none reads the plant and the sampling
+        policy does not trigger packets."""
         return (
             self.mac.part.compiled
             and self.loss.part.compiled
             and self.sampling.part.compiled
             and not self.reads_plant
+            and not self.triggers
         )
 
     @property
     def reads_plant(self) -> bool:
         return bool(getattr(self.sampling.impl, "reads_plant", False))
+
+    @property
+    def triggers(self) -> bool:
+        """True when the sampling policy may ask a tick to send now (plain loop only)."""
+        return bool(getattr(self.sampling.impl, "triggers", False))
 
     @property
     def tick_s(self) -> float | None:

@@ -10,7 +10,11 @@ packet logs), in the same event order:
 2. a packet is generated at ``t_j`` with the period in force at ``t_j``, and the next one at
    ``t_j + T_s(t_j)``;
 3. an arriving packet (every packet not erased, late ones included, [A6]) updates ``D_hat``
-   at its arrival time ``t_j + D_j``.
+   at its arrival time ``t_j + D_j``;
+4. with ``leadership.handover`` other than ``shared``, each robot has its own controller state
+   (sampling state, period, ``D_hat``): a packet's arrival updates its sender's ``D_hat``, and
+   the first packet of a new leader stores the outgoing leader's state and loads the new
+   one's (``per_robot``: as it left it; ``reset``: the initial state) before it is sent.
 
 Generation and tick times are integer nanoseconds; delays and arrival times are float seconds.
 """
@@ -32,6 +36,8 @@ class KernelParams(NamedTuple):
     """The episode's fixed numbers. Times in integer ns where the schedule must be exact.
 
     tick_ns: interval of the sampling policy's ticks (0: it never ticks).
+    handover: index of ``leadership.handover`` in :data:`carrynet.config.HANDOVER_MODES`
+    (0 shared, 1 per_robot, 2 reset).
     """
 
     horizon_ns: int
@@ -45,6 +51,7 @@ class KernelParams(NamedTuple):
     period0_s: float
     period0_ns: int
     tick_ns: int
+    handover: int
 
 
 @njit(cache=True)
@@ -110,10 +117,11 @@ def run_episode(
     delay_s = np.empty(cap, np.float64)
     status = np.empty(cap, np.int8)
     n_ticks = horizon_ns // tick_ns + 2 if tick_ns > 0 else 1
-    ts_t = np.empty(n_ticks + 1, np.float64)
-    ts_v = np.empty(n_ticks + 1, np.float64)
-    dh_t = np.empty(cap, np.float64)
-    dh_v = np.empty(cap, np.float64)
+    n_epochs = leaders.shape[0]  # at most one series point per handover besides
+    ts_t = np.empty(n_ticks + 1 + n_epochs, np.float64)
+    ts_v = np.empty(n_ticks + 1 + n_epochs, np.float64)
+    dh_t = np.empty(cap + n_epochs, np.float64)
+    dh_v = np.empty(cap + n_epochs, np.float64)
     pend_t = np.empty(cap, np.float64)
     pend_d = np.empty(cap, np.float64)
     pend_j = np.empty(cap, np.int64)
@@ -129,6 +137,16 @@ def run_episode(
     next_tick_ns = tick_ns if tick_ns > 0 else horizon_ns + 1
     t_ns = 0
     n = 0
+    # per-robot controller states (handover != 0): row i is robot i's while it does not lead
+    per_robot = kp.handover != 0
+    holder = -1  # the robot whose state is live (the leader of the last packet)
+    n_st = samp_state.shape[0]
+    st_init = samp_state.copy()
+    st_all = np.empty((kp.n_robots, n_st), np.float64)
+    for i in range(kp.n_robots):
+        st_all[i, :] = st_init
+    per_all = np.full(kp.n_robots, kp.period0_s)
+    dh_all = np.full(kp.n_robots, np.nan)
     while True:
         gen_due = t_ns < horizon_ns
         limit_ns = t_ns if gen_due else horizon_ns
@@ -138,10 +156,14 @@ def run_episode(
             a_t = pend_t[k] if k >= 0 else np.inf
             tick_t = next_tick_ns * 1e-9
             if k >= 0 and a_t <= tick_t and a_t <= limit_ns * 1e-9:
-                dhat = ewma_nb(dhat, pend_d[k], kp.alpha_l)
-                dh_t[n_dh] = a_t
-                dh_v[n_dh] = dhat
-                n_dh += 1
+                src = sender[pend_j[k]]
+                if per_robot and src != holder:  # the packet of a robot not leading now
+                    dh_all[src] = ewma_nb(dh_all[src], pend_d[k], kp.alpha_l)
+                else:
+                    dhat = ewma_nb(dhat, pend_d[k], kp.alpha_l)
+                    dh_t[n_dh] = a_t
+                    dh_v[n_dh] = dhat
+                    n_dh += 1
                 npend -= 1
                 pend_t[k] = pend_t[npend]
                 pend_d[k] = pend_d[npend]
@@ -168,6 +190,27 @@ def run_episode(
             raise ValueError("packet capacity exceeded: a period below the policy's minimum")
         t_s = t_ns * 1e-9
         lead = leaders[min(t_ns // kp.trot_ns, leaders.shape[0] - 1)]
+        # -- on leader change (handover != shared): swap the live controller state ----------
+        if per_robot and lead != holder:
+            if holder >= 0:
+                st_all[holder, :] = samp_state
+                per_all[holder] = period_s
+                dh_all[holder] = dhat
+                if kp.handover == 2:  # reset: the new leader starts from the initial state
+                    st_all[lead, :] = st_init
+                    per_all[lead] = kp.period0_s
+                    dh_all[lead] = np.nan
+                samp_state[:] = st_all[lead, :]
+                period_s = per_all[lead]
+                period_ns = np.int64(np.round(period_s * 1e9))
+                dhat = dh_all[lead]
+                ts_t[n_ts] = t_s
+                ts_v[n_ts] = period_s
+                n_ts += 1
+                dh_t[n_dh] = t_s
+                dh_v[n_dh] = dhat
+                n_dh += 1
+            holder = lead
         ph = phase_index_nb(t_s, phase_start)
         base = base_delay_s_nb(exp_std[n], jitter_u[n], exp_mean[ph], jit_lo[ph], jit_hi[ph])
         gen_ns[n] = t_ns

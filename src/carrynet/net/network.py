@@ -7,7 +7,7 @@ every part, otherwise in the plain reference loop (:mod:`carrynet.net.reference`
 
 from __future__ import annotations
 
-from carrynet.config import RunConfig
+from carrynet.config import HANDOVER_MODES, RunConfig
 from carrynet.errors import SimulationError
 from carrynet.net import kernel
 from carrynet.net.compiled import loss_cfunc, mac_cfunc, pack, sampling_cfunc
@@ -40,6 +40,7 @@ def run_compiled(ep: Episode) -> PacketLog:
         period0_s=period0,
         period0_ns=to_ns(period0),
         tick_ns=to_ns(tick_s) if tick_s else 0,
+        handover=HANDOVER_MODES.index(cfg.leadership.handover),
     )
     ph, dr = ep.phases, ep.draws
     mac_fn, mac_c, mac_d, _ = _part_args(ep.mac, mac_cfunc)  # a MAC keeps no state

@@ -5,7 +5,14 @@ packet), with a heap of events and the parts' Python forms: a part without a com
 runs here, and so does a sampling policy that reads the plant, for which the co-simulation
 calls :meth:`ReferenceLoop.advance` window by window, handing it the plant's state.
 
-Event order at equal times: arrival, then controller tick, then generation.
+Event order at equal times: arrival, then controller tick, then generation. A policy that
+``triggers`` may answer a tick with "send now": the next packet is then generated at the tick
+(right after it) instead of at the time its period had set, and the one after it a period
+later.
+
+With ``leadership.handover`` other than ``shared`` every robot has its own controller state
+(sampling state, period, ``D_hat``), as in the kernel: an arrival updates its sender's
+``D_hat``, and a new leader's first packet swaps the states (:meth:`ReferenceLoop._hand_over`).
 """
 
 from __future__ import annotations
@@ -55,20 +62,61 @@ class ReferenceLoop:
         self.sampling_state = ep.sampling.state.copy()
         self.loss_state = ep.loss.state.copy()
         self.plant: Any = None
+        self.triggers = bool(getattr(ep.sampling.impl, "triggers", False))
+        # per-robot controller states (leadership.handover != "shared"), docs/model.md §3
+        self.handover = cfg.leadership.handover
+        self.holder = -1  # the robot whose state is live: the leader of the last packet
+        n = cfg.n_robots
+        self.saved = [(ep.sampling.state.copy(), self.period_s) for _ in range(n)]
+        self.dh_all = [math.nan] * n  # D_hat of each robot not leading now
+
+    # ---- handover -------------------------------------------------------------------------
+    def _hand_over(self, lead: int, t_s: float) -> None:
+        """On a change of leader (not ``shared``): store the outgoing leader's state (sampling
+        state, period, D_hat), load the new leader's (``reset``: the initial one) and record
+        the new period and D_hat in the series at ``t_s``."""
+        if self.holder >= 0:
+            ep = self.ep
+            self.saved[self.holder] = (self.sampling_state.copy(), self.period_s)
+            self.dh_all[self.holder] = self.dhat
+            if self.handover == "reset":
+                self.saved[lead] = (ep.sampling.state.copy(), ep.initial_period_s)
+                self.dh_all[lead] = math.nan
+            state, self.period_s = self.saved[lead]
+            self.sampling_state = state.copy()
+            self.period_ns = to_ns(self.period_s)
+            self.dhat = self.dh_all[lead]
+            self.ts_t.append(t_s)
+            self.ts_v.append(self.period_s)
+            self.dh_t.append(t_s)
+            self.dh_v.append(self.dhat)
+        self.holder = lead
+
+    def _arrive(self, t_ev: float, j: int, d: float) -> None:
+        """Packet ``j`` arrives at ``t_ev`` with delay ``d``: it updates D_hat (its sender's
+        when the states are per robot)."""
+        alpha_l = self.ep.cfg.sampling.alpha_l
+        src = self.rows[j][1]
+        if self.handover != "shared" and src != self.holder:
+            self.dh_all[src] = ewma(self.dh_all[src], d, alpha_l)
+            return
+        self.dhat = ewma(self.dhat, d, alpha_l)
+        self.dh_t.append(t_ev)
+        self.dh_v.append(self.dhat)
 
     # ---- events ---------------------------------------------------------------------------
     def _process_until(self, limit_ns: int) -> None:
+        """Process the events at or before ``limit_ns``; stop early after a tick that asks to
+        send now (``t_ns`` is then the tick's time)."""
         ep, s = self.ep, self.ep.sampling
         while self.events:
-            t_ev, kind, _, d = self.events[0]
+            t_ev, kind, j, d = self.events[0]
             due = t_ev <= limit_ns * 1e-9 if kind == _ARRIVAL else self.next_tick_ns <= limit_ns
             if not due:
                 return
             heapq.heappop(self.events)
             if kind == _ARRIVAL:
-                self.dhat = ewma(self.dhat, d, ep.cfg.sampling.alpha_l)
-                self.dh_t.append(t_ev)
-                self.dh_v.append(self.dhat)
+                self._arrive(t_ev, j, d)
                 continue
             extra = {"plant": self.plant} if ep.reads_plant else {}
             self.period_s = float(
@@ -81,8 +129,14 @@ class ReferenceLoop:
                 )
             self.ts_t.append(t_ev)
             self.ts_v.append(self.period_s)
+            tick_ns = self.next_tick_ns
             self.next_tick_ns += self.tick_ns
             heapq.heappush(self.events, (self.next_tick_ns * 1e-9, _TICK, -1, 0.0))
+            if self.triggers and tick_ns < min(self.t_ns, self.horizon_ns):
+                last_s = self.rows[-1][0] * 1e-9 if self.rows else -math.inf
+                if s.impl.send_now(t_ev, last_s, self.sampling_state, s.consts, **extra):
+                    self.t_ns = tick_ns  # the next packet now, right after this tick
+                    return
 
     def _generate(self) -> None:
         ep, cfg, j, t_ns = self.ep, self.ep.cfg, self.j, self.t_ns
@@ -93,6 +147,8 @@ class ReferenceLoop:
         ph, dr = ep.phases, ep.draws
         t_s = t_ns * 1e-9
         lead = int(ep.leaders[min(t_ns // self.trot_ns, len(ep.leaders) - 1)])
+        if self.handover != "shared" and lead != self.holder:  # on leader change
+            self._hand_over(lead, t_s)
         k = phase_index(t_s, ph.start_s)
         base = base_delay_s(
             dr.exp_std[j], dr.jitter_u[j], ph.exp_mean_s[k], ph.jitter_lo_s[k], ph.jitter_hi_s[k]
@@ -125,10 +181,14 @@ class ReferenceLoop:
         depend on them."""
         self.plant = plant
         stop = min(t1_ns, self.horizon_ns)
-        while self.t_ns < stop:
-            self._process_until(self.t_ns)
-            self._generate()
-        self._process_until(stop - 1)
+        while True:
+            if self.t_ns < stop:
+                self._process_until(self.t_ns)  # a tick may move t_ns earlier (send now)
+                self._generate()
+                continue
+            self._process_until(stop - 1)
+            if self.t_ns >= stop:  # no tick asked for a packet before stop
+                break
 
     def advance_to_tick(self, plant: Any = None) -> int | None:
         """Advance to the policy's next tick and stop just before it: every packet due before
@@ -145,10 +205,8 @@ class ReferenceLoop:
         self.advance(t, plant)
         limit_s = t * 1e-9
         while self.events and self.events[0][1] == _ARRIVAL and self.events[0][0] <= limit_s:
-            t_ev, _, _, d = heapq.heappop(self.events)
-            self.dhat = ewma(self.dhat, d, self.ep.cfg.sampling.alpha_l)
-            self.dh_t.append(t_ev)
-            self.dh_v.append(self.dhat)
+            t_ev, _, j, d = heapq.heappop(self.events)
+            self._arrive(t_ev, j, d)
         return t
 
     def set_leader(self, epoch: int, robot: int) -> None:

@@ -12,9 +12,14 @@ NamedTuple of numbers it built from its parameters (``constants``).
 A policy whose ``compiled`` is an ``@njit`` function of the ``tick`` signature runs in the
 compiled kernel; with ``compiled = None`` it runs in the plain reference loop through its
 Python ``tick``. A policy with ``reads_plant = True`` also receives ``plant`` (a
-:class:`~carrynet.cosim.PlantView`), and the co-simulation then runs closed-loop.
+:class:`~carrynet.cosim.PlantView`), and the co-simulation then runs closed-loop. A policy with
+``triggers = True`` (event-triggered sampling, :mod:`carrynet.net.event`) is asked after every
+tick ``send_now(t_s, last_sent_s, state, consts[, plant])``: True generates the next packet at
+the tick instead of at ``last_sent_s + T_s``; such a policy runs in the plain loop. By default
+no policy triggers, and the loops schedule packets by the period alone.
 
-Built-ins: ``fixed`` (S0, Baseline) and ``delay_aware``, the FF+PI controller of [A8]. The
+Built-ins: ``fixed`` (S0, Baseline) and ``delay_aware``, the FF+PI controller of [A8] (and, in
+their own modules, ``oracle`` and ``event_triggered``). The
 scalar functions below are the one specification that both loops execute.
 """
 
@@ -119,6 +124,8 @@ class SamplingPolicy(Protocol):
     compiled: ClassVar[Callable[..., float] | None]
     #: True: ``tick`` also receives ``plant=`` and the co-simulation runs closed-loop.
     reads_plant: ClassVar[bool]
+    #: True: ``send_now`` is asked after every tick (plain loop only).
+    triggers: ClassVar[bool]
 
     def tick_s(self, params: Params, cfg: RunConfig) -> float | None:
         """Interval between ``tick`` calls, or None for a policy that never changes."""
@@ -137,6 +144,12 @@ class SamplingPolicy(Protocol):
     def tick(self, t_s: float, dhat_s: float, state: np.ndarray, consts: NamedTuple,
              plant: Any = None) -> float: ...  # fmt: skip
 
+    def send_now(self, t_s: float, last_sent_s: float, state: np.ndarray, consts: NamedTuple,
+                 plant: Any = None) -> bool:  # fmt: skip
+        """After the tick at ``t_s`` (a policy with ``triggers``): True to generate the next
+        packet now; ``last_sent_s`` is the generation time of the last packet (-inf: none)."""
+        ...
+
 
 class SamplingBase:
     """Defaults: no parameters or constants, never ticks, starts at ``sampling.t_fixed_s``,
@@ -146,6 +159,7 @@ class SamplingBase:
     Params: ClassVar[type[Params]] = NoParams
     compiled: ClassVar[Callable[..., float] | None] = None
     reads_plant: ClassVar[bool] = False
+    triggers: ClassVar[bool] = False
 
     def tick_s(self, params: Params, cfg: RunConfig) -> float | None:
         return None
@@ -166,6 +180,9 @@ class SamplingBase:
         if self.compiled is None:
             raise NotImplementedError(f"{type(self).__name__} must implement tick")
         return float(python_form(type(self).compiled)(t_s, dhat_s, state, consts))
+
+    def send_now(self, t_s, last_sent_s, state, consts, plant=None) -> bool:
+        return False
 
 
 @njit(cache=True)
