@@ -213,6 +213,9 @@ class MetricsConfig(_Section):
     window_start_s: float = _f(0.0, 0.0, None)
     window_end_s: float = _f(-1.0, -1.0, None, doc="-1 means the end of the mission")
     ss_fraction: float = _f(0.3, 0.0, 0.99, doc="transient discarded before V_ss")
+    switch_window_s: float = _f(
+        1.0, 0.0, None, lo_open=True, doc="window after a direction switch of J_imb_switch_area"
+    )
 
 
 @dataclass(frozen=True)

@@ -30,7 +30,14 @@ from numba import njit
 
 from carrynet import mission
 from carrynet.config import RunConfig
-from carrynet.metrics import comm_metrics, control_metrics, force_imbalance, lyapunov
+from carrynet.metrics import (
+    comm_metrics,
+    control_metrics,
+    force_imbalance,
+    lyapunov,
+    switch_lags_s,
+    switch_times_s,
+)
 from carrynet.net.episode import prepare
 from carrynet.net.mac.tdma import to_ns
 from carrynet.net.network import run_open_loop, simulate_network
@@ -345,11 +352,18 @@ def _view(plant: Plant, run: Any, t_s: float, age_s: np.ndarray) -> PlantView:
 # ---- metrics and trace ----------------------------------------------------------------------
 def summarize(cfg: RunConfig, res: CoSimResult) -> dict[str, Any]:
     """The run's summary metrics: the network's (:func:`carrynet.metrics.comm_metrics`) and,
-    with the plant, the control metrics (:func:`carrynet.metrics.control_metrics`)."""
+    with the plant, the control metrics (:func:`carrynet.metrics.control_metrics`) and the
+    mean time from a direction switch until every robot applies the new command
+    (``switch_lag_s``, :func:`carrynet.metrics.switch_lags_s`)."""
     out = comm_metrics(res.log, cfg)
     if res.trace is not None:
         pt = res.trace
         out.update(control_metrics(pt.time_s, pt.force_n, pt.pos_err_m, pt.vel_err_m_s, cfg))
+        if res.age_steps is not None:  # the command ages of every physics step
+            t_steps = np.arange(res.age_steps.shape[0]) * res.plant.timestep_s
+            lags = switch_lags_s(t_steps, res.age_steps, switch_times_s(cfg),
+                                 cfg.metrics.switch_window_s)  # fmt: skip
+            out["switch_lag_s"] = float(np.mean(lags)) if lags.size else float("nan")
         out["sim_time_s"] = cfg.horizon_s
     return out
 

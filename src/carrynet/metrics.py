@@ -137,6 +137,45 @@ def segment_peaks(
     return out
 
 
+def switch_areas(
+    time_s: np.ndarray, j_imb: np.ndarray, dt_s: float, switch_s: np.ndarray, window_s: float
+) -> np.ndarray:
+    """Area of ``J_imb`` over ``[t_k, t_k + window_s)`` after each switch ``t_k``: the
+    rectangle sum ``sum J_imb(t_i) dt_s`` of the samples ``t_i`` (spaced ``dt_s``) in the
+    interval. time_s, j_imb ``(T,)``; switch_s ``(K,)``; returns ``(K,)`` N^2 s."""
+    lo = np.searchsorted(time_s, switch_s - 1e-9, side="left")
+    hi = np.searchsorted(time_s, switch_s + window_s - 1e-9, side="left")
+    csum = np.concatenate(([0.0], np.cumsum(j_imb)))
+    return (csum[hi] - csum[lo]) * dt_s
+
+
+def switch_lags_s(
+    time_s: np.ndarray, age_s: np.ndarray, switch_s: np.ndarray, window_s: float
+) -> np.ndarray:
+    """Time from each switch ``t_k`` until every robot applies a command generated at or
+    after it: the first ``t >= t_k`` with ``min_i (t - age_i(t)) >= t_k`` (the leader's age is
+    0), ``window_s`` when that does not happen within the window (censored).
+    time_s ``(T,)`` sorted; age_s ``(T, N)``; switch_s ``(K,)``; returns ``(K,)`` s."""
+    gen_min = time_s - np.max(age_s, axis=1)  # generation time of the oldest command in use
+    out = np.full(switch_s.shape, window_s)
+    for k, t_k in enumerate(switch_s):
+        lo = np.searchsorted(time_s, t_k - 1e-9, side="left")
+        hi = np.searchsorted(time_s, t_k + window_s - 1e-9, side="left")
+        ok = np.nonzero(gen_min[lo:hi] >= t_k - 1e-9)[0]
+        if ok.size:
+            out[k] = time_s[lo + ok[0]] - t_k
+    return out
+
+
+def switch_times_s(cfg: RunConfig) -> np.ndarray:
+    """The mission's direction switches (segment starts after the first) whose whole window
+    ``[t_k, t_k + metrics.switch_window_s)`` lies in the evaluation window: ``(K,)`` s."""
+    t0, t1 = cfg.window_s
+    ms, w = cfg.mission, cfg.metrics.switch_window_s
+    sw = np.arange(1, ms.n_segments) * ms.segment_s
+    return sw[(sw >= t0) & (sw + w <= t1 + 1e-9)]
+
+
 def control_metrics(
     time_s: np.ndarray,
     force_n: np.ndarray,
@@ -144,7 +183,8 @@ def control_metrics(
     vel_err_m_s: np.ndarray,
     cfg: RunConfig,
 ) -> dict[str, float | list[float]]:
-    """``J_imb`` mean and per-segment peaks (raw and normalised by their mean), ``V_ss`` mean
+    """``J_imb`` mean and per-segment peaks (raw and normalised by their mean), the mean area
+    of ``J_imb`` over ``metrics.switch_window_s`` after each direction switch (N^2 s), ``V_ss`` mean
     and max after the first ``ss_fraction`` of the window, slope of the per-segment V peaks
     (least-squares line against segment index, in V per segment)."""
     t0, t1 = cfg.window_s
@@ -161,8 +201,11 @@ def control_metrics(
     )
     ss = t >= t0 + cfg.metrics.ss_fraction * (t1 - t0)
     peak_mean = float(np.nanmean(peaks))
+    w = cfg.metrics.switch_window_s
+    areas = switch_areas(t, j_imb, cfg.sim.trace_dt_s, switch_times_s(cfg), w)
     return {
         "J_imb_mean": float(np.mean(j_imb)),
+        "J_imb_switch_area": float(np.mean(areas)) if areas.size else float("nan"),
         "J_imb_peak_mean": peak_mean,
         "J_imb_peaks": peaks.tolist(),
         "J_imb_peaks_norm": (peaks / peak_mean).tolist() if peak_mean > 0 else peaks.tolist(),

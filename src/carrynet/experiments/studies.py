@@ -10,7 +10,11 @@ that differences are paired), as data:
 - ``clock``: S0 with each robot's clock offset drawn with sigma from 0 to twice the guard
   (comm-only);
 - ``oracle``: S0, S1 (FF+PI), S2 and the oracle schedule (``sampling.policy = "oracle"``) under
-  both profiles (comm-only).
+  both profiles (comm-only);
+- ``handover_state``: S2 under the three readings of the controller state at a change of
+  leader (``leadership.handover`` = shared, per_robot, reset) against S1 (comm-only);
+- ``event``: plant-aware, event-triggered sampling (``sampling.policy = "event_triggered"``)
+  against FF+PI (S1) and the fixed period (S0), with the plant.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from carrynet.config import HANDOVER_MODES
 from carrynet.errors import ConfigError
 from carrynet.experiments.definitions import Cell, Experiment, grid_experiment
 
@@ -79,6 +84,24 @@ def _oracle() -> list[Experiment]:
     return [Experiment("oracle", "S0, S1, S2 and the oracle schedule", tuple(cells))]
 
 
+def _handover_state() -> list[Experiment]:
+    cells = [Cell("S1", "S1", ref_cell="S1")]
+    for mode in HANDOVER_MODES:
+        cells.append(Cell(f"S2/{mode}", "S2", param="leadership.handover",
+                          overrides=(("leadership.handover", mode),), ref_cell="S1"))  # fmt: skip
+    return [Experiment("handover_state", "S2 under each handover reading, against S1",
+                       tuple(cells))]  # fmt: skip
+
+
+def _event() -> list[Experiment]:
+    cells = (
+        Cell("S0", "S0", ref_cell="S1"),
+        Cell("S1", "S1", ref_cell="S1"),
+        Cell("event", "S1", overrides=(("sampling.policy", "event_triggered"),), ref_cell="S1"),
+    )
+    return [Experiment("event", "event-triggered sampling against FF+PI and fixed", cells)]
+
+
 STUDIES: dict[str, Study] = {
     s.name: s
     for s in (
@@ -86,6 +109,13 @@ STUDIES: dict[str, Study] = {
         Study("handover", "negotiated slot handover against T_rot (S2)", _handover, False),
         Study("clock", "clock offset against the guard interval (S0)", _clock, False),
         Study("oracle", "FF+PI against the oracle schedule (S0, S1, S2)", _oracle, False),
+        Study(
+            "handover_state",
+            "controller state at a change of leader (S2 vs S1)",
+            _handover_state,
+            False,
+        ),  # fmt: skip
+        Study("event", "event-triggered sampling vs FF+PI and fixed (plant)", _event, True),
     )
 }
 

@@ -6,5 +6,5 @@ register theirs in, :mod:`carrynet.parts`).
 """
 
 import carrynet.net.oracle  # noqa: F401  (registers the oracle policy: needs carrynet.analysis)
-from carrynet.net import leadership, loss, sampling  # noqa: F401  (registers built-ins)
+from carrynet.net import event, leadership, loss, sampling  # noqa: F401  (registers built-ins)
 from carrynet.net.mac import csma, negotiated, tdma  # noqa: F401  (registers built-ins)

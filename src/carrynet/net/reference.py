@@ -10,6 +10,10 @@ Event order at equal times: arrival, then controller tick, then generation. A po
 (right after it) instead of at the time its period had set, and the one after it a period
 later.
 
+For such a policy the ``T_s`` series is the realised interval between packets (``T_s(t) =
+t_{j+1} - t_j`` on ``[t_j, t_{j+1})``, the period in force after the last one), so that
+``J_rate`` charges the packets it sent.
+
 With ``leadership.handover`` other than ``shared`` every robot has its own controller state
 (sampling state, period, ``D_hat``), as in the kernel: an arrival updates its sender's
 ``D_hat``, and a new leader's first packet swaps the states (:meth:`ReferenceLoop._hand_over`).
@@ -86,8 +90,9 @@ class ReferenceLoop:
             self.sampling_state = state.copy()
             self.period_ns = to_ns(self.period_s)
             self.dhat = self.dh_all[lead]
-            self.ts_t.append(t_s)
-            self.ts_v.append(self.period_s)
+            if not self.triggers:  # (a triggering policy's series: its packets' intervals)
+                self.ts_t.append(t_s)
+                self.ts_v.append(self.period_s)
             self.dh_t.append(t_s)
             self.dh_v.append(self.dhat)
         self.holder = lead
@@ -127,8 +132,9 @@ class ReferenceLoop:
                 raise SimulationError(
                     f"{s.part.label} returned the period {self.period_s!r} s at t={t_ev:.3f} s"
                 )
-            self.ts_t.append(t_ev)
-            self.ts_v.append(self.period_s)
+            if not self.triggers:  # a triggering policy's series is its packets' intervals
+                self.ts_t.append(t_ev)
+                self.ts_v.append(self.period_s)
             tick_ns = self.next_tick_ns
             self.next_tick_ns += self.tick_ns
             heapq.heappush(self.events, (self.next_tick_ns * 1e-9, _TICK, -1, 0.0))
@@ -169,6 +175,9 @@ class ReferenceLoop:
                 if d > cfg.channel.d_max_s:
                     status = LATE
                 heapq.heappush(self.events, (t_s + d, _ARRIVAL, j, d))
+        if self.triggers and self.rows:  # T_s(t) on [t_prev, t_ns): the realised interval
+            self.ts_t.append(self.rows[-1][0] * 1e-9)
+            self.ts_v.append((t_ns - self.rows[-1][0]) * 1e-9)
         self.rows.append((t_ns, lead, tx, d, int(status)))
         self.j += 1
         self.t_ns += self.period_ns
@@ -262,6 +271,10 @@ class ReferenceLoop:
         """Run to the horizon and return the whole packet log."""
         self.advance(self.horizon_ns, plant)
         self._process_until(self.horizon_ns)
+        if self.triggers and self.rows and self.ts_t[-1] < self.rows[-1][0] * 1e-9:
+            # after the last packet: the period in force (the longest silence)
+            self.ts_t.append(self.rows[-1][0] * 1e-9)
+            self.ts_v.append(self.period_s)
         return self.log()
 
 

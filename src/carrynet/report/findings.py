@@ -80,7 +80,58 @@ def _oracle(s: pd.DataFrame) -> str | None:
     return ("; ".join(out) + ".") if out else None
 
 
-FINDINGS = (("burst", _burst), ("handover", _handover), ("clock", _clock), ("oracle", _oracle))
+def _handover_state(s: pd.DataFrame) -> str | None:
+    s1_pk = _row(s, "handover_state", "S1", "packets_attempted")
+    if s1_pk is None:
+        return None
+    parts = []
+    for mode in ("shared", "per_robot", "reset"):
+        loss = _row(s, "handover_state", f"S2/{mode}", "loss_rate")
+        pk = _row(s, "handover_state", f"S2/{mode}", "packets_attempted")
+        if loss is None or pk is None:
+            continue
+        parts.append(f"{mode}: loss {_ci(loss, 'diff', 100, 2)} points, packets "
+                     f"{_ci(pk, 'diff', 100 / float(s1_pk['mean']), 2)} %")  # fmt: skip
+    if not parts:
+        return None
+    return (
+        "S2 against S1 (paired difference, 95 % interval; the paper: loss +2.2 points, 15 % "
+        "fewer packets) with the controller state at a change of leader " + "; ".join(parts) + "."
+    )
+
+
+def _event(s: pd.DataFrame) -> str | None:
+    out = []
+    for cell in ("S0", "S1", "event"):
+        vals = {m: _row(s, "event", cell, m) for m in EVENT_METRICS}
+        if any(v is None for v in vals.values()):
+            continue
+        values = (
+            f"{label} {_ci(vals[m], '', scale)}" for m, (label, scale) in EVENT_METRICS.items()
+        )
+        out.append(f"{cell}: " + ", ".join(values))
+    return ("; ".join(out) + ".") if out else None
+
+
+#: The event study's metrics in its finding: label and scale.
+EVENT_METRICS = {
+    "packets_attempted": ("packets", 1.0),
+    "loss_rate": ("loss", 1.0),
+    "J_combined": ("J_combined", 1.0),
+    "J_imb_mean": ("J_imb mean (N^2)", 1.0),
+    "J_imb_switch_area": ("J_imb area after a switch (N^2 s)", 1.0),
+    "switch_lag_s": ("switch lag (ms)", 1e3),
+    "V_ss_mean": ("V_ss", 1.0),
+}
+
+FINDINGS = (
+    ("burst", _burst),
+    ("handover", _handover),
+    ("clock", _clock),
+    ("oracle", _oracle),
+    ("handover_state", _handover_state),
+    ("event", _event),
+)
 
 
 def findings(store: StoreReader) -> list[tuple[str, str]]:

@@ -23,7 +23,14 @@ from carrynet.report.figures.bars import (
 )
 from carrynet.report.figures.common import COMM_ONLY, FigureSpec, NotAvailable, render, save
 from carrynet.report.figures.distributions import fig_delay_phase, fig_imb_box
-from carrynet.report.figures.studies import fig_burst, fig_clock, fig_handover, fig_oracle
+from carrynet.report.figures.studies import (
+    fig_burst,
+    fig_clock,
+    fig_event,
+    fig_handover,
+    fig_handover_state,
+    fig_oracle,
+)
 from carrynet.report.figures.sweeps import SENSITIVITY_PANELS, fig_scalability, fig_sensitivity
 from carrynet.report.figures.timeseries import (
     fig_airtime,
@@ -45,6 +52,18 @@ STUDY_FIGURES: tuple[FigureSpec, ...] = (
     ),  # fmt: skip
     FigureSpec("study_clock", "Clock offset", "carrynet study clock", fig_clock),
     FigureSpec("study_oracle", "FF+PI against the oracle", "carrynet study oracle", fig_oracle),
+    FigureSpec(
+        "study_handover_state",
+        "Controller state at a change of leader (S2 vs S1)",
+        "carrynet study handover_state",
+        fig_handover_state,
+    ),  # fmt: skip
+    FigureSpec(
+        "study_event",
+        "Event-triggered sampling against FF+PI and fixed",
+        "carrynet study event",
+        fig_event,
+    ),  # fmt: skip
 )
 
 FIGURES: tuple[FigureSpec, ...] = (
