@@ -101,28 +101,25 @@ def _handover_state(s: pd.DataFrame) -> str | None:
 
 
 def _event(s: pd.DataFrame) -> str | None:
-    out = []
-    for cell in ("S0", "S1", "event"):
-        vals = {m: _row(s, "event", cell, m) for m in EVENT_METRICS}
-        if any(v is None for v in vals.values()):
-            continue
-        values = (
-            f"{label} {_ci(vals[m], '', scale)}" for m, (label, scale) in EVENT_METRICS.items()
-        )
-        out.append(f"{cell}: " + ", ".join(values))
-    return ("; ".join(out) + ".") if out else None
+    r = {m: _row(s, "event", "event", m) for m in EVENT_METRICS}
+    s1_pk = _row(s, "event", "S1", "packets_attempted")
+    if s1_pk is None or any(v is None for v in r.values()):
+        return None
+    pct = 100 / float(s1_pk["mean"])
+    return (
+        "Event-triggered sampling against FF+PI (S1; paired difference, 95 % interval): "
+        f"packets {_ci(r['packets_attempted'], 'diff', pct, 2)} %, time until every robot "
+        f"applies a new direction {_ci(r['switch_lag_s'], 'diff', 1e3, 2)} ms, J_imb area "
+        f"after a switch {_ci(r['J_imb_switch_area'], 'diff', 1.0, 2)} N^2 s, mean J_imb "
+        f"{_ci(r['J_imb_mean'], 'diff', 1.0, 2)} N^2, V_ss {_ci(r['V_ss_mean'], 'diff', 1.0, 2)}, "
+        f"loss {_ci(r['loss_rate'], 'diff', 100, 2)} points, J_combined "
+        f"{_ci(r['J_combined'], 'diff', 1.0, 2)}."
+    )
 
 
-#: The event study's metrics in its finding: label and scale.
-EVENT_METRICS = {
-    "packets_attempted": ("packets", 1.0),
-    "loss_rate": ("loss", 1.0),
-    "J_combined": ("J_combined", 1.0),
-    "J_imb_mean": ("J_imb mean (N^2)", 1.0),
-    "J_imb_switch_area": ("J_imb area after a switch (N^2 s)", 1.0),
-    "switch_lag_s": ("switch lag (ms)", 1e3),
-    "V_ss_mean": ("V_ss", 1.0),
-}
+#: The event study's metrics in its finding.
+EVENT_METRICS = ("packets_attempted", "switch_lag_s", "J_imb_switch_area", "J_imb_mean",
+                 "V_ss_mean", "loss_rate", "J_combined")  # fmt: skip
 
 FINDINGS = (
     ("burst", _burst),
