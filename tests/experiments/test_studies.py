@@ -10,7 +10,7 @@ import pytest
 
 from carrynet.cli import main
 from carrynet.experiments.studies import STUDIES, get_study
-from carrynet.report.findings import _burst, _oracle
+from carrynet.report.findings import _burst, _handover_state, _oracle
 
 
 def test_every_study_resolves_its_cells():
@@ -79,3 +79,33 @@ def test_burst_finding_reports_the_paired_difference():
         "Bursts of 10 packets against independent loss at the same mean loss change (paired "
         "difference, 95 % interval) S1: loss 0.02 [0.01, 0.03], mean D̂ 1 [0, 2] ms."
     )
+
+
+def test_the_handover_state_and_event_studies():
+    (exp,) = STUDIES["handover_state"].experiments()
+    modes = {c.name: c.config(0).leadership.handover for c in exp.cells}
+    assert modes == {"S1": "shared", "S2/shared": "shared", "S2/per_robot": "per_robot",
+                     "S2/reset": "reset"}  # fmt: skip
+    assert not STUDIES["handover_state"].plant and STUDIES["event"].plant
+    (ev,) = STUDIES["event"].experiments()
+    assert [c.config(0).sampling.policy for c in ev.cells] == [
+        "fixed",
+        "delay_aware",
+        "event_triggered",
+    ]
+
+
+def test_handover_state_finding_by_hand():
+    nan = math.nan
+    s = _summary([
+        ("handover_state", "S1", "packets_attempted", 4000, 3990, 4010, 0, 0, 0),
+        ("handover_state", "S2/per_robot", "loss_rate", 0.11, 0.1, 0.12, 0.007, 0.005, 0.009),
+        ("handover_state", "S2/per_robot", "packets_attempted", 3520, 3500, 3540,
+         -480, -600, -400),
+        ("handover_state", "S2/reset", "loss_rate", 0.1, 0.09, 0.11, nan, nan, nan),
+    ])  # fmt: skip
+    text = _handover_state(s)
+    # loss: 0.007 * 100 = 0.7 points; packets: -480 / 4000 = -12 %, -600 / 4000 = -15 %,
+    # -400 / 4000 = -10 %; reset has no packet row and is left out
+    assert "per_robot: loss 0.7 [0.5, 0.9] points, packets -12 [-15, -10] %." in text
+    assert "reset" not in text and "shared:" not in text

@@ -285,7 +285,7 @@ def study(
         bool | None,
         typer.Option(
             "--comm-only/--with-plant",
-            help="Override the study's choice (the plant runs for 'burst' only).",
+            help="Override the study's choice (the plant runs for 'burst' and 'event').",
         ),
     ] = None,
     horizon_s: HorizonOpt = None,
@@ -302,6 +302,8 @@ def study(
       handover  negotiated slot handover 0, 1, 2, 5 frames vs T_rot 2.5..40 s (S2)
       clock     clock offset sigma 0..2 guards (S0)
       oracle    S0, S1 (FF+PI), S2 and the oracle schedule, nominal and harsh
+      handover_state  S2 with leadership.handover shared, per_robot, reset vs S1
+      event     event-triggered sampling vs FF+PI and fixed (plant)
     \b
     Example:
       carrynet study burst --seeds 10 --out burst

@@ -14,7 +14,7 @@ The leader sends when something happens rather than at a period set by the delay
 
 It ignores ``D_hat``. The view is the plant at the start of the 10 ms window that holds the
 tick (command ages advanced to the tick); the leader is assumed to know it without delay or
-loss (an idealised feedback, [A14]). The policy runs in the plain loop (it reads the plant and
+loss (an idealised feedback, [A15]). The policy runs in the plain loop (it reads the plant and
 triggers packets), so always with the plant; its ``T_s(t)`` series is the realised interval
 between packets (docs/model.md §2).
 """
