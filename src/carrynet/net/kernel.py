@@ -138,7 +138,7 @@ def run_episode(
     t_ns = 0
     n = 0
     # per-robot controller states (handover != 0): row i is robot i's while it does not lead
-    per_robot = kp.handover != 0
+    own_states = kp.handover != 0
     holder = -1  # the robot whose state is live (the leader of the last packet)
     n_st = samp_state.shape[0]
     st_init = samp_state.copy()
@@ -157,7 +157,7 @@ def run_episode(
             tick_t = next_tick_ns * 1e-9
             if k >= 0 and a_t <= tick_t and a_t <= limit_ns * 1e-9:
                 src = sender[pend_j[k]]
-                if per_robot and src != holder:  # the packet of a robot not leading now
+                if own_states and src != holder:  # the packet of a robot not leading now
                     dh_all[src] = ewma_nb(dh_all[src], pend_d[k], kp.alpha_l)
                 else:
                     dhat = ewma_nb(dhat, pend_d[k], kp.alpha_l)
@@ -191,7 +191,7 @@ def run_episode(
         t_s = t_ns * 1e-9
         lead = leaders[min(t_ns // kp.trot_ns, leaders.shape[0] - 1)]
         # -- on leader change (handover != shared): swap the live controller state ----------
-        if per_robot and lead != holder:
+        if own_states and lead != holder:
             if holder >= 0:
                 st_all[holder, :] = samp_state
                 per_all[holder] = period_s
