@@ -285,7 +285,7 @@ def study(
         bool | None,
         typer.Option(
             "--comm-only/--with-plant",
-            help="Override the study's choice (the plant runs for 'burst' only).",
+            help="Override the study's choice (the plant runs for 'burst' and 'event').",
         ),
     ] = None,
     horizon_s: HorizonOpt = None,
@@ -304,6 +304,8 @@ def study(
       oracle    S0, S1 (FF+PI), S2 and the oracle schedule, nominal and harsh
       fairness  leadership random, round_robin, airtime_deficit at N = 4..16 (S2)
       t_rot     S2's Jain against T_rot 2.5..40 s, run to run (use --seeds 20)
+      handover_state  S2 with leadership.handover shared, per_robot, reset vs S1
+      event     event-triggered sampling vs FF+PI and fixed (plant)
     \b
     Example:
       carrynet study burst --seeds 10 --out burst

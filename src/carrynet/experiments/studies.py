@@ -15,6 +15,10 @@ that differences are paired), as data:
   ``airtime_deficit`` at N = 4 to 16, both profiles (Jain and leadership stints, comm-only);
 - ``t_rot``: S2 (random rotation, nominal, N=4) at T_rot from 2.5 to 40 s, the paper's
   fairness-against-T_rot sweep with run-to-run spread (comm-only; run it with 20 seeds or more).
+- ``handover_state``: S2 under the three readings of the controller state at a change of
+  leader (``leadership.handover`` = shared, per_robot, reset) against S1 (comm-only);
+- ``event``: plant-aware, event-triggered sampling (``sampling.policy = "event_triggered"``)
+  against FF+PI (S1) and the fixed period (S0), with the plant.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from carrynet.config import HANDOVER_MODES
 from carrynet.errors import ConfigError
 from carrynet.experiments.definitions import Cell, Experiment, grid_experiment
 
@@ -113,6 +118,24 @@ def _t_rot() -> list[Experiment]:
     return [Experiment("t_rot", "S2's fairness against the rotation period", cells)]
 
 
+def _handover_state() -> list[Experiment]:
+    cells = [Cell("S1", "S1", ref_cell="S1")]
+    for mode in HANDOVER_MODES:
+        cells.append(Cell(f"S2/{mode}", "S2", param="leadership.handover",
+                          overrides=(("leadership.handover", mode),), ref_cell="S1"))  # fmt: skip
+    return [Experiment("handover_state", "S2 under each handover reading, against S1",
+                       tuple(cells))]  # fmt: skip
+
+
+def _event() -> list[Experiment]:
+    cells = (
+        Cell("S0", "S0", ref_cell="S1"),
+        Cell("S1", "S1", ref_cell="S1"),
+        Cell("event", "S1", overrides=(("sampling.policy", "event_triggered"),), ref_cell="S1"),
+    )
+    return [Experiment("event", "event-triggered sampling against FF+PI and fixed", cells)]
+
+
 STUDIES: dict[str, Study] = {
     s.name: s
     for s in (
@@ -122,6 +145,13 @@ STUDIES: dict[str, Study] = {
         Study("oracle", "FF+PI against the oracle schedule (S0, S1, S2)", _oracle, False),
         Study("fairness", "leadership policies against team size (S2)", _fairness, False),
         Study("t_rot", "S2's fairness against T_rot, run to run (20+ seeds)", _t_rot, False),
+        Study(
+            "handover_state",
+            "controller state at a change of leader (S2 vs S1)",
+            _handover_state,
+            False,
+        ),  # fmt: skip
+        Study("event", "event-triggered sampling vs FF+PI and fixed (plant)", _event, True),
     )
 }
 

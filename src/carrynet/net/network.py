@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from carrynet.config import RunConfig
+from carrynet.config import HANDOVER_MODES, RunConfig
 from carrynet.errors import SimulationError
 from carrynet.net import kernel
 from carrynet.net.compiled import (
@@ -56,6 +56,7 @@ def run_compiled(ep: Episode) -> PacketLog:
         win0_ns=to_ns(win0_s),
         win1_ns=to_ns(win1_s),
         slot_s=cfg.frame.slot_s,
+        handover=HANDOVER_MODES.index(cfg.leadership.handover),
     )
     ph, dr = ep.phases, ep.draws
     mac_fn, mac_c, mac_d, _ = _part_args(ep.mac, mac_cfunc)  # a MAC keeps no state

@@ -114,8 +114,57 @@ def _t_rot(s: pd.DataFrame) -> str | None:
     )
 
 
-FINDINGS = (("burst", _burst), ("handover", _handover), ("clock", _clock), ("oracle", _oracle),
-            ("fairness", _fairness), ("t_rot", _t_rot))  # fmt: skip
+def _handover_state(s: pd.DataFrame) -> str | None:
+    s1_pk = _row(s, "handover_state", "S1", "packets_attempted")
+    if s1_pk is None:
+        return None
+    parts = []
+    for mode in ("shared", "per_robot", "reset"):
+        loss = _row(s, "handover_state", f"S2/{mode}", "loss_rate")
+        pk = _row(s, "handover_state", f"S2/{mode}", "packets_attempted")
+        if loss is None or pk is None:
+            continue
+        parts.append(f"{mode}: loss {_ci(loss, 'diff', 100, 2)} points, packets "
+                     f"{_ci(pk, 'diff', 100 / float(s1_pk['mean']), 2)} %")  # fmt: skip
+    if not parts:
+        return None
+    return (
+        "S2 against S1 (paired difference, 95 % interval; the paper: loss +2.2 points, 15 % "
+        "fewer packets) with the controller state at a change of leader " + "; ".join(parts) + "."
+    )
+
+
+def _event(s: pd.DataFrame) -> str | None:
+    r = {m: _row(s, "event", "event", m) for m in EVENT_METRICS}
+    s1_pk = _row(s, "event", "S1", "packets_attempted")
+    if s1_pk is None or any(v is None for v in r.values()):
+        return None
+    pct = 100 / float(s1_pk["mean"])
+    return (
+        "Event-triggered sampling against FF+PI (S1; paired difference, 95 % interval): "
+        f"packets {_ci(r['packets_attempted'], 'diff', pct, 2)} %, time until every robot "
+        f"applies a new direction {_ci(r['switch_lag_s'], 'diff', 1e3, 2)} ms, J_imb area "
+        f"after a switch {_ci(r['J_imb_switch_area'], 'diff', 1.0, 2)} N^2 s, mean J_imb "
+        f"{_ci(r['J_imb_mean'], 'diff', 1.0, 2)} N^2, V_ss {_ci(r['V_ss_mean'], 'diff', 1.0, 2)}, "
+        f"loss {_ci(r['loss_rate'], 'diff', 100, 2)} points, J_combined "
+        f"{_ci(r['J_combined'], 'diff', 1.0, 2)}."
+    )
+
+
+#: The event study's metrics in its finding.
+EVENT_METRICS = ("packets_attempted", "switch_lag_s", "J_imb_switch_area", "J_imb_mean",
+                 "V_ss_mean", "loss_rate", "J_combined")  # fmt: skip
+
+FINDINGS = (
+    ("burst", _burst),
+    ("handover", _handover),
+    ("clock", _clock),
+    ("oracle", _oracle),
+    ("handover_state", _handover_state),
+    ("event", _event),
+    ("fairness", _fairness),
+    ("t_rot", _t_rot),
+)
 
 
 def findings(store: StoreReader) -> list[tuple[str, str]]:

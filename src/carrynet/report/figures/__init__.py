@@ -25,7 +25,14 @@ from carrynet.report.figures.bars import (
 from carrynet.report.figures.common import COMM_ONLY, FigureSpec, NotAvailable, render, save
 from carrynet.report.figures.distributions import fig_delay_phase, fig_imb_box
 from carrynet.report.figures.rotation import fig_fairness_n, fig_fairness_stints, fig_t_rot
-from carrynet.report.figures.studies import fig_burst, fig_clock, fig_handover, fig_oracle
+from carrynet.report.figures.studies import (
+    fig_burst,
+    fig_clock,
+    fig_event,
+    fig_handover,
+    fig_handover_state,
+    fig_oracle,
+)
 from carrynet.report.figures.sweeps import SENSITIVITY_PANELS, fig_scalability, fig_sensitivity
 from carrynet.report.figures.timeseries import (
     fig_airtime,
@@ -60,6 +67,18 @@ STUDY_FIGURES: tuple[FigureSpec, ...] = (
         fig_fairness_stints,
     ),  # fmt: skip
     FigureSpec("study_t_rot", "Jain against T_rot, run to run", "carrynet study t_rot", fig_t_rot),
+    FigureSpec(
+        "study_handover_state",
+        "Controller state at a change of leader (S2 vs S1)",
+        "carrynet study handover_state",
+        fig_handover_state,
+    ),  # fmt: skip
+    FigureSpec(
+        "study_event",
+        "Event-triggered sampling against FF+PI and fixed",
+        "carrynet study event",
+        fig_event,
+    ),  # fmt: skip
 )
 
 FIGURES: tuple[FigureSpec, ...] = (
