@@ -17,7 +17,7 @@ SRC = ROOT / "src"
 # the only imports of carrynet modules allowed inside a function, and why
 LAZY_OK = {
     ("carrynet.cli.report", "carrynet.render"),  # importing it selects the GL backend
-    ("carrynet.render", "carrynet.physics.model"),  # imports mujoco: after MUJOCO_GL is set
+    ("carrynet.render.video", "carrynet.physics.model"),  # imports mujoco: after MUJOCO_GL is set
 }
 
 

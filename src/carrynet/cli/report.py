@@ -34,12 +34,18 @@ def render(
     out: Annotated[Path, typer.Option("--out", "-o", help="FILE.mp4 or FILE.gif.")] = Path(
         "carrynet.mp4"
     ),
+    start: Annotated[
+        float,
+        typer.Option(
+            "--start", help="Simulated time of the first frame (s); the run is simulated from 0."
+        ),
+    ] = 0.0,
     seconds: Annotated[
         float | None,
         typer.Option(
             "--seconds",
             "-t",
-            help="Length of the video in simulated seconds (default: the whole mission).",
+            help="Length of the video in simulated seconds (default: to the mission's end).",
         ),
     ] = None,
     profile: Annotated[str | None, typer.Option("--profile", "-p", help="Channel profile.")] = None,
@@ -47,9 +53,11 @@ def render(
     fps: Annotated[int, typer.Option("--fps", help="Frames per second.")] = 25,
     quiet: QuietOpt = False,
 ) -> None:
-    """Simulate one run and render it offscreen to a video (leader in orange).
+    """Simulate one run and render it offscreen to a video: the team seen by a camera that
+    follows the payload (leader in orange, path so far, each packet on its way, coloured by
+    its fate), over a strip with T_s(t), D_hat(t), the congested phase and command ages.
 
-    Example: carrynet render S2 --seed 1 --seconds 20 --out s2.mp4
+    Example: carrynet render S2 --seed 1 --start 50 --seconds 20 --out s2.mp4
     """
     # imported here, not at the top: importing carrynet.render selects the headless GL
     # backend (MUJOCO_GL) for the whole process, which only this command should do
@@ -59,6 +67,7 @@ def render(
         scenario,
         seed=seed,
         out=out,
+        start=start,
         seconds=seconds,
         profile=profile,
         n_robots=robots,
