@@ -92,13 +92,9 @@ def _gif_writer(out: Path, fps: int, key_rgb, sample):
             n_free = _KEEP - len(key_rgb)
             rgb = Image.fromarray(seen).quantize(colors=n_free).getpalette()[: 3 * n_free]
             rgb += [0] * (3 * n_free - len(rgb)) + [c for k in key_rgb for c in k]
-            pal = Image.new("P", (1, 1))
-            pal.putpalette(rgb + rgb[:3])  # index _KEEP: a copy of index 0
-            state["pal"], state["rgb"] = pal, rgb + rgb[:3]
-        shown = np.array(
-            Image.fromarray(a).quantize(palette=state["pal"], dither=Image.Dither.NONE)
-        )
-        shown[shown == _KEEP] = 0
+            state["nearest"] = _Nearest(np.array(rgb).reshape(-1, 3))
+            state["rgb"] = rgb + rgb[:3]  # index _KEEP (transparent): never chosen
+        shown = state["nearest"](a)
         idx = shown
         if "prev" in state:
             idx = np.where(shown == state["prev"], _KEEP, shown).astype(np.uint8)
@@ -122,6 +118,29 @@ def _gif_writer(out: Path, fps: int, key_rgb, sample):
         )
 
     return append, close
+
+
+class _Nearest:
+    """Maps RGB images (H, W, 3) uint8 to the index (H, W) of the nearest colour of a palette
+    (K, 3) (Euclidean; the first on a tie), remembering every colour met in a table."""
+
+    def __init__(self, palette_rgb: np.ndarray) -> None:
+        self.rgb = palette_rgb.astype(np.int32)
+        self.table = np.full(1 << 24, -1, dtype=np.int16)
+
+    def __call__(self, a: np.ndarray) -> np.ndarray:
+        a = a.astype(np.int32)
+        codes = (a[..., 0] << 16) | (a[..., 1] << 8) | a[..., 2]
+        idx = self.table[codes]
+        if np.any(idx < 0):
+            new = np.unique(codes[idx < 0])
+            for lo in range(0, new.size, 4096):
+                u = new[lo : lo + 4096]
+                cols = np.stack([u >> 16, (u >> 8) & 255, u & 255], axis=-1)
+                d = ((cols[:, None, :] - self.rgb[None, :, :]) ** 2).sum(axis=-1)
+                self.table[u] = np.argmin(d, axis=1)
+            idx = self.table[codes]
+        return idx.astype(np.uint8)
 
 
 class _NoContext(Exception):
