@@ -198,16 +198,17 @@ def test_congested_phase_is_the_worst():
 def test_gif_frames_decode_to_their_colours(tmp_path):
     from PIL import Image
 
-    from carrynet.render.video import _key_colours, _writer
+    from carrynet.render.frame import key_colours
+    from carrynet.render.writers import writer
 
-    keys = _key_colours()
+    keys = key_colours()
     frames = []
     for k in range(4):  # a still background, a moving block of each key colour in turn
         a = np.full((32, 48, 3), 255, np.uint8)
         a[:, :8] = keys[0]
         a[8:16, 8 + 8 * k : 16 + 8 * k] = keys[1 + k]
         frames.append(a)
-    append, close = _writer(tmp_path / "t.gif", 10, keys)
+    append, close = writer(tmp_path / "t.gif", 10, keys)
     for a in frames:
         append(a)
     close()

@@ -15,6 +15,7 @@ import math
 import numpy as np
 
 from carrynet.profiles import Phase
+from carrynet.render.text import font, font_px, text_at
 
 #: The plot's axes as fractions of the strip: (left, bottom, width, height); the age bars use
 #: the part right of it.
@@ -112,7 +113,7 @@ class Strip:
         # pixel rows of the axes box (matplotlib counts rows from the bottom)
         self.rows = (int(round(height_px - y0)), int(round(height_px - y1)))
         self.cols = (int(round(x0)), int(round(x1)))
-        self.font = _font(max(9, height_px // 13))
+        self.font = font(max(9, height_px // 13))
 
     @staticmethod
     def key_rgb() -> list[tuple[int, int, int]]:
@@ -155,8 +156,8 @@ class Strip:
         x_text = self.width_px - 58
         bar0, bar1 = x0 + 26, x_text - 6
         top, bottom = 6, self.height_px - 6
-        draw.text((x0, 0), "command age", fill=(60, 60, 60), font=self.font)
-        top += self.font.size + 2 if hasattr(self.font, "size") else 14
+        text_at(draw, (x0, 2), "command age", self.font, fill=(60, 60, 60))
+        top += font_px(self.font) + 2
         row = (bottom - top) / max(n, 1)
         full_s = 2.0 * self.d_max_s
         x_dmax = bar0 + (bar1 - bar0) * self.d_max_s / full_s
@@ -164,7 +165,7 @@ class Strip:
             y = top + i * row
             yc = y + row / 2
             h = max(2.0, min(row * 0.6, 14.0))
-            draw.text((x0, yc), f"r{i}", fill=(0, 0, 0), font=self.font, anchor="lm")
+            text_at(draw, (x0, yc), f"r{i}", self.font, "lm", fill=(0, 0, 0))
             draw.rectangle([bar0, yc - h / 2, bar1, yc + h / 2], outline=(170, 170, 170))
             a = float(age_s[i])
             if i == leader:
@@ -178,15 +179,5 @@ class Strip:
             draw.rectangle([bar0, yc - h / 2, min(xe, x_dmax), yc + h / 2], fill=colour)
             if xe > x_dmax:
                 draw.rectangle([x_dmax, yc - h / 2, xe, yc + h / 2], fill=STALE_RGB)
-            draw.text((x_text, yc), label, fill=(0, 0, 0), font=self.font, anchor="lm")
+            text_at(draw, (x_text, yc), label, self.font, "lm", fill=(0, 0, 0))
         draw.line([x_dmax, top, x_dmax, bottom], fill=(90, 90, 90), width=1)
-
-
-def _font(size: int):
-    """Pillow's default font at ``size`` px (a fixed bitmap font on Pillow < 10.1)."""
-    from PIL import ImageFont
-
-    try:
-        return ImageFont.load_default(size=size)
-    except TypeError:  # Pillow < 10.1
-        return ImageFont.load_default()

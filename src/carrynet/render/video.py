@@ -6,7 +6,8 @@ every ``sim.trace_dt_s``) and renders it headless (``MUJOCO_GL=egl`` unless set)
 shows ``t = start + k / fps``: the scene (the current leader in orange, the payload's path so
 far, a ground grid, every packet on the air as a sphere coloured by its fate, each robot's
 name; scenario, time, phase and leader on top, the legend with the fates counted so far at the
-bottom) over the strip of :class:`carrynet.render.strip.Strip`.
+bottom; :mod:`.frame`) over the strip of :class:`carrynet.render.strip.Strip`, written by
+:mod:`.writers`.
 """
 
 from __future__ import annotations
@@ -23,124 +24,10 @@ import numpy as np
 
 from carrynet.api import run_config
 from carrynet.errors import ConfigError, SimulationError
-from carrynet.render import markers, scene
-from carrynet.render.strip import Strip, _font
+from carrynet.render.frame import Frames, key_colours
+from carrynet.render.strip import Strip
+from carrynet.render.writers import writer
 from carrynet.scenarios import scenario_config
-
-LEADER_RGBA = (0.90, 0.45, 0.0, 1.0)
-FOLLOWER_RGBA = (0.2, 0.4, 0.8, 0.9)
-#: Height of the packets' arc over the robots' tops (m).
-ARC_M = 0.25
-LINK_RGBA = (0.35, 0.35, 0.35, 1.0)
-
-
-def _phase_name(phases, t_s: float) -> str:
-    name = ""
-    for k, ph in enumerate(phases):
-        if t_s >= ph.start_s:
-            name = ph.name or f"phase {k + 1}"
-    return name
-
-
-def _writer(
-    out: Path,
-    fps: int,
-    key_rgb: tuple[tuple[int, int, int], ...] = (),
-    sample: np.ndarray | None = None,
-):
-    """A ``(append(frame), close())`` pair for ``.mp4`` or ``.gif``. A GIF has one palette:
-    the colours of its first frame over the image ``sample`` (H, W, 3; same width), and the
-    colours ``key_rgb`` exactly."""
-    suffix = out.suffix.lower()
-    if suffix == ".mp4":
-        import imageio.v2 as iio
-        import imageio_ffmpeg
-
-        os.environ.setdefault("IMAGEIO_FFMPEG_EXE", imageio_ffmpeg.get_ffmpeg_exe())
-        w = iio.get_writer(
-            out,
-            format="FFMPEG",
-            mode="I",
-            fps=fps,
-            codec="libx264",
-            pixelformat="yuv420p",
-            macro_block_size=16,
-            quality=7,
-        )
-        return w.append_data, w.close
-    if suffix == ".gif":
-        return _gif_writer(out, fps, key_rgb, sample)
-    raise ConfigError(f"--out must end in .mp4 or .gif, got {out.name!r}")
-
-
-#: The GIF palette index that means "as in the previous frame" (transparent).
-_KEEP = 255
-
-
-def _gif_writer(out: Path, fps: int, key_rgb, sample):
-    """The GIF half of :func:`_writer`: one palette (``_KEEP`` reserved); every frame after
-    the first stores only the pixels that changed, the rest transparent over the frame
-    before (so a moving camera over a flat ground stays small)."""
-    from PIL import Image
-
-    frames: list = []
-    state: dict = {}
-
-    def append(a: np.ndarray) -> None:
-        if not state:
-            seen = a if sample is None else np.vstack([a, sample])
-            n_free = _KEEP - len(key_rgb)
-            rgb = Image.fromarray(seen).quantize(colors=n_free).getpalette()[: 3 * n_free]
-            rgb += [0] * (3 * n_free - len(rgb)) + [c for k in key_rgb for c in k]
-            state["nearest"] = _Nearest(np.array(rgb).reshape(-1, 3))
-            state["rgb"] = rgb + rgb[:3]  # index _KEEP (transparent): never chosen
-        shown = state["nearest"](a)
-        idx = shown
-        if "prev" in state:
-            idx = np.where(shown == state["prev"], _KEEP, shown).astype(np.uint8)
-        state["prev"] = shown
-        img = Image.frombytes("P", (idx.shape[1], idx.shape[0]), np.ascontiguousarray(idx))
-        img.putpalette(state["rgb"])
-        frames.append(img)
-
-    def close() -> None:
-        if not frames:
-            raise SimulationError("no frames to write")
-        frames[0].save(
-            out,
-            save_all=True,
-            append_images=frames[1:],
-            duration=max(10, int(round(1000 / fps / 10)) * 10),
-            loop=0,
-            optimize=False,
-            disposal=1,
-            transparency=_KEEP,
-        )
-
-    return append, close
-
-
-class _Nearest:
-    """Maps RGB images (H, W, 3) uint8 to the index (H, W) of the nearest colour of a palette
-    (K, 3) (Euclidean; the first on a tie), remembering every colour met in a table."""
-
-    def __init__(self, palette_rgb: np.ndarray) -> None:
-        self.rgb = palette_rgb.astype(np.int32)
-        self.table = np.full(1 << 24, -1, dtype=np.int16)
-
-    def __call__(self, a: np.ndarray) -> np.ndarray:
-        a = a.astype(np.int32)
-        codes = (a[..., 0] << 16) | (a[..., 1] << 8) | a[..., 2]
-        idx = self.table[codes]
-        if np.any(idx < 0):
-            new = np.unique(codes[idx < 0])
-            for lo in range(0, new.size, 4096):
-                u = new[lo : lo + 4096]
-                cols = np.stack([u >> 16, (u >> 8) & 255, u & 255], axis=-1)
-                d = ((cols[:, None, :] - self.rgb[None, :, :]) ** 2).sum(axis=-1)
-                self.table[u] = np.argmin(d, axis=1)
-            idx = self.table[codes]
-        return idx.astype(np.uint8)
 
 
 class _NoContext(Exception):
@@ -295,8 +182,8 @@ def render_here(
         cfg.channel.d_max_s, width, height - scene_h,
     )  # fmt: skip
     n_frames = int(round(seconds * fps))
-    frames = _Frames(mujoco, model, renderer, cfg, traj, res.log, strip)
-    append, close = _writer(out, fps, _key_colours(), strip.base)
+    frames = Frames(mujoco, model, renderer, cfg, traj, res.log, strip)
+    append, close = writer(out, fps, key_colours(), strip.base)
     try:
         for k in range(n_frames):
             append(frames.at(start + k / fps))
@@ -307,96 +194,3 @@ def render_here(
         close()
     say(f"wrote {out} ({n_frames} frames at {fps} fps)")
     return out
-
-
-def _key_colours() -> tuple[tuple[int, int, int], ...]:
-    """The colours that must stay exact in a GIF: packets, leader, followers, the strip's."""
-    rgba = [*markers.STATUS_RGBA.values(), LEADER_RGBA, FOLLOWER_RGBA]
-    scene_rgb = [tuple(int(round(255 * c)) for c in x[:3]) for x in rgba]
-    return tuple(scene_rgb + Strip.key_rgb())
-
-
-class _Frames:
-    """Draws the frame at time ``t``: the scene (the team posed from the trace, the leader
-    coloured, grid, path, packets, robot names, a line of text and the legend) over the
-    strip."""
-
-    def __init__(self, mujoco, model, renderer, cfg, traj, log, strip: Strip) -> None:
-        self.mujoco, self.model, self.renderer, self.cfg = mujoco, model, renderer, cfg
-        self.traj, self.log, self.strip = traj, log, strip
-        self.data = mujoco.MjData(model)
-        body = mujoco.mjtObj.mjOBJ_BODY
-        self.geoms = [
-            np.flatnonzero(model.geom_bodyid == mujoco.mj_name2id(model, body, f"robot{i}"))
-            for i in range(cfg.n_robots)
-        ]
-        box = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "box")
-        self.box_top_m = 2.0 * float(model.geom_size[box, 2])
-        self.cam = scene.follow_camera(mujoco, cfg.n_robots)
-        self.font = _font(max(12, renderer.height // 24))
-        self.small = _font(max(11, renderer.height // 28))
-
-    def at(self, t: float) -> np.ndarray:
-        from PIL import Image, ImageDraw
-
-        mj, tr = self.mujoco, self.traj
-        j = min(int(np.searchsorted(tr["t"], t - 1e-9)), tr["t"].size - 1)
-        pose, robots, lead = tr["pose"][j], tr["robots"][j], int(tr["leader"][j])
-        self.data.qpos[: 3 + robots.size] = np.concatenate([pose, robots.ravel()])
-        mj.mj_kinematics(self.model, self.data)
-        for i, g in enumerate(self.geoms):
-            self.model.geom_rgba[g] = LEADER_RGBA if i == lead else FOLLOWER_RGBA
-        scene.aim(self.cam, pose[:2])
-        self.renderer.update_scene(self.data, camera=self.cam)
-        scn = self.renderer.scene
-        scene.add_lines(mj, scn, scene.grid_lines(pose[:2]), 0.02, scene.GRID_RGBA, 1.0)
-        recent = t - scene.PATH_RECENT_S
-        for (a, b), rgba in (((0.0, recent), scene.OLD_PATH_RGBA), ((recent, t), scene.PATH_RGBA)):
-            path = scene.path_between(tr["t"], tr["pose"][:, :2], a, b)
-            segments = np.stack([path[:-1], path[1:]], axis=1)
-            scene.add_lines(mj, scn, segments, 0.03, rgba, scene.PATH_WIDTH_PX)
-        z_m = self.box_top_m + 0.05
-        for i in range(robots.shape[0]):  # the leader's links, on which the packets travel
-            if i != lead:
-                arc = markers.arc_points(robots[lead], robots[i], z_m, ARC_M, 12)
-                links = np.stack([arc[:-1], arc[1:]], axis=1)
-                scene.add_lines(mj, scn, links, None, LINK_RGBA, 1.5)
-        pos, rgba, _ = markers.packet_markers(self.log, t, robots, z_m, ARC_M)
-        scene.add_spheres(mj, scn, pos, rgba, scene.MARKER_RADIUS_M)
-        img = Image.fromarray(self.renderer.render())
-        draw = ImageDraw.Draw(img)
-        self._names(draw, scn.camera[0], robots, lead, img.size)
-        self._header(draw, img.width, t, lead)
-        self._legend(draw, img.height, t)
-        return np.vstack([np.asarray(img), self.strip.at(t, tr["age"][j], lead)])
-
-    def _names(self, draw, glcam, robots: np.ndarray, lead: int, size: tuple[int, int]) -> None:
-        pts = np.column_stack([robots, np.full(robots.shape[0], self.box_top_m + 0.05)])
-        for i, (c, r) in enumerate(scene.project(glcam, pts, *size)):
-            colour = (150, 70, 0) if i == lead else (20, 40, 110)
-            draw.text((c, r - 10), f"r{i}", fill=colour, font=self.small, anchor="md",
-                      stroke_width=2, stroke_fill=(255, 255, 255))  # fmt: skip
-
-    def _header(self, draw, width: int, t: float, lead: int) -> None:
-        cfg = self.cfg
-        label = (
-            f"{cfg.scenario} | {cfg.channel.profile} | t = {t:6.2f} s | phase: "
-            f"{_phase_name(cfg.channel.phases, t)} | leader: r{lead}"
-        )
-        top = self.font.size + 10 if hasattr(self.font, "size") else 22
-        draw.rectangle([0, 0, width, top], fill=(255, 255, 255))
-        draw.text((8, 4), label, fill=(0, 0, 0), font=self.font)
-
-    def _legend(self, draw, height: int, t: float) -> None:
-        """Packet colours, with how many met each fate so far."""
-        counts = markers.fates_so_far(self.log, t)
-        size = self.small.size if hasattr(self.small, "size") else 11
-        y = height - size - 8
-        draw.rectangle([0, y - 4, 8 + 130 * len(markers.LEGEND) + 70, height], fill=(255, 255, 255))
-        draw.text((8, y), "packets:", fill=(0, 0, 0), font=self.small)
-        x = 8 + 70
-        for code, word in markers.LEGEND:
-            rgb = tuple(int(255 * v) for v in markers.STATUS_RGBA[code][:3])
-            draw.ellipse([x, y + 1, x + size - 2, y + size - 1], fill=rgb)
-            draw.text((x + size + 2, y), f"{word} {counts[code]}", fill=(0, 0, 0), font=self.small)
-            x += 130
