@@ -69,7 +69,7 @@ def test_record_is_done_only_when_complete(tmp_path):
     store.write_run({"run_id": "abc", "status": "ok"}, df, df)
     assert store.is_done("abc")
     rec = json.loads(store.record_path("abc").read_text())
-    assert rec["complete"] is True and rec["record_format"] == 2
+    assert rec["complete"] is True and rec["record_format"] == 3
     assert rec["files"] == ["trace", "packets"]  # what was written, in a fixed order
     # the stored trace is float32 except time_s
     trace = pd.read_parquet(store.trace_path("abc"))

@@ -1,7 +1,8 @@
 """The command line ``carrynet``: a thin layer over the library (entry point :func:`main`).
 
 Commands live by subject: :mod:`.run` (``run``, ``config show``), :mod:`.study`
-(``reproduce``, ``sweep``), :mod:`.report` (``report``, ``render``); :mod:`.common` holds what
+(``reproduce``, ``sweep``), :mod:`.report` (``report``, ``render``), :mod:`.verify`
+(``verify``); :mod:`.common` holds what
 they share. Exit status 0 on success, 1 when a run fails, 2 for a usage or configuration
 mistake; errors go to stderr on one line; progress goes to stderr; ``--json`` gives
 machine-readable output.
@@ -15,7 +16,7 @@ from typing import Annotated
 import typer
 
 from carrynet._version import __version__
-from carrynet.cli import analyze, report, run, study
+from carrynet.cli import analyze, report, run, study, verify
 from carrynet.cli.common import say
 from carrynet.errors import CarrynetError, ConfigError, SimulationError
 from carrynet.plugins import load_entry_points
@@ -55,6 +56,7 @@ run.register(app)
 study.register(app)
 report.register(app)
 analyze.register(app)
+verify.register(app)
 
 # Exceptions that are the user's to fix or a run's to report: (type, message prefix, status).
 _ERRORS: tuple[tuple[type[BaseException], str, int], ...] = (

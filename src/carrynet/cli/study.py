@@ -63,6 +63,14 @@ HorizonOpt = Annotated[
 RetryOpt = Annotated[
     bool, typer.Option("--retry-failed", help="Run again the runs whose record says failed.")
 ]
+MixedOpt = Annotated[
+    bool,
+    typer.Option(
+        "--allow-mixed",
+        help="Resume a store made by another carrynet or MuJoCo version or with other options "
+        "(refused otherwise); the mix is recorded in manifest.json.",
+    ),
+]
 
 
 class RichProgress:
@@ -137,6 +145,7 @@ def _command(ctx: typer.Context) -> dict[str, Any]:
 # them from ctx.params, so the commands declare them but do not pass them on
 _STUDY_OPTIONS = (
     "seeds", "executor", "jobs", "comm_only", "horizon_s", "retry_failed", "traces",
+    "allow_mixed",
 )  # fmt: skip
 
 
@@ -153,7 +162,9 @@ def _run(
     wall0 = time.perf_counter()
     options = {k: ctx.params[k] for k in _STUDY_OPTIONS}
     options["plugins"] = use_plugins(ctx.params.get("plugins"))
-    res = study(*args, **options, **kwargs, progress=RichProgress(err), command=_command(ctx))
+    res = study(
+        *args, **options, **kwargs, progress=RichProgress(err), command=_command(ctx), notify=say
+    )
     if with_report:
         _report(res.out_dir)
     _finish(res, wall0)
@@ -208,6 +219,7 @@ def reproduce(
     ] = None,
     horizon_s: HorizonOpt = None,
     retry_failed: RetryOpt = False,
+    allow_mixed: MixedOpt = False,
     no_report: NoReportOpt = False,
     traces: TracesOpt = "first",
     plugins: PluginOpt = None,
@@ -248,6 +260,7 @@ def sweep(
     comm_only: CommOnlyOpt = False,
     horizon_s: HorizonOpt = None,
     retry_failed: RetryOpt = False,
+    allow_mixed: MixedOpt = False,
     traces: TracesOpt = "first",
     plugins: PluginOpt = None,
 ) -> None:
@@ -290,6 +303,7 @@ def study(
     ] = None,
     horizon_s: HorizonOpt = None,
     retry_failed: RetryOpt = False,
+    allow_mixed: MixedOpt = False,
     no_report: NoReportOpt = False,
     traces: TracesOpt = "first",
     plugins: PluginOpt = None,

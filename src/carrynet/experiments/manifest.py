@@ -1,11 +1,13 @@
 """What a study records about itself in ``manifest.json`` besides its counts: versions,
 platform and command line, the experiments with their cells and references, the scenarios with
-their descriptions (the report's scenario table reads them), and timestamps."""
+their descriptions (the report's scenario table reads them), timestamps, and the binding: what
+made the store, which a study resuming it must match (:func:`binding_differences`)."""
 
 from __future__ import annotations
 
 import datetime as _dt
 import importlib.metadata
+import json
 import platform
 import sys
 from typing import Any
@@ -13,6 +15,7 @@ from typing import Any
 from carrynet._version import __version__
 from carrynet.experiments.definitions import Experiment
 from carrynet.scenarios import SCENARIOS
+from carrynet.store.files import json_clean
 
 
 def environment(command: list[str] | dict[str, Any] | None) -> dict[str, Any]:
@@ -55,3 +58,56 @@ def mujoco_version() -> str | None:
         return importlib.metadata.version("mujoco")
     except importlib.metadata.PackageNotFoundError:  # pragma: no cover - a dependency
         return None
+
+
+# ---- the binding: what made a store, checked when a study resumes it --------------------------
+def binding(options: dict[str, Any], plan_sha256: str) -> dict[str, Any]:
+    """What made the store's results: the carrynet and MuJoCo versions, the ``options`` that
+    change results (experiments, seeds, comm_only, overrides, plugins, the study's own:
+    never jobs, executor, progress or --traces) and the sha256 of the plan (every
+    (experiment, cell, seed, run id))."""
+    return {
+        "carrynet_version": __version__,
+        "mujoco_version": mujoco_version(),
+        "options": json_clean(options),
+        "plan_sha256": plan_sha256,
+    }
+
+
+def _short(v: Any) -> str:
+    s = json.dumps(v, sort_keys=True)
+    return s if len(s) <= 60 else s[:57] + "..."
+
+
+def binding_differences(old: dict[str, Any] | None, new: dict[str, Any]) -> list[str]:
+    """What differs between the binding in a store's manifest (``old``) and this study's, one
+    short phrase each; MuJoCo counts only when the plant runs (comm_only false on either
+    side). ``old`` None (a manifest without a binding) is one difference."""
+    if old is None:
+        return ["the manifest records no binding (a store from before carrynet 0.2.0's checks)"]
+    out = []
+    if old.get("carrynet_version") != new["carrynet_version"]:
+        out.append(f"carrynet {old.get('carrynet_version')} -> {new['carrynet_version']}")
+    o_opts, n_opts = old.get("options") or {}, new["options"]
+    plant = not (o_opts.get("comm_only") and n_opts.get("comm_only"))
+    if plant and old.get("mujoco_version") != new["mujoco_version"]:
+        out.append(f"MuJoCo {old.get('mujoco_version')} -> {new['mujoco_version']}")
+    for k in sorted(set(o_opts) | set(n_opts)):
+        if o_opts.get(k) != n_opts.get(k):
+            out.append(f"{k} {_short(o_opts.get(k))} -> {_short(n_opts.get(k))}")
+    if not out and old.get("plan_sha256") != new["plan_sha256"]:
+        out.append("the planned runs (experiment definitions) differ")
+    return out
+
+
+def session(bound: dict[str, Any], mixed: list[str]) -> dict[str, Any]:
+    """One entry of the manifest's ``sessions``: when, versions, platform, and what this
+    session mixed into the store (``--allow-mixed``; empty when nothing)."""
+    return {
+        "started": now(),
+        "carrynet_version": bound["carrynet_version"],
+        "mujoco_version": bound["mujoco_version"],
+        "python": sys.version.split()[0],
+        "platform": platform.platform(),
+        "mixed": mixed,
+    }

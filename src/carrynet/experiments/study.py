@@ -6,16 +6,23 @@
 the store described in :mod:`carrynet.store.layout` in ``out_dir``. A study never builds the
 report: that reads the store afterwards (``carrynet.report.build.build_report``).
 
-Resume: a run whose record ``runs/<run_id>.json`` is complete is not run again, so rerunning
-an interrupted command finishes the rest; ``runs.parquet`` and ``summary.parquet`` are always
-rebuilt from the records.
+Resume: a run whose record ``runs/<run_id>.json`` is complete and verifies (with its files,
+:mod:`carrynet.store.integrity`) is not run again, so rerunning an interrupted command finishes
+the rest; a run that does not verify is set aside in ``quarantine/`` and redone;
+``runs.parquet`` and ``summary.parquet`` are always rebuilt from the records. A store is bound
+to what made it (the manifest's ``binding``): resuming it with another carrynet or MuJoCo
+version or other options is refused unless ``allow_mixed``.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 import os
+import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -32,15 +39,20 @@ from carrynet.experiments.definitions import (
 )
 from carrynet.experiments.executors import describe_executor, execute_run, make_executor
 from carrynet.experiments.manifest import (
+    binding,
+    binding_differences,
     describe_experiments,
     describe_scenarios,
     environment,
     now,
+    session,
 )
 from carrynet.experiments.studies import get_study
+from carrynet.store.files import read_json
+from carrynet.store.integrity import Quarantine
 from carrynet.store.layout import run_key
 from carrynet.store.tables import build_runs_table, build_summary_table
-from carrynet.store.writer import StoreWriter
+from carrynet.store.writer import StoreWriter, satisfies
 
 DEFAULT_SEEDS = 10
 
@@ -150,6 +162,8 @@ def run_study(
     manifest_extra: dict[str, Any] | None = None,
     plugins: tuple[str, ...] = (),
     traces: str = "first",
+    allow_mixed: bool = False,
+    notify: Callable[[str], None] | None = None,
 ) -> StudyResult:
     """Run ``experiments`` x seeds into the store at ``out_dir`` and write its tables.
 
@@ -157,24 +171,46 @@ def run_study(
     each configuration, the default: what the report draws single runs from) or ``"none"``.
     Every run keeps its packet log and its binned series, which the figures need.
 
-    Runs already complete in the store are skipped (``retry_failed`` reruns failed ones);
-    identical configurations run once. A failed run is recorded and the study goes on.
-    ``plugins`` (modules or files, :mod:`carrynet.plugins`) are loaded in every worker
-    before its runs; load them in this process first, so that the configurations resolve.
+    Runs already complete in the store, whose record and files verify, are skipped
+    (``retry_failed`` reruns failed ones); a run whose record or files do not verify is set
+    aside in ``quarantine/`` (one line per file to ``notify``, default stderr) and redone.
+    Identical configurations run once. A failed run is recorded and the study goes on.
+
+    A store made by another carrynet or MuJoCo version or with other options that change
+    results (``manifest.json``'s binding) is refused with a ConfigError naming what differs,
+    unless ``allow_mixed``, which records the mix in the manifest's ``sessions`` and
+    ``mixed``. ``plugins`` (modules or files, :mod:`carrynet.plugins`) are loaded in every
+    worker before its runs; load them in this process first, so that the configurations
+    resolve.
     """
     keeps_trace(traces, {})  # an unknown policy is refused before anything is written
     rows = plan(experiments, seeds, comm_only=comm_only, overrides=overrides)
     store = StoreWriter(out_dir)
+    bound = binding(
+        {
+            "experiments": sorted(e.name for e in experiments),
+            "seeds": seeds,
+            "comm_only": comm_only,
+            "overrides": overrides or {},
+            "plugins": list(plugins),
+            **(manifest_extra or {}),
+        },
+        plan_sha256(rows),
+    )
+    old, mixed = _resume_check(store, bound, allow_mixed)
     store.create()
     store.clean_temp()
     unique: dict[str, dict[str, Any]] = {}
     for r in rows:
         unique.setdefault(r.run_id, r.config)
     keep = {rid: keeps_trace(traces, cfg) for rid, cfg in unique.items()}
+    quarantine = Quarantine(store)
     todo = [
         rid
         for rid in unique
-        if not store.is_done(rid, retry_failed=retry_failed, need_trace=keep[rid])
+        if not _finished(
+            store, rid, quarantine, notify, retry_failed=retry_failed, need_trace=keep[rid]
+        )  # fmt: skip
     ]
     jobs_n = jobs or os.cpu_count() or 1
     manifest = {
@@ -191,6 +227,10 @@ def run_study(
         "traces": traces,
         **_counts(experiments, rows, len(unique), len(todo)),
         **(manifest_extra or {}),
+        "binding": bound,
+        "sessions": [*old.get("sessions", []), session(bound, mixed)],
+        "mixed": [*old.get("mixed", []), *mixed],
+        "quarantined": [m["path"] for m in quarantine.moved],
     }
     store.write_manifest(manifest)
     wall0 = time.perf_counter()
@@ -200,15 +240,68 @@ def run_study(
     lost = _execute(tasks, executor, jobs, progress, len(unique))
     runs = build_runs_table(store, rows, lost)
     summary = build_summary_table(runs, experiments)
-    store.write_tables(runs, summary)
+    tables_sha256 = store.write_tables(runs, summary)
     manifest.update(
         finished=now(),
         status="complete",
         wall_s=time.perf_counter() - wall0,
         n_failed=int((runs["status"] != "ok").sum()),
+        tables=tables_sha256,
     )
     store.write_manifest(manifest)
     return StudyResult(store.root, runs, summary, manifest)
+
+
+def plan_sha256(rows: list[PlannedRun]) -> str:
+    """sha256 (hex) of the plan: every (experiment, cell, seed, run id), in order."""
+    ids = [[r.experiment, r.cell.name, r.seed, r.run_id] for r in rows]
+    return hashlib.sha256(json.dumps(ids).encode()).hexdigest()
+
+
+def _resume_check(
+    store: StoreWriter, bound: dict[str, Any], allow_mixed: bool
+) -> tuple[dict[str, Any], list[str]]:
+    """The store's previous manifest ({} for a new store) and what this study would mix into
+    it; a mix without ``allow_mixed`` is a one-line ConfigError, before anything is written."""
+    old = read_json(store.manifest_path)
+    if not isinstance(old, dict):
+        has_runs = store.runs_dir.is_dir() and any(store.runs_dir.glob("*.json"))
+        if not has_runs:
+            return {}, []
+        old, diffs = {}, ["runs/ holds records but manifest.json is missing or unreadable"]
+    else:
+        diffs = binding_differences(old.get("binding"), bound)
+    if diffs and not allow_mixed:
+        raise ConfigError(
+            f"{store.root} was made differently ({'; '.join(diffs)}): not resumed; use "
+            "another --out, or --allow-mixed to mix them (recorded in the manifest)"
+        )
+    return old, diffs
+
+
+def _finished(
+    store: StoreWriter,
+    run_id: str,
+    quarantine: Quarantine,
+    notify: Callable[[str], None] | None,
+    **options: bool,
+) -> bool:
+    """True when the run is finished in the store (verified, :func:`satisfies` ``options``);
+    a run whose record or files do not verify is moved to ``quarantine`` (one line per bad
+    file to ``notify``) and is not finished."""
+    chk = store.check(run_id)
+    if chk.problems:
+        say = notify or _stderr
+        quarantine.put_run(chk)
+        rel = quarantine.dir.relative_to(store.root) if quarantine.dir else "quarantine"
+        for p in chk.problems:
+            say(f"carrynet: {p.path}: {p.reason}; set aside in {rel}/, the run is redone")
+        return False
+    return chk.ok and satisfies(chk.record, **options)
+
+
+def _stderr(msg: str) -> None:
+    print(msg, file=sys.stderr)
 
 
 def _counts(experiments: list[Experiment], rows: list, n_unique: int, n_todo: int) -> dict:
@@ -286,6 +379,8 @@ def reproduce(
     command: list[str] | dict[str, Any] | None = None,
     plugins: tuple[str, ...] = (),
     traces: str = "first",
+    allow_mixed: bool = False,
+    notify: Callable[[str], None] | None = None,
 ) -> StudyResult:
     """Run the paper's experiments (all, or those in ``only``) for seeds ``0..seeds-1``.
 
@@ -309,6 +404,8 @@ def reproduce(
         command=command,
         plugins=plugins,
         traces=traces,
+        allow_mixed=allow_mixed,
+        notify=notify,
     )
 
 
@@ -330,6 +427,8 @@ def sweep(
     command: list[str] | dict[str, Any] | None = None,
     plugins: tuple[str, ...] = (),
     traces: str = "first",
+    allow_mixed: bool = False,
+    notify: Callable[[str], None] | None = None,
 ) -> StudyResult:
     """Full cartesian ``grid`` (dotted key -> values) over ``scenario``, experiment "sweep";
     ``overrides`` apply to every cell, under the grid values.
@@ -337,18 +436,20 @@ def sweep(
     >>> sweep("S2", {"sampling.params.kp": [0.6, 1.2], "channel.p_loss": [0.02, 0.1]},
     ...       seeds=3, comm_only=True)  # doctest: +SKIP
     """
+    profile, n_robots = profile or "nominal", n_robots or 4
     exp = grid_experiment(
-        scenario,
-        grid,
-        profile=profile or "nominal",
-        n_robots=n_robots or 4,
-        base_overrides=overrides,
+        scenario, grid, profile=profile, n_robots=n_robots, base_overrides=overrides
     )
     return _named_study(
         "sweep",
         [exp],
         horizon_s=horizon_s,
-        manifest_extra={"grid": {k: list(v) for k, v in grid.items()}},
+        manifest_extra={
+            "grid": {k: list(v) for k, v in grid.items()},
+            "scenario": scenario,
+            "profile": profile,
+            "n_robots": n_robots,
+        },
         seeds=seeds,
         out_dir=out_dir,
         executor=executor,
@@ -359,6 +460,8 @@ def sweep(
         command=command,
         plugins=plugins,
         traces=traces,
+        allow_mixed=allow_mixed,
+        notify=notify,
     )
 
 
@@ -376,6 +479,8 @@ def run_named_study(
     command: list[str] | dict[str, Any] | None = None,
     plugins: tuple[str, ...] = (),
     traces: str = "first",
+    allow_mixed: bool = False,
+    notify: Callable[[str], None] | None = None,
 ) -> StudyResult:
     """Run the study ``name`` of :mod:`carrynet.experiments.studies` (``carrynet study``) into
     ``out_dir`` (default ``study_<name>``). ``comm_only`` defaults to the study's own choice
@@ -395,4 +500,6 @@ def run_named_study(
         command=command,
         plugins=plugins,
         traces=traces,
+        allow_mixed=allow_mixed,
+        notify=notify,
     )

@@ -83,6 +83,23 @@ def build_report(out_dir: str | Path, *, progress: Callable[[str], None] | None 
     return out
 
 
+def versions_line(manifest: dict[str, Any]) -> str:
+    """What made the results, from the manifest: the carrynet and MuJoCo versions, Python and
+    the platform; every version when the store's sessions used several, and the mix that
+    ``--allow-mixed`` let in."""
+
+    def seen(key: str) -> str:
+        vals = [s.get(key) for s in manifest.get("sessions", [])] or [manifest.get(key)]
+        return ", ".join(str(v) for v in dict.fromkeys(vals))
+
+    line = (
+        f"Results made by carrynet {seen('carrynet_version')} · MuJoCo "
+        f"{seen('mujoco_version')} · Python {seen('python')} · {seen('platform')}"
+    )
+    mixed = manifest.get("mixed") or []
+    return line + (f" · mixed store: {'; '.join(mixed)}" if mixed else "")
+
+
 def _counts(claims: pd.DataFrame) -> str:
     v = claims["verdict"].value_counts()
     return (
@@ -100,6 +117,8 @@ def _markdown(figs, tabs, claims, meta, root: Path) -> str:
         f"Store `{meta['store']}` · carrynet {meta['version']} · {meta['n_runs']} runs · "
         f"{'with' if meta['plant'] else 'without'} plant · built in "
         f"{meta['built_s']:.1f} s",
+        "",
+        versions_line(meta["manifest"]),
         "",
         *_studies_markdown(meta, root),
         "## Claims of the paper",
@@ -231,6 +250,7 @@ def _html(figs, tabs, claims, meta) -> str:
         f"{html.escape(meta['version'])} · {meta['n_runs']} runs · "
         f"{'with' if meta['plant'] else 'without'} plant (MuJoCo) · built in "
         f"{meta['built_s']:.1f} s</p>",
+        f'<p class="meta">{html.escape(versions_line(meta["manifest"]))}</p>',
         *_studies_html(meta),
         '<h2 id="claims">Claims of the paper</h2>',
         f"<p><b>Verdict rule.</b> {html.escape(VERDICT_RULE)}</p>",

@@ -6,6 +6,8 @@ half a file and a writer killed at any moment leaves at most a ``.<name>.<random
 from __future__ import annotations
 
 import contextlib
+import hashlib
+import io
 import json
 import math
 import os
@@ -92,16 +94,31 @@ def atomic_write_json(path: str | Path, obj: Any) -> None:
     )
 
 
-def atomic_write_parquet(path: str | Path, df: pd.DataFrame, *, floats_split: bool = False) -> None:
-    """Write ``df`` as zstd Parquet, atomically. ``floats_split``: float columns without
-    dictionary encoding and with byte-stream-split encoding, which lets zstd compress float
-    series about three times better (the per-run traces, series and packet logs)."""
+def parquet_bytes(df: pd.DataFrame, *, floats_split: bool = False) -> bytes:
+    """``df`` as zstd Parquet bytes. ``floats_split``: float columns without dictionary
+    encoding and with byte-stream-split encoding, which lets zstd compress float series about
+    three times better (the per-run traces, series and packet logs)."""
     kw: dict[str, Any] = {}
     if floats_split:
         floats = [str(c) for c in df.columns if df[c].dtype.kind == "f"]
         kw = {"use_dictionary": [str(c) for c in df.columns if c not in floats],
               "use_byte_stream_split": floats or False}  # fmt: skip
-    atomic_write(path, lambda fh: df.to_parquet(fh, index=False, compression="zstd", **kw))
+    buf = io.BytesIO()
+    df.to_parquet(buf, index=False, compression="zstd", **kw)
+    return buf.getvalue()
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> None:
+    """:func:`atomic_write` of ``data``."""
+    atomic_write(path, lambda fh: fh.write(data))
+
+
+def atomic_write_parquet(path: str | Path, df: pd.DataFrame, *, floats_split: bool = False) -> str:
+    """Write ``df`` as zstd Parquet (:func:`parquet_bytes`), atomically; returns the sha256
+    (hex) of the bytes written."""
+    data = parquet_bytes(df, floats_split=floats_split)
+    atomic_write_bytes(path, data)
+    return hashlib.sha256(data).hexdigest()
 
 
 def read_json(path: Path) -> Any | None:

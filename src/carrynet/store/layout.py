@@ -1,14 +1,18 @@
-"""Where everything is in a result directory, how a run is keyed, and when a run is complete.
+"""Where everything is in a result directory and how a run is keyed (when a run is complete:
+:mod:`carrynet.store.integrity`).
 
 Layout of ``DIR``::
 
-    runs/<run_id>.json        the per-run record (written last: its presence marks the run done)
+    runs/<run_id>.json        the per-run record (written last, with the checksums of the
+                              run's files and its own: a verified record marks the run done)
     traces/<run_id>.parquet   the run's full time series (every run, or seed 0 only: --traces)
     series/<run_id>.parquet   the run's time series binned to 0.1 s (every run)
     packets/<run_id>.parquet  the run's packet log
     runs.parquet              one row per (experiment, cell, seed), rebuilt from runs/*.json
     summary.parquet           tidy statistics per (experiment, cell, metric)
-    manifest.json             versions, command line, times, seeds, executor, experiments
+    manifest.json             versions, command line, times, seeds, executor, experiments,
+                              the binding (what made the store) and its sessions
+    quarantine/<time>/...     files that did not verify, set aside (never deleted)
 
 A run is keyed by :func:`run_key`: the first 16 hex digits of the sha256 of the canonical JSON
 of its resolved configuration (which includes the seed), the ``comm_only`` flag and the
@@ -22,10 +26,12 @@ from pathlib import Path
 from typing import Any
 
 from carrynet._version import __version__
-from carrynet.store.files import canonical_json, read_json
+from carrynet.store.files import canonical_json
 
-RECORD_FORMAT = 2
-#: The per-run files a record can list under ``files`` (format 1 records had trace + packets).
+#: 3: the record carries the sha256 and size of each file and its own checksum
+#: (:mod:`carrynet.store.integrity`); 2 listed its files; 1 had trace + packets.
+RECORD_FORMAT = 3
+#: The per-run files a record can list under ``files``.
 RUN_FILES = ("trace", "series", "packets")
 RUNS_TABLE = "runs.parquet"
 SUMMARY_TABLE = "summary.parquet"
@@ -47,7 +53,7 @@ def run_key(config: dict[str, Any], comm_only: bool, version: str = __version__)
 
 
 class Layout:
-    """The paths of a result directory (nothing is created or read here but records)."""
+    """The paths of a result directory (nothing is created or read here)."""
 
     def __init__(self, root: str | Path):
         self.root = Path(root).absolute()
@@ -80,6 +86,10 @@ class Layout:
     def manifest_path(self) -> Path:
         return self.root / MANIFEST
 
+    @property
+    def quarantine_dir(self) -> Path:
+        return self.root / "quarantine"
+
     def record_path(self, run_id: str) -> Path:
         return self.runs_dir / f"{run_id}.json"
 
@@ -96,17 +106,3 @@ class Layout:
         """The path of a run's ``kind`` file (one of :data:`RUN_FILES`)."""
         return {"trace": self.trace_path, "series": self.series_path,
                 "packets": self.packets_path}[kind](run_id)  # fmt: skip
-
-    def load_record(self, run_id: str) -> dict[str, Any] | None:
-        """The run's record if the run is complete, else None. Complete: the record parses,
-        says ``complete`` under this ``run_id`` and, for an ok run, every file it lists under
-        ``files`` exists."""
-        rec = read_json(self.record_path(run_id))
-        if not isinstance(rec, dict) or not rec.get("complete") or rec.get("run_id") != run_id:
-            return None
-        files = rec.get("files", ["trace", "packets"])
-        if rec.get("status") == "ok" and not all(
-            self.file_path(f, run_id).is_file() for f in files
-        ):
-            return None
-        return rec

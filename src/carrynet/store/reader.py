@@ -2,7 +2,9 @@
 ``summary.parquet`` as written by the study (never recomputed here), traces and packet logs
 (read once per run and cached), run records, stored configurations and the manifest.
 
-Missing per-run files give ``None``, so a caller can say "not available"; a directory without
+Missing per-run files give ``None``, so a caller can say "not available"; one that cannot be
+read is a one-line :class:`CarrynetError` naming it (``carrynet verify`` checks them all); a
+directory without
 ``runs.parquet``, or a store without ``summary.parquet``, is a :class:`ConfigError`.
 """
 
@@ -14,9 +16,10 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
 import pyarrow.parquet as pq
 
-from carrynet.errors import ConfigError
+from carrynet.errors import CarrynetError, ConfigError
 from carrynet.store.files import read_json
 from carrynet.store.layout import Layout
 from carrynet.store.tables import flatten_config
@@ -42,6 +45,18 @@ def config_get(cfg: dict[str, Any], field: str, section: str | None = None) -> A
     if not hits:
         return None
     return flat[min(hits, key=lambda k: k.count("."))]
+
+
+def _read(path: Path, read: Any) -> Any:
+    """``read(path)``; a file that cannot be read is a one-line CarrynetError naming it."""
+    try:
+        return read(path)
+    except (OSError, ValueError, pa.ArrowException) as exc:
+        first = str(exc).splitlines()[0] if str(exc) else ""
+        raise CarrynetError(
+            f"cannot read {path} ({type(exc).__name__}: {first}); check the store with "
+            f"carrynet verify {path.parent.parent}"
+        ) from None
 
 
 class StoreReader(Layout):
@@ -118,7 +133,7 @@ class StoreReader(Layout):
             if not path.is_file():
                 self._traces[run_id] = None
             else:
-                names = set(pq.read_schema(path).names)
+                names = set(_read(path, pq.read_schema).names)
                 self._traces[run_id] = {"_path": path, "_names": names}
         cache = self._traces[run_id]
         if cache is None:
@@ -126,7 +141,8 @@ class StoreReader(Layout):
         want = [c for c in columns if c in cache["_names"]]
         missing = [c for c in want if c not in cache]
         if missing:
-            table = pq.read_table(cache["_path"], columns=missing)
+            path = cache["_path"]
+            table = _read(path, lambda p: pq.read_table(p, columns=missing))
             for c in missing:
                 cache[c] = table.column(c).to_numpy()
         return pd.DataFrame({c: cache[c] for c in want})
@@ -135,14 +151,14 @@ class StoreReader(Layout):
         """The run's binned series (:mod:`carrynet.store.series`), or None when absent."""
         if run_id not in self._series:
             path = self.series_path(run_id)
-            self._series[run_id] = pd.read_parquet(path) if path.is_file() else None
+            self._series[run_id] = _read(path, pd.read_parquet) if path.is_file() else None
         return self._series[run_id]
 
     def packets(self, run_id: str) -> pd.DataFrame | None:
         """The run's packet log (one row per packet), or None when absent."""
         if run_id not in self._packets:
             path = self.packets_path(run_id)
-            self._packets[run_id] = pd.read_parquet(path) if path.is_file() else None
+            self._packets[run_id] = _read(path, pd.read_parquet) if path.is_file() else None
         return self._packets[run_id]
 
     def record(self, run_id: str) -> dict[str, Any] | None:

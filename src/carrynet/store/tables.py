@@ -15,6 +15,7 @@ from typing import Any, Protocol
 
 import pandas as pd
 
+from carrynet.store.integrity import check_run
 from carrynet.store.layout import Layout
 from carrynet.store.stats import mean_ci, paired_diff
 
@@ -130,17 +131,22 @@ def build_runs_table(
     layout: Layout, rows: Iterable[PlannedRunLike], lost: dict[str, str] | None = None
 ) -> pd.DataFrame:
     """``runs.parquet``: one row per planned run, from the complete records under ``layout``
-    (a run without one is ``failed`` with ``lost[run_id]`` or "run not executed" as error).
+    whose checksum and file sizes verify (:func:`carrynet.store.integrity.check_run`; a run
+    without one is ``failed`` with ``lost[run_id]``, the problem found, or "run not executed"
+    as error).
 
     Columns: the id columns, every scalar summary metric, ``airtime_s_r{i}``, ``comm_only``,
     ``carrynet_version`` and the flattened configuration ``cfg.<section>.<field>``.
     """
-    lost = lost or {}
+    lost = dict(lost or {})
     cache: dict[str, dict[str, Any] | None] = {}
     out = []
     for r in rows:
         if r.run_id not in cache:
-            cache[r.run_id] = layout.load_record(r.run_id)
+            chk = check_run(layout, r.run_id, hash_files=False)
+            cache[r.run_id] = chk.record if chk.ok else None
+            if chk.problems:
+                lost.setdefault(r.run_id, chk.problems[0].line(layout.root))
         out.append(_row(r, cache[r.run_id], lost.get(r.run_id)))
     df = pd.DataFrame(out)
     if df.empty:

@@ -1,20 +1,25 @@
 """Writing a result store: per-run files (trace, packet log, then the record that marks the run
-complete), the two tables and the manifest, every file atomically (:mod:`carrynet.store.files`),
-so a study killed at any moment resumes without loss or corrupt files."""
+complete and carries their checksums), the two tables and the manifest, every file atomically
+(:mod:`carrynet.store.files`), so a study killed at any moment resumes without loss or corrupt
+files, and a file damaged afterwards is found (:mod:`carrynet.store.integrity`)."""
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 from typing import Any
 
 import pandas as pd
 
 from carrynet.store.files import (
     TMP_SUFFIX,
+    atomic_write_bytes,
     atomic_write_json,
     atomic_write_parquet,
+    parquet_bytes,
 )
-from carrynet.store.layout import RECORD_FORMAT, Layout
+from carrynet.store.integrity import FILE_BYTES, FILE_SHA256, RunCheck, check_run, seal
+from carrynet.store.layout import RECORD_FORMAT, RUNS_TABLE, SUMMARY_TABLE, Layout
 
 
 def compact_trace(trace: pd.DataFrame) -> pd.DataFrame:
@@ -22,6 +27,16 @@ def compact_trace(trace: pd.DataFrame) -> pd.DataFrame:
     ``time_s``, which stays exact; the metrics are computed before, at full precision."""
     cols = [c for c in trace.columns if c != "time_s" and trace[c].dtype == "float64"]
     return trace.astype(dict.fromkeys(cols, "float32"))
+
+
+def satisfies(record: dict[str, Any], *, retry_failed: bool, need_trace: bool) -> bool:
+    """Whether a verified record finishes its run under the options: with ``retry_failed``
+    it must have succeeded; with ``need_trace`` it must have kept its full trace, or failed."""
+    if retry_failed and record.get("status") != "ok":
+        return False
+    return not (
+        need_trace and record.get("status") == "ok" and "trace" not in record.get("files", [])
+    )
 
 
 class StoreWriter(Layout):
@@ -44,15 +59,15 @@ class StoreWriter(Layout):
                         n += 1
         return n
 
+    def check(self, run_id: str, *, hash_files: bool = True) -> RunCheck:
+        """:func:`carrynet.store.integrity.check_run` of ``run_id`` in this store."""
+        return check_run(self, run_id, hash_files=hash_files)
+
     def is_done(self, run_id: str, *, retry_failed: bool = False, need_trace: bool = False) -> bool:
-        """True if the run has a complete record (with ``retry_failed``: and succeeded; with
-        ``need_trace``: and kept its full trace, or failed)."""
-        rec = self.load_record(run_id)
-        if rec is None or (retry_failed and rec.get("status") != "ok"):
-            return False
-        return not (
-            need_trace and rec.get("status") == "ok" and "trace" not in rec.get("files", [])
-        )
+        """True if the run has a verified record (:meth:`check`) that :func:`satisfies` the
+        options."""
+        chk = self.check(run_id)
+        return chk.ok and satisfies(chk.record, retry_failed=retry_failed, need_trace=need_trace)
 
     def write_run(
         self,
@@ -60,26 +75,40 @@ class StoreWriter(Layout):
         trace: pd.DataFrame | None,
         packets: pd.DataFrame | None,
         series: pd.DataFrame | None = None,
-    ) -> None:
+    ) -> dict[str, Any]:
         """Write a run's files that are given — trace (float32, :func:`compact_trace`), series,
-        packet log — then its record, which lists them under ``files`` (``record["run_id"]``
-        names the files; the record is the completion marker)."""
+        packet log — then its record, which lists them under ``files`` with their sha256 and
+        sizes, and carries its own checksum (:mod:`carrynet.store.integrity`);
+        ``record["run_id"]`` names the files; the record is the completion marker. Returns the
+        record as stored."""
         run_id = record["run_id"]
-        files = []
+        files, sha, size = [], {}, {}
         for kind, df in (("trace", trace), ("series", series), ("packets", packets)):
             if df is not None:
                 frame = compact_trace(df) if kind == "trace" else df
-                atomic_write_parquet(self.file_path(kind, run_id), frame, floats_split=True)
+                data = parquet_bytes(frame, floats_split=True)
+                atomic_write_bytes(self.file_path(kind, run_id), data)
                 files.append(kind)
-        atomic_write_json(
-            self.record_path(run_id),
-            dict(record, files=files, complete=True, record_format=RECORD_FORMAT),
+                sha[kind], size[kind] = hashlib.sha256(data).hexdigest(), len(data)
+        rec = seal(
+            dict(
+                record,
+                files=files,
+                complete=True,
+                record_format=RECORD_FORMAT,
+                **{FILE_SHA256: sha, FILE_BYTES: size},
+            )  # fmt: skip
         )
+        atomic_write_json(self.record_path(run_id), rec)
+        return rec
 
-    def write_tables(self, runs: pd.DataFrame, summary: pd.DataFrame) -> None:
-        """Write ``runs.parquet`` and ``summary.parquet`` (:mod:`carrynet.store.tables`)."""
-        atomic_write_parquet(self.runs_path, runs)
-        atomic_write_parquet(self.summary_path, summary)
+    def write_tables(self, runs: pd.DataFrame, summary: pd.DataFrame) -> dict[str, str]:
+        """Write ``runs.parquet`` and ``summary.parquet`` (:mod:`carrynet.store.tables`);
+        returns their sha256 by file name (the manifest records them)."""
+        return {
+            RUNS_TABLE: atomic_write_parquet(self.runs_path, runs),
+            SUMMARY_TABLE: atomic_write_parquet(self.summary_path, summary),
+        }
 
     def write_manifest(self, manifest: dict[str, Any]) -> None:
         """Write ``manifest.json`` (non-finite numbers become null)."""
