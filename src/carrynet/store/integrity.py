@@ -182,7 +182,8 @@ class Quarantine:
         """Set aside every file of the run of ``check`` (the bad ones with their reason, the
         others as "moved with <bad file>"), so that the run is redone from nothing."""
         reasons = {p.path: p.reason for p in check.problems}
-        first = check.problems[0].path.name if check.problems else "the run"
+        root = self.layout.root
+        first = check.problems[0].path.relative_to(root).as_posix() if check.problems else "run"
         moved = []
         for p in run_paths(self.layout, check.run_id):
             moved.append(self.put(p, reasons.get(p, f"moved with {first}")))

@@ -101,7 +101,7 @@ def _rows_backed(layout: Layout, path: Path, records: dict[str, RunCheck], rep) 
             Problem(
                 path,
                 f"{len(missing)} ok rows without a verified record "
-                f"(first {missing[0]}: see {layout.record_path(missing[0]).name})",
+                f"(first {missing[0]}: see runs/{missing[0]}.json)",
             )
         )
     return not missing
