@@ -230,7 +230,10 @@ def run_study(
         "binding": bound,
         "sessions": [*old.get("sessions", []), session(bound, mixed)],
         "mixed": [*old.get("mixed", []), *mixed],
-        "quarantined": [m["path"] for m in quarantine.moved],
+        "quarantined": {
+            "dir": quarantine.dir.relative_to(store.root).as_posix() if quarantine.dir else None,
+            "files": [m["path"] for m in quarantine.moved],
+        },
     }
     store.write_manifest(manifest)
     wall0 = time.perf_counter()
@@ -238,6 +241,7 @@ def run_study(
         rid: (unique[rid], comm_only, str(store.root), tuple(plugins), keep[rid]) for rid in todo
     }
     lost = _execute(tasks, executor, jobs, progress, len(unique))
+    store.clean_temp()  # a worker killed while writing (Dask reran its task) left one
     runs = build_runs_table(store, rows, lost)
     summary = build_summary_table(runs, experiments)
     tables_sha256 = store.write_tables(runs, summary)

@@ -90,7 +90,7 @@ def versions_line(manifest: dict[str, Any]) -> str:
 
     def seen(key: str) -> str:
         vals = [s.get(key) for s in manifest.get("sessions", [])] or [manifest.get(key)]
-        return ", ".join(str(v) for v in dict.fromkeys(vals))
+        return ", ".join("unknown" if v is None else str(v) for v in dict.fromkeys(vals))
 
     line = (
         f"Results made by carrynet {seen('carrynet_version')} · MuJoCo "
