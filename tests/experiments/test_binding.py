@@ -127,3 +127,16 @@ def test_versions_line_of_a_store_made_by_several_versions():
         "Results made by carrynet 0.2.0, 0.3.0 · MuJoCo 4.0.1 · Python 3.11.7 · Linux · "
         "mixed store: carrynet 0.2.0 -> 0.3.0"
     )
+
+
+def test_a_store_of_another_carrynet_version_is_refused(tmp_path, capsys):
+    out = tmp_path / "s"
+    assert main([*QUICK, "--seeds", "1", "--out", str(out)]) == 0
+    m = _manifest(out)
+    m["binding"]["carrynet_version"] = "0.1.0"  # as carrynet 0.1.0 would have written it
+    (out / "manifest.json").write_text(json.dumps(m))
+    capsys.readouterr()
+    assert main([*QUICK, "--seeds", "1", "--out", str(out)]) == 2
+    assert f"(carrynet 0.1.0 -> {__version__}): not resumed" in capsys.readouterr().err
+    assert main([*QUICK, "--seeds", "1", "--out", str(out), "--allow-mixed"]) == 0
+    assert _manifest(out)["mixed"] == [f"carrynet 0.1.0 -> {__version__}"]
