@@ -121,11 +121,13 @@ def test_five_sigkills_in_a_row_then_resume(tmp_path, uninterrupted):
                                 start_new_session=True, env=env)  # fmt: skip
         deadline = time.monotonic() + 120
         try:
-            # once this session has written a run, wait a random 0..0.3 s more, then SIGKILL
-            # the whole process group (the study and its workers) at that moment
+            # once this session has recorded a random 1..4 runs, wait a random 0..50 ms more,
+            # then SIGKILL the whole process group (the study and its workers): a moment in
+            # the middle of the runs, whatever the machine's speed
+            target = before + int(rng.integers(1, 5))
             while proc.poll() is None and time.monotonic() < deadline:
-                if _n_records(out) > before:
-                    time.sleep(rng.uniform(0.0, 0.3))
+                if _n_records(out) >= target:
+                    time.sleep(rng.uniform(0.0, 0.05))
                     break
                 time.sleep(0.002)
         finally:
@@ -237,6 +239,7 @@ def test_a_dask_worker_killed_mid_study_loses_nothing(tmp_path, uninterrupted):
         killed_at = _n_records(out)
         th.join(timeout=300)
         assert "exc" not in result, result.get("exc")
+        assert victim not in client.run(os.getpid).values()  # it died; the nanny made another
     assert killed_at < N_UNIQUE, "the study finished before the worker was killed"
     res = result["res"]
     assert res.n_failed == 0 and len(res.runs) == N_ROWS

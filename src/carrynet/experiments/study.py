@@ -210,7 +210,7 @@ def run_study(
         for rid in unique
         if not _finished(
             store, rid, quarantine, notify, retry_failed=retry_failed, need_trace=keep[rid]
-        )  # fmt: skip
+        )
     ]
     jobs_n = jobs or os.cpu_count() or 1
     manifest = {
