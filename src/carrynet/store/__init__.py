@@ -2,12 +2,15 @@
 
 Modules, one concept each (the layout and columns are described in docs/experiments.md):
 
-- :mod:`.layout`: where each file is, the run key, when a run is complete;
+- :mod:`.layout`: where each file is, the run key;
 - :mod:`.files`: atomic writes, canonical and plain JSON;
 - :mod:`.writer`: :class:`StoreWriter`, what a study writes (per-run files, tables, manifest);
 - :mod:`.tables`: the builders of ``runs.parquet`` and ``summary.parquet``;
 - :mod:`.stats`: means, t intervals, paired differences, bands, bootstrap;
-- :mod:`.reader`: :class:`StoreReader`, the read-only view the report uses.
+- :mod:`.reader`: :class:`StoreReader`, the read-only view the report uses;
+- :mod:`.integrity`: the checksums of a run's record and files, when a run is finished, the
+  quarantine of files that do not verify;
+- :mod:`.verify`: ``carrynet verify``, the check of a whole store.
 
 The store sits between the simulation and the experiments: it imports neither
 :mod:`carrynet.api` nor :mod:`carrynet.experiments` (a run's configuration is a plain dict).
