@@ -12,6 +12,7 @@ Validation is strict: an unknown key, a wrong type or an out-of-range value rais
 from __future__ import annotations
 
 import dataclasses
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,7 +22,7 @@ import tomli_w
 
 from carrynet import parts
 from carrynet.errors import ConfigError
-from carrynet.params import Params, check_value, coerce
+from carrynet.params import Params, check_value, coerce, did_you_mean
 from carrynet.params import param as _f
 from carrynet.profiles import PROFILES, Phase, profile_phases
 
@@ -130,7 +131,8 @@ class ChannelConfig(_PartSection):
     _prefix = "channel."
     _kind = "loss"
     profile: str = _f("nominal", doc="preset name, or 'custom' with explicit phases")
-    phases: tuple[Phase, ...] = ()
+    #: None: the profile's phases; an empty tuple is refused (a channel needs a phase)
+    phases: tuple[Phase, ...] | None = None
     p_loss: float = _f(0.05, 0.0, 1.0)
     d_max_s: float = _f(0.15, 0.0, None, lo_open=True)
     queue_model: str = _f("paper", choices=("paper", "md1"))
@@ -139,7 +141,12 @@ class ChannelConfig(_PartSection):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if not self.phases:
+        if self.phases is not None and len(self.phases) == 0:
+            raise ConfigError(
+                "channel.phases must hold at least one phase (leave it out to use the "
+                f"phases of channel.profile={self.profile!r})"
+            )
+        if self.phases is None:
             if self.profile not in PROFILES:
                 raise ConfigError(
                     f"channel.profile={self.profile!r} is not one of "
@@ -304,7 +311,7 @@ class RunConfig:
         for key, value in ordered:
             if key in _RESETS:
                 sec, sub = _RESETS[key].split(".")
-                data[sec][sub] = [] if sub == "phases" else {}
+                data[sec][sub] = None if sub == "phases" else {}
             _set_dotted(data, key, value)
         return from_dict(data)
 
@@ -321,22 +328,27 @@ def _set_dotted(data: dict[str, Any], key: str, value: Any) -> None:
     parts_ = key.split(".")
     if len(parts_) == 1:
         if key not in _TOP_LEVEL:
+            hint = did_you_mean(key, [*_TOP_LEVEL, *SECTIONS])
             raise ConfigError(
-                f"unknown setting {key!r}; top-level settings are "
+                f"unknown setting {key!r}{hint}; top-level settings are "
                 f"{', '.join(_TOP_LEVEL)}, sections are {', '.join(SECTIONS)}"
             )
         data[key] = value
         return
     sec = parts_[0]
     if sec not in SECTIONS:
-        raise ConfigError(f"unknown setting {key!r}; sections are {', '.join(SECTIONS)}")
+        raise ConfigError(
+            f"unknown setting {key!r}{did_you_mean(sec, SECTIONS)}; sections are "
+            f"{', '.join(SECTIONS)}"
+        )
     names = _section_names(sec)
     if len(parts_) == 3 and parts_[1] == _SUBTABLES.get(sec):
         table = data[sec].get(parts_[1]) or {}
         data[sec][parts_[1]] = dict(table, **{parts_[2]: value})
         return
     if len(parts_) != 2 or parts_[1] not in names:
-        raise ConfigError(f"unknown setting {key!r}; {sec} has {', '.join(sorted(names))}")
+        hint = did_you_mean(parts_[1], names) if len(parts_) == 2 else ""
+        raise ConfigError(f"unknown setting {key!r}{hint}; {sec} has {', '.join(sorted(names))}")
     data[sec][parts_[1]] = value
 
 
@@ -345,7 +357,10 @@ def _section_from_dict(sec_name: str, data: Any) -> Any:
     if not isinstance(data, dict):
         raise ConfigError(f"{sec_name}: expected a table, got {data!r}")
     if sec_name == "channel" and "phases" in data:
-        data = dict(data, phases=_phases_from_list(data["phases"]))
+        if data["phases"] is None:  # dropped by a change of profile: the new profile's
+            data = {k: v for k, v in data.items() if k != "phases"}
+        else:
+            data = dict(data, phases=_phases_from_list(data["phases"]))
     return cls.from_table(data)
 
 
@@ -359,17 +374,30 @@ def _phases_from_list(items: Any) -> tuple[Phase, ...]:
             continue
         if not isinstance(item, dict):
             raise ConfigError(f"channel.phases[{i}]: expected a table, got {item!r}")
-        known = {f.name for f in dataclasses.fields(Phase)}
-        unknown = sorted(set(item) - known)
+        fields = dataclasses.fields(Phase)
+        known = [f.name for f in fields]
+        unknown = sorted(set(item) - set(known))
         if unknown:
             raise ConfigError(
-                f"unknown setting channel.phases[{i}].{unknown[0]}; a phase has "
-                f"{', '.join(sorted(known))}"
+                f"unknown setting channel.phases[{i}].{unknown[0]}"
+                f"{did_you_mean(unknown[0], known)}; a phase has {', '.join(sorted(known))}"
             )
+        required = [f.name for f in fields if f.default is dataclasses.MISSING]
+        missing = [k for k in required if k not in item]
+        if missing:
+            raise ConfigError(
+                f"channel.phases[{i}] is missing {', '.join(missing)}; a phase needs "
+                f"{', '.join(required)} (and may have a name)"
+            )
+        if not isinstance(item.get("name", ""), str):
+            raise ConfigError(f"channel.phases[{i}].name: expected a string, got {item['name']!r}")
+        values = {k: (v if k == "name" else coerce(v, float)) for k, v in item.items()}
         try:
-            out.append(Phase(**{k: coerce(v, float) for k, v in item.items()}))
-        except TypeError as exc:
-            raise ConfigError(f"channel.phases[{i}]: {exc}") from None
+            out.append(Phase(**values))
+        except ConfigError as exc:  # name the phase: channel.phases.x -> channel.phases[i].x
+            raise ConfigError(
+                str(exc).replace("channel.phases", f"channel.phases[{i}]", 1)
+            ) from None
     return tuple(out)
 
 
@@ -379,8 +407,9 @@ def from_dict(data: dict[str, Any]) -> RunConfig:
         raise ConfigError(f"configuration must be a table, got {data!r}")
     unknown = sorted(set(data) - set(_TOP_LEVEL) - set(SECTIONS))
     if unknown:
+        hint = did_you_mean(unknown[0], [*_TOP_LEVEL, *SECTIONS])
         raise ConfigError(
-            f"unknown setting {unknown[0]!r}; top-level settings are "
+            f"unknown setting {unknown[0]!r}{hint}; top-level settings are "
             f"{', '.join(_TOP_LEVEL)}, sections are {', '.join(SECTIONS)}"
         )
     kwargs: dict[str, Any] = {k: data[k] for k in _TOP_LEVEL if k in data}
@@ -391,12 +420,28 @@ def from_dict(data: dict[str, Any]) -> RunConfig:
 
 
 def load_toml(path: str | Path) -> dict[str, Any]:
-    """Read a TOML file into a dict; a syntax error becomes a :class:`ConfigError`."""
+    """Read a TOML file into a dict. A missing, unreadable or non-UTF-8 file, a directory and
+    a syntax error (its message gives the line and column) are a :class:`ConfigError` that
+    names the file."""
     p = Path(path)
+    if p.is_dir():
+        raise ConfigError(f"--config {p} is a directory; give a TOML file")
     try:
-        return tomllib.loads(p.read_text())
+        raw = p.read_bytes()
     except FileNotFoundError:
         raise ConfigError(f"config file not found: {p}") from None
+    except OSError as exc:
+        raise ConfigError(f"cannot read config file {p}: {exc.strerror or exc}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        raise ConfigError(
+            f"{p}: not UTF-8 text (byte 0x{raw[exc.start]:02x} at line {line}); "
+            "save the file as UTF-8"
+        ) from None
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: invalid TOML: {exc}") from None
 
@@ -416,19 +461,44 @@ def merge_dicts(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
         sub = dep.split(".")[1]
         given = extra.get(sec)
         if isinstance(given, dict) and name in given and sub not in given:
-            out[sec] = dict(out[sec], **{sub: [] if sub == "phases" else {}})
+            out[sec] = dict(out[sec], **{sub: None if sub == "phases" else {}})
     return out
 
 
-def parse_override(text: str) -> tuple[str, Any]:
-    """Parse ``key=value`` from the command line; the value is read as a TOML value
-    (``1.8``, ``5``, ``true``, ``"harsh"``) and falls back to a bare string."""
-    if "=" not in text:
-        raise ConfigError(f"--set expects key=value, got {text!r}")
-    key, raw = text.split("=", 1)
-    key, raw = key.strip(), raw.strip()
+#: The numbers the command line accepts: plain decimal literals, as Python and TOML print them
+#: (``5``, ``-3``, ``0.06``, ``1e-3``, ``inf``, ``nan``; no ``0x10``, ``1_000``, ``+5``).
+_DECIMAL = re.compile(r"-?(0|[1-9][0-9]*)(\.[0-9]+)?([eE][-+]?[0-9]+)?|-?inf|nan")
+
+
+def parse_value(raw: str, what: str) -> Any:
+    """A command-line value (``--set``, ``--grid``) read as a TOML value (``1.8``, ``5``,
+    ``true``, ``"harsh"``, ``[1, 2]``), else as a bare string. A number must be a plain
+    decimal literal (:data:`_DECIMAL`): ``0x10`` or ``1_000`` is a :class:`ConfigError`
+    naming ``what`` (the option and key), not a silent 16 or 1000."""
+    raw = raw.strip()
     try:
         value = tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:
-        value = raw
-    return key, value
+        return raw
+    if (
+        isinstance(value, (int, float))
+        and not isinstance(value, bool)
+        and not _DECIMAL.fullmatch(raw)
+    ):
+        raise ConfigError(
+            f"{what}={raw}: write numbers as plain decimals (like 16, 0.5 or 1e-3), "
+            f'or quote the value ("{raw}") to mean a string'
+        )
+    return value
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """Parse ``key=value`` (``--set``) from the command line; the value is read by
+    :func:`parse_value`. An empty key is a :class:`ConfigError`."""
+    if "=" not in text:
+        raise ConfigError(f"--set expects key=value, got {text!r}")
+    key, raw = text.split("=", 1)
+    key = key.strip()
+    if not key:
+        raise ConfigError(f"--set expects key=value, got {text!r} (no key)")
+    return key, parse_value(raw, f"--set {key}")

@@ -10,6 +10,7 @@ example ``sampling.params.kp``), the value and what is allowed.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, get_type_hints
@@ -32,6 +33,13 @@ def param(
         default=default,
         metadata={"lo": lo, "hi": hi, "lo_open": lo_open, "choices": choices, "doc": doc},
     )
+
+
+def did_you_mean(name: str, known: Any) -> str:
+    """``" (did you mean 'x'?)"`` when one of ``known`` is close to ``name``, else ``""``: the
+    hint that unknown-key messages end with."""
+    close = difflib.get_close_matches(str(name), [str(k) for k in known], n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""
 
 
 def is_number(v: Any) -> bool:
@@ -113,7 +121,8 @@ class Params:
         unknown = sorted(set(data) - set(known))
         if unknown:
             has = ", ".join(sorted(known)) if known else "no parameters"
-            raise ConfigError(f"unknown setting {prefix}{unknown[0]}{where}; it has {has}")
+            hint = did_you_mean(unknown[0], known)
+            raise ConfigError(f"unknown setting {prefix}{unknown[0]}{where}{hint}; it has {has}")
         hints = get_type_hints(cls)
         values = {k: coerce(v, hints[k]) for k, v in data.items()}
         meta = {f.name: f.metadata for f in dataclasses.fields(cls)}

@@ -89,10 +89,26 @@ def scenario_config(
     sc = get_scenario(name)
     base = RunConfig().to_dict()
     if config_file is not None:
-        base = merge_dicts(base, load_toml(config_file))
+        data = load_toml(config_file)
+        _check_file_scenario(data, sc, config_file)
+        base = merge_dicts(base, data)
     cfg = from_dict(base).with_overrides(dict(sc.settings, scenario=sc.name))
     return apply_run_options(cfg, n_robots=n_robots, profile=profile, seed=seed,
                              overrides=overrides)  # fmt: skip
+
+
+def _check_file_scenario(data: dict[str, Any], sc: Scenario, path: str | Path) -> None:
+    """A ``scenario`` key in a config file must name the scenario being resolved (as the
+    file ``carrynet config show S2`` writes does): another name is an error, never ignored."""
+    if "scenario" not in data:
+        return
+    given = data["scenario"]
+    if isinstance(given, str) and given in SCENARIOS and SCENARIOS[given] is sc:
+        return
+    raise ConfigError(
+        f"{path}: scenario = {given!r} conflicts with the scenario asked for, {sc.name}; "
+        f"remove the key or make it {sc.name!r}"
+    )
 
 
 def apply_run_options(

@@ -10,6 +10,13 @@ machine-readable output.
 from __future__ import annotations
 
 import importlib.metadata
+import os
+import platform
+import sys
+import tempfile
+import time
+import traceback
+from pathlib import Path
 from typing import Annotated
 
 import typer
@@ -61,35 +68,96 @@ _ERRORS: tuple[tuple[type[BaseException], str, int], ...] = (
     (ConfigError, "error", 2),
     (SimulationError, "run failed", 1),
     (CarrynetError, "error", 1),
-    (OSError, "error", 1),
 )
+
+
+def _one_line(text: str) -> str:
+    """``text`` on one line: its lines joined by `` / `` (a message must never wrap a log)."""
+    return " / ".join(line.strip() for line in str(text).splitlines() if line.strip())
+
+
+def _os_error(exc: OSError) -> str:
+    """An OSError as the user reads it: what failed on which path, without ``[Errno N]``."""
+    what = exc.strerror or type(exc).__name__
+    if exc.filename is not None:
+        where = f" -> {exc.filename2}" if exc.filename2 is not None else ""
+        return f"{exc.filename}{where}: {what}"
+    return what if exc.strerror else str(exc) or what
+
+
+def log_dir() -> Path:
+    """Where the full log of an internal error goes: ``$CARRYNET_LOG_DIR``, else
+    ``$XDG_CACHE_HOME/carrynet/logs`` (``~/.cache/carrynet/logs``)."""
+    if os.environ.get("CARRYNET_LOG_DIR"):
+        return Path(os.environ["CARRYNET_LOG_DIR"])
+    cache = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(cache) / "carrynet" / "logs"
+
+
+def write_crash_log(exc: BaseException, argv: list[str]) -> Path | None:
+    """The traceback of ``exc`` with the command and versions, in a new file under
+    :func:`log_dir` (the temp dir when that is not writable); None when neither is."""
+    stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
+    text = (
+        f"carrynet {__version__}, python {sys.version.split()[0]}, {platform.platform()}\n"
+        f"command: carrynet {' '.join(argv)}\n\n"
+        + "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+    )
+    for base in (log_dir(), Path(tempfile.gettempdir()) / "carrynet-logs"):
+        try:
+            base.mkdir(parents=True, exist_ok=True)
+            path = base / f"crash-{stamp}-{os.getpid()}.log"
+            path.write_text(text)
+            return path
+        except OSError:
+            continue
+    return None
+
+
+def _status(exc: BaseException, argv: list[str]) -> int:
+    """Say ``exc`` on one line and return the exit status: 2 for a usage or configuration
+    mistake, 1 for a failed run, an OS error or an internal error (whose traceback goes to a
+    log file named in the line, never to the terminal)."""
+    for kind, prefix, status in _ERRORS:
+        if isinstance(exc, kind):
+            say(f"carrynet: {prefix}: {_one_line(str(exc))}")
+            return status
+    # click's usage errors (typer vendors click, so match by shape, not by class)
+    if type(exc).__name__ == "NoArgsIsHelpError":
+        say(exc.format_message())
+        return 2
+    if hasattr(exc, "format_message") and getattr(exc, "exit_code", None) == 2:
+        say(f"carrynet: error: {_one_line(exc.format_message())} (see --help)")
+        return 2
+    if hasattr(exc, "format_message") and isinstance(getattr(exc, "exit_code", None), int):
+        say(f"carrynet: error: {_one_line(exc.format_message())}")
+        return int(exc.exit_code)
+    if isinstance(exc, OSError):
+        say(f"carrynet: error: {_one_line(_os_error(exc))}")
+        return 1
+    log = write_crash_log(exc, argv)
+    where = f"full log: {log}" if log is not None else "no log: no writable log directory"
+    say(f"carrynet: internal error: {type(exc).__name__}: {_one_line(str(exc))} ({where})")
+    return 1
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point: loads the ``carrynet.plugins`` entry points of installed packages, then
-    runs the command; maps errors to one-line messages and exit statuses 1 and 2."""
+    runs the command. Every exception ends as one line on stderr and an exit status: 2 for a
+    usage or configuration mistake, 1 for a failed run or an unexpected error (its traceback
+    is written to a log file named in the line), 130 on interrupt. Never a traceback."""
+    args = list(sys.argv[1:] if argv is None else argv)
     try:
         load_entry_points()
-        rc = app(args=argv, prog_name="carrynet", standalone_mode=False)
+        rc = app(args=args, prog_name="carrynet", standalone_mode=False)
     except typer.Exit as exc:
         return exc.exit_code
     except (typer.Abort, KeyboardInterrupt):
         say("carrynet: interrupted")
         return 130
-    except Exception as exc:
-        for kind, prefix, status in _ERRORS:
-            if isinstance(exc, kind):
-                say(f"carrynet: {prefix}: {exc}")
-                return status
-        # click's usage errors (typer vendors click, so match by shape, not by class)
-        if type(exc).__name__ == "NoArgsIsHelpError":
-            say(exc.format_message())
-            return 2
-        if hasattr(exc, "format_message") and getattr(exc, "exit_code", None) == 2:
-            say(f"carrynet: error: {exc.format_message()} (see --help)")
-            return 2
-        raise
+    except Exception as exc:  # noqa: BLE001 - the top-level guard: one line, never a traceback
+        return _status(exc, args)
     return rc if isinstance(rc, int) else 0
 
 
-__all__ = ["app", "main"]
+__all__ = ["app", "log_dir", "main", "write_crash_log"]

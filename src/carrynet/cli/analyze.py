@@ -18,6 +18,7 @@ from carrynet.cli.common import (
     ProfileOpt,
     RobotsOpt,
     SetOpt,
+    check_output_file,
     use_plugins,
 )
 from carrynet.cli.run import resolve, write_json
@@ -109,6 +110,7 @@ def analyze_cmd(
     """
     use_plugins(plugins)
     cfg = resolve(scenario, profile, robots, None, sets, config)
+    check_output_file(json_out, "--json", dash_ok=True)
     res = analyze(cfg)
     if json_out is not None:
         write_json(_clean(res.to_dict()), json_out)

@@ -8,10 +8,42 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated
 
+import pyarrow.parquet as pq
 import typer
 
-from carrynet.cli.common import QuietOpt, say
+from carrynet.cli.common import (
+    QuietOpt,
+    check_output_dir,
+    check_output_file,
+    decimal_int,
+    finite_float,
+    say,
+)
+from carrynet.errors import ConfigError
 from carrynet.report.build import build_report
+from carrynet.store.reader import StoreReader
+
+
+def check_store(directory: Path) -> None:
+    """Refuse, before any figure is written, a store the report could not read to the end:
+    not a store, or a ``runs.parquet`` / ``summary.parquet`` that is damaged or half-written
+    (read in full here); and a store whose report files could not be written. Each is a
+    one-line :class:`ConfigError` naming the file."""
+    store = StoreReader(directory)  # no runs.parquet: ConfigError
+    for path in (store.runs_path, store.summary_path):
+        if not path.is_file():
+            continue  # no summary: build_report says so in one line
+        try:
+            pq.read_table(path)
+        except Exception as exc:  # noqa: BLE001 - any reader failure: the file is damaged
+            reason = (str(exc).splitlines() or [type(exc).__name__])[0]
+            raise ConfigError(
+                f"{path} cannot be read ({reason}); it is damaged or was not written to "
+                "the end: rerun the study with the same --out to rewrite it"
+            ) from None
+    check_output_dir(store.root / "report", "report directory")
+    check_output_file(store.root / "report.html", "report")
+    check_output_file(store.root / "report.md", "report")
 
 
 def report(
@@ -24,13 +56,14 @@ def report(
 
     Example: carrynet report results
     """
+    check_store(directory)
     path = build_report(directory, progress=None if quiet else say)
     typer.echo(str(path))
 
 
 def render(
     scenario: Annotated[str, typer.Argument(help="S0, S1, S2, Baseline or S2-RR.")],
-    seed: Annotated[int, typer.Option("--seed", "-s", help="Run seed.")] = 0,
+    seed: Annotated[int, typer.Option("--seed", "-s", help="Run seed.", parser=decimal_int)] = 0,
     out: Annotated[Path, typer.Option("--out", "-o", help="FILE.mp4 or FILE.gif.")] = Path(
         "carrynet.mp4"
     ),
@@ -40,11 +73,16 @@ def render(
             "--seconds",
             "-t",
             help="Length of the video in simulated seconds (default: the whole mission).",
+            parser=finite_float,
         ),
     ] = None,
     profile: Annotated[str | None, typer.Option("--profile", "-p", help="Channel profile.")] = None,
-    robots: Annotated[int | None, typer.Option("--robots", "-n", help="Team size N.")] = None,
-    fps: Annotated[int, typer.Option("--fps", help="Frames per second.")] = 25,
+    robots: Annotated[
+        int | None, typer.Option("--robots", "-n", help="Team size N.", parser=decimal_int)
+    ] = None,
+    fps: Annotated[
+        int, typer.Option("--fps", help="Frames per second, 1 to 120.", parser=decimal_int)
+    ] = 25,
     quiet: QuietOpt = False,
 ) -> None:
     """Simulate one run and render it offscreen to a video (leader in orange).
@@ -55,6 +93,7 @@ def render(
     # backend (MUJOCO_GL) for the whole process, which only this command should do
     from carrynet.render import render_video
 
+    check_output_file(out, "--out")
     path = render_video(
         scenario,
         seed=seed,

@@ -22,7 +22,9 @@ from carrynet.cli.common import (
     PluginOpt,
     ProfileOpt,
     RobotsOpt,
+    SeedOpt,
     SetOpt,
+    check_output_file,
     err,
     parse_sets,
     use_plugins,
@@ -90,7 +92,7 @@ def run(
     scenario: Annotated[str, typer.Argument(help="S0, S1, S2, Baseline or S2-RR.")],
     profile: ProfileOpt = None,
     robots: RobotsOpt = None,
-    seed: Annotated[int | None, typer.Option("--seed", "-s", help="Run seed.")] = None,
+    seed: SeedOpt = None,
     sets: SetOpt = None,
     config: ConfigOpt = None,
     comm_only: CommOnlyOpt = False,
@@ -109,6 +111,10 @@ def run(
     """
     use_plugins(plugins)
     cfg = resolve(scenario, profile, robots, seed, sets, config)
+    # every output is checked before the run, so that a bad path does not cost the run
+    check_output_file(json_out, "--json", dash_ok=True)
+    check_output_file(trace, "--trace")
+    check_output_file(packets, "--packets")
     spinner = err.status(f"running {scenario}", spinner="dots")
     with spinner if err.is_terminal else contextlib.nullcontext():
         res = run_config(cfg, comm_only=comm_only)
@@ -137,7 +143,7 @@ def config_show(
     scenario: Annotated[str, typer.Argument(help="Scenario name.")],
     profile: ProfileOpt = None,
     robots: RobotsOpt = None,
-    seed: Annotated[int | None, typer.Option("--seed", "-s")] = None,
+    seed: SeedOpt = None,
     sets: SetOpt = None,
     config: ConfigOpt = None,
     plugins: PluginOpt = None,

@@ -25,8 +25,20 @@ from rich.progress import (
     TimeRemainingColumn,
 )
 
-from carrynet.cli.common import CommOnlyOpt, PluginOpt, err, fail, parse_sets, say, use_plugins
-from carrynet.config import parse_override
+from carrynet.cli.common import (
+    CommOnlyOpt,
+    PluginOpt,
+    check_executor,
+    check_output_dir,
+    decimal_int,
+    err,
+    fail,
+    finite_float,
+    parse_sets,
+    say,
+    use_plugins,
+)
+from carrynet.config import parse_value
 from carrynet.errors import ConfigError
 from carrynet.experiments.definitions import EXPERIMENT_NAMES
 from carrynet.experiments.studies import STUDIES, get_study
@@ -38,7 +50,10 @@ from carrynet.report.build import build_report
 SeedsOpt = Annotated[
     int,
     typer.Option(
-        "--seeds", "-R", help="Seeds per cell: 0..R-1 (shared by all cells: paired differences)."
+        "--seeds",
+        "-R",
+        help="Seeds per cell: 0..R-1 (shared by all cells: paired differences).",
+        parser=decimal_int,
     ),
 ]
 ExecutorOpt = Annotated[
@@ -52,12 +67,20 @@ ExecutorOpt = Annotated[
     ),
 ]
 JobsOpt = Annotated[
-    int | None, typer.Option("--jobs", "-j", help="Worker processes (default: all cores).")
+    int | None,
+    typer.Option(
+        "--jobs",
+        "-j",
+        help="Worker processes, at least 1 (default: all cores).",
+        parser=decimal_int,
+    ),
 ]
 HorizonOpt = Annotated[
     float | None,
     typer.Option(
-        "--horizon-s", help="Shorten the mission to T seconds (a multiple of 10) for quick checks."
+        "--horizon-s",
+        help="Shorten the mission to T seconds (a multiple of 10) for quick checks.",
+        parser=finite_float,
     ),
 ]
 RetryOpt = Annotated[
@@ -144,15 +167,20 @@ def _run(
     ctx: typer.Context,
     study: Callable[..., StudyResult],
     *args: Any,
+    out: Path,
     with_report: bool = False,
     **kwargs: Any,
 ) -> None:
     """``study(*args, **kwargs)`` with the command's shared options (:data:`_STUDY_OPTIONS`,
     read from ``ctx``), a progress bar on stderr and the command recorded in the manifest;
-    then the report when ``with_report`` and the closing line (exit 1 when a run failed)."""
+    then the report when ``with_report`` and the closing line (exit 1 when a run failed).
+    The executor, ``--jobs`` and the result directory ``out`` are checked first: a mistake
+    there is refused before anything is created."""
     wall0 = time.perf_counter()
     options = {k: ctx.params[k] for k in _STUDY_OPTIONS}
     options["plugins"] = use_plugins(ctx.params.get("plugins"))
+    check_executor(options["executor"], options["jobs"])
+    check_output_dir(out, "--out")
     res = study(*args, **options, **kwargs, progress=RichProgress(err), command=_command(ctx))
     if with_report:
         _report(res.out_dir)
@@ -182,11 +210,18 @@ def parse_grid(items: list[str] | None) -> dict[str, list[Any]]:
             raise ConfigError(f"--grid expects key=v1,v2,..., got {item!r}")
         key, raw = item.split("=", 1)
         key = key.strip()
+        if not key:
+            raise ConfigError(f"--grid expects key=v1,v2,..., got {item!r} (no key)")
         if key in grid:
-            raise ConfigError(f"--grid {key} given twice")
-        values = [parse_override(f"{key}={v}")[1] for v in raw.split(",") if v.strip()]
-        if not values:
-            raise ConfigError(f"--grid {key}: no values")
+            raise ConfigError(f"--grid {key} given twice; give all its values in one --grid")
+        items = raw.split(",")
+        for i, v in enumerate(items):
+            if not v.strip():
+                raise ConfigError(
+                    f"--grid {key}={raw}: item {i + 1} of {len(items)} is empty; "
+                    "write key=v1,v2,... with a value between every two commas"
+                )
+        values = [parse_value(v, f"--grid {key}") for v in items]
         grid[key] = values
     return grid
 
@@ -225,7 +260,7 @@ def reproduce(
       carrynet reproduce --only main --seeds 2 --horizon-s 20 --comm-only
       carrynet reproduce --executor dask://127.0.0.1:8786
     """
-    _run(ctx, run_reproduce, out, only=only, with_report=not no_report)
+    _run(ctx, run_reproduce, out, out=out, only=only, with_report=not no_report)
 
 
 def sweep(
@@ -237,7 +272,9 @@ def sweep(
     ] = None,
     seeds: SeedsOpt = DEFAULT_SEEDS,
     profile: Annotated[str | None, typer.Option("--profile", "-p", help="Channel profile.")] = None,
-    robots: Annotated[int | None, typer.Option("--robots", "-n", help="Team size.")] = None,
+    robots: Annotated[
+        int | None, typer.Option("--robots", "-n", help="Team size.", parser=decimal_int)
+    ] = None,
     sets: Annotated[
         list[str] | None,
         typer.Option("--set", help="Override for every cell: key=value (repeatable)."),
@@ -265,6 +302,7 @@ def sweep(
         run_sweep,
         scenario,
         parse_grid(grid),
+        out=out,
         profile=profile,
         n_robots=robots,
         out_dir=out,
@@ -307,7 +345,8 @@ def study(
       carrynet study burst --seeds 10 --out burst
     """
     get_study(name)  # an unknown name is refused before anything is written
-    _run(ctx, run_named_study, name, out, with_report=not no_report)
+    target = out if out is not None else Path(f"study_{name}")
+    _run(ctx, run_named_study, name, out, out=target, with_report=not no_report)
 
 
 def register(app: typer.Typer) -> None:

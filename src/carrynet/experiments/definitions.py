@@ -169,6 +169,39 @@ def _fmt_value(v: Any) -> str:
     return f"{v:g}" if isinstance(v, float) else str(v)
 
 
+def _value_key(v: Any) -> tuple[str, Any]:
+    """What makes two grid values the same configuration: numbers by value (``1`` is
+    ``1.0``), anything else by type and value."""
+    if isinstance(v, (int, float)) and not isinstance(v, bool):
+        return ("number", float(v))
+    return (type(v).__name__, repr(v))
+
+
+def _check_axis(key: str, values: list[Any]) -> None:
+    """One axis of a grid: at least one value, no value twice (a cell given twice would count
+    its seeds twice), no two values whose cell names would be the same."""
+    if not values:
+        raise ConfigError(f"--grid {key}: no values")
+    seen: dict[tuple[str, Any], Any] = {}
+    names: dict[str, Any] = {}
+    for v in values:
+        k = _value_key(v)
+        if k in seen:
+            both = f" ({seen[k]!r} and {v!r})" if repr(seen[k]) != repr(v) else ""
+            raise ConfigError(
+                f"--grid {key}: value {_fmt_value(v)} given twice{both}; "
+                "each value must appear once"
+            )
+        seen[k] = v
+        label = _fmt_value(v)
+        if label in names:
+            raise ConfigError(
+                f"--grid {key}: values {names[label]!r} and {v!r} both name the cell "
+                f"{key}={label}; use values that differ in 6 significant digits"
+            )
+        names[label] = v
+
+
 def grid_experiment(
     scenario: str,
     grid: dict[str, list[Any]],
@@ -189,8 +222,7 @@ def grid_experiment(
         raise ConfigError("sweep needs at least one --grid key=v1,v2,...")
     keys = list(grid)
     for k in keys:
-        if not grid[k]:
-            raise ConfigError(f"--grid {k}: no values")
+        _check_axis(k, grid[k])
     combos = list(itertools.product(*(grid[k] for k in keys)))
     base = tuple((base_overrides or {}).items())
     cells = []
