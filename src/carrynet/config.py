@@ -443,13 +443,16 @@ def load_toml(path: str | Path) -> dict[str, Any]:
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{p}: invalid TOML: {exc}") from None
+        # tomllib says "(at line L, column C)", or "(at end of document)": name the line too
+        last = f"(at line {max(1, len(text.splitlines()))}, the end of the file)"
+        msg = str(exc).replace("(at end of document)", last)
+        raise ConfigError(f"{p}: invalid TOML: {msg}") from None
 
 
 def merge_dicts(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
     """Deep-merge ``extra`` into a copy of ``base`` (tables merge, other values replace).
-    Naming another part or preset in ``extra`` without its parameters (phases) drops the
-    ones of ``base``."""
+    Naming a part or preset in ``extra`` drops the parameters (phases) of ``base``: the
+    part's table is the one ``extra`` gives, if any."""
     out = dict(base)
     for k, v in extra.items():
         if isinstance(v, dict) and isinstance(out.get(k), dict):
@@ -460,8 +463,10 @@ def merge_dicts(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
         sec, name = key.split(".")
         sub = dep.split(".")[1]
         given = extra.get(sec)
-        if isinstance(given, dict) and name in given and sub not in given:
-            out[sec] = dict(out[sec], **{sub: None if sub == "phases" else {}})
+        if isinstance(given, dict) and name in given:
+            # the part's (preset's) own table only, never merged into the old part's
+            fresh = given.get(sub, None if sub == "phases" else {})
+            out[sec] = dict(out[sec], **{sub: fresh})
     return out
 
 

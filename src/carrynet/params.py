@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, get_type_hints
@@ -33,6 +34,13 @@ def param(
         default=default,
         metadata={"lo": lo, "hi": hi, "lo_open": lo_open, "choices": choices, "doc": doc},
     )
+
+
+@functools.cache
+def _hints(cls: type) -> dict[str, Any]:
+    """``get_type_hints(cls)``, once per class (it is slow, and configurations are built
+    often)."""
+    return get_type_hints(cls)
 
 
 def did_you_mean(name: str, known: Any) -> str:
@@ -94,7 +102,7 @@ class Params:
     _owner: ClassVar[str] = ""
 
     def __post_init__(self) -> None:
-        hints = get_type_hints(type(self))
+        hints = _hints(type(self))
         where = f" ({self._owner})" if self._owner else ""
         for f in dataclasses.fields(self):
             check_value(
@@ -123,7 +131,7 @@ class Params:
             has = ", ".join(sorted(known)) if known else "no parameters"
             hint = did_you_mean(unknown[0], known)
             raise ConfigError(f"unknown setting {prefix}{unknown[0]}{where}{hint}; it has {has}")
-        hints = get_type_hints(cls)
+        hints = _hints(cls)
         values = {k: coerce(v, hints[k]) for k, v in data.items()}
         meta = {f.name: f.metadata for f in dataclasses.fields(cls)}
         for k, v in values.items():  # checked here, so that messages name this table's part

@@ -9,6 +9,7 @@ machine-readable output.
 
 from __future__ import annotations
 
+import functools
 import importlib.metadata
 import os
 import platform
@@ -17,7 +18,7 @@ import tempfile
 import time
 import traceback
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -141,6 +142,13 @@ def _status(exc: BaseException, argv: list[str]) -> int:
     return 1
 
 
+@functools.cache
+def _command() -> Any:
+    """The click command of :data:`app`, built once per process (typer rebuilds it on every
+    call of ``app()``, which costs more than checking most inputs)."""
+    return typer.main.get_command(app)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: loads the ``carrynet.plugins`` entry points of installed packages, then
     runs the command. Every exception ends as one line on stderr and an exit status: 2 for a
@@ -149,7 +157,7 @@ def main(argv: list[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
     try:
         load_entry_points()
-        rc = app(args=args, prog_name="carrynet", standalone_mode=False)
+        rc = _command()(args=args, prog_name="carrynet", standalone_mode=False)
     except typer.Exit as exc:
         return exc.exit_code
     except (typer.Abort, KeyboardInterrupt):

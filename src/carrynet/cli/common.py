@@ -90,8 +90,10 @@ def check_output_file(path: str | Path | None, option: str, *, dash_ok: bool = F
     directory or not writable. ``-`` (stdout) passes when ``dash_ok``. Writes nothing."""
     if path is None or (dash_ok and str(path) == "-"):
         return
+    if str(path) == "":
+        raise ConfigError(f"{option}: no file name given")
     p = Path(path)
-    if str(path) == "" or p.is_dir():
+    if p.is_dir():
         raise ConfigError(f"{option} {path}: is a directory; give a file name")
     parent = p.absolute().parent
     if not parent.exists():

@@ -89,11 +89,11 @@ def render(
 
     Example: carrynet render S2 --seed 1 --seconds 20 --out s2.mp4
     """
+    check_output_file(out, "--out")
     # imported here, not at the top: importing carrynet.render selects the headless GL
     # backend (MUJOCO_GL) for the whole process, which only this command should do
     from carrynet.render import render_video
 
-    check_output_file(out, "--out")
     path = render_video(
         scenario,
         seed=seed,
