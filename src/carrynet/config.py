@@ -327,6 +327,11 @@ def _section_names(sec: str) -> list[str]:
 def _set_dotted(data: dict[str, Any], key: str, value: Any) -> None:
     parts_ = key.split(".")
     if len(parts_) == 1:
+        if key in SECTIONS:
+            raise ConfigError(
+                f"{key!r} is a section, not a setting; set its fields one by one, e.g. "
+                f"{key}.{_section_names(key)[0]}=..."
+            )
         if key not in _TOP_LEVEL:
             hint = did_you_mean(key, [*_TOP_LEVEL, *SECTIONS])
             raise ConfigError(
@@ -506,4 +511,6 @@ def parse_override(text: str) -> tuple[str, Any]:
     key = key.strip()
     if not key:
         raise ConfigError(f"--set expects key=value, got {text!r} (no key)")
+    if not raw.strip():
+        raise ConfigError(f"--set {key}= has no value; write {key}=VALUE")
     return key, parse_value(raw, f"--set {key}")
