@@ -596,6 +596,21 @@ def test_unexpected_exception_is_one_line_with_a_log(tmp_path):
     assert "Traceback" in text and "command: carrynet run S0" in text
 
 
+def test_a_tool_dumping_its_output_is_cut_to_one_short_line(tmp_path):
+    # e.g. ffmpeg's whole output inside an exception: one line of at most 300 characters
+    def dump(*_a, **_k):
+        raise RuntimeError("ffmpeg failed\n" + "x" * 5000 + "\nmore")
+
+    with mock.patch("carrynet.cli.run.resolve", dump):
+        o = cli(["run", "S0"])
+    line = o.stderr.strip()
+    assert o.status == 1 and "\n" not in line
+    shown = line.removeprefix("carrynet: internal error: RuntimeError: ").split(" (full log")[0]
+    assert len(shown) == 300 and shown.startswith("ffmpeg failed / xxx") and shown.endswith("...")
+    log = Path(line.split("(full log: ")[1].rstrip(")"))
+    assert "x" * 5000 in log.read_text()
+
+
 def test_os_error_during_work_is_one_line_without_errno(tmp_path):
     def full(*_a, **_k):
         raise OSError(28, "No space left on device", "/data/x.parquet")

@@ -72,9 +72,17 @@ _ERRORS: tuple[tuple[type[BaseException], str, int], ...] = (
 )
 
 
-def _one_line(text: str) -> str:
-    """``text`` on one line: its lines joined by `` / `` (a message must never wrap a log)."""
-    return " / ".join(line.strip() for line in str(text).splitlines() if line.strip())
+#: The longest message of an internal or OS error shown (the log file has all of it).
+MAX_SHOWN = 300
+
+
+def _one_line(text: str, limit: int | None = None) -> str:
+    """``text`` on one line: its lines joined by `` / `` (a message must never dump a tool's
+    output); cut to ``limit`` characters when given."""
+    line = " / ".join(part.strip() for part in str(text).splitlines() if part.strip())
+    if limit is not None and len(line) > limit:
+        line = line[: limit - 3].rstrip() + "..."
+    return line
 
 
 def _os_error(exc: OSError) -> str:
@@ -134,11 +142,12 @@ def _status(exc: BaseException, argv: list[str]) -> int:
         say(f"carrynet: error: {_one_line(exc.format_message())}")
         return int(exc.exit_code)
     if isinstance(exc, OSError):
-        say(f"carrynet: error: {_one_line(_os_error(exc))}")
+        say(f"carrynet: error: {_one_line(_os_error(exc), MAX_SHOWN)}")
         return 1
     log = write_crash_log(exc, argv)
     where = f"full log: {log}" if log is not None else "no log: no writable log directory"
-    say(f"carrynet: internal error: {type(exc).__name__}: {_one_line(str(exc))} ({where})")
+    msg = _one_line(str(exc), MAX_SHOWN)
+    say(f"carrynet: internal error: {type(exc).__name__}: {msg} ({where})")
     return 1
 
 
