@@ -39,7 +39,7 @@ from carrynet.cli import main
 from carrynet.config import SECTIONS, from_dict, load_toml, parse_override, parse_value
 from carrynet.errors import ConfigError
 from carrynet.profiles import PROFILES
-from carrynet.scenarios import scenario_config
+from carrynet.scenarios import get_scenario, scenario_config
 
 #: Deterministic, database-less; examples per test are set on each test (> 300 in all).
 PROFILE = {
@@ -268,12 +268,28 @@ def test_bad_value_of_any_field_in_a_config_file_is_refused(fv):
             node = node.setdefault(p, {})
         node[last] = v
     text = tomli_w.dumps(data)
+    # a file must agree with the scenario's settings: use a scenario that names the part
+    scenario = scenario_agreeing_with(dict(f.context))
     with tempfile.TemporaryDirectory() as tmp:
         p = Path(tmp) / "c.toml"
         p.write_text(text)
         with pytest.raises(ConfigError, match=f.key.replace(".", r"\.")):
-            scenario_config("S0", config_file=p)
-    assert_refused(cli(["run", "S0", "--comm-only", "--config", "c.toml"], {"c.toml": text}), f.key)
+            from_dict(load_toml(p))
+        if scenario is not None:
+            with pytest.raises(ConfigError, match=f.key.replace(".", r"\.")):
+                scenario_config(scenario, config_file=p)
+    if scenario is not None:
+        o = cli(["run", scenario, "--comm-only", "--config", "c.toml"], {"c.toml": text})
+        assert_refused(o, f.key)
+
+
+def scenario_agreeing_with(settings: dict[str, Any]) -> str | None:
+    """A named scenario whose settings do not contradict ``settings``, or None."""
+    for name in ("S0", "S1", "S2", "Baseline", "S2-RR"):
+        fixed = get_scenario(name).settings
+        if all(fixed.get(k, v) == v for k, v in settings.items()):
+            return name
+    return None
 
 
 KNOWN = {*SECTIONS, "scenario", "n_robots", "seed"}
@@ -548,6 +564,22 @@ def test_a_file_naming_its_own_scenario_is_accepted(tmp_path):
     assert scenario_config("S2", config_file=p) == scenario_config("S2", seed=4)
     with pytest.raises(ConfigError, match="conflicts"):
         scenario_config("S1", config_file=p)
+
+
+def test_a_file_agrees_with_the_scenario_or_is_refused(tmp_path):
+    # the scenario's settings win over the file's, so the file must not contradict them ...
+    p = tmp_path / "c.toml"
+    p.write_text('[sampling]\npolicy = "fixed"\n')
+    with pytest.raises(ConfigError, match="sampling.policy = 'fixed' conflicts with scenario S2"):
+        scenario_config("S2", config_file=p)
+    # ... and the parameters it gives for the scenario's own part are kept, not dropped
+    p.write_text('[sampling]\npolicy = "delay_aware"\n[sampling.params]\nkp = 1.8\n')
+    assert scenario_config("S2", config_file=p).sampling.params.kp == 1.8
+    assert scenario_config("S2").sampling.params.kp == 1.2  # the default, for comparison
+    # naming the part already there keeps its parameters; naming another drops them
+    cfg = scenario_config("S2", overrides={"sampling.params.kp": 1.5})
+    assert cfg.with_overrides({"sampling.policy": "delay_aware"}).sampling.params.kp == 1.5
+    assert cfg.with_overrides({"sampling.policy": "fixed"}).sampling.params.to_table() == {}
 
 
 def test_a_profile_change_still_replaces_the_phases():

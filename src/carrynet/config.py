@@ -303,13 +303,15 @@ class RunConfig:
         """Apply dotted overrides ``{"sampling.params.kp": 1.8, "n_robots": 8}`` and
         revalidate. Naming another part (``sampling.policy``) or preset (``channel.profile``)
         drops the old part's parameters (the preset's phases) first, so that the part's
-        parameters given in the same overrides apply to the new part."""
+        parameters given in the same overrides apply to the new part; naming the part already
+        there keeps them."""
         if not overrides:
             return self
         data = self.to_dict()
         ordered = sorted(overrides.items(), key=lambda kv: kv[0] not in _RESETS)
         for key, value in ordered:
-            if key in _RESETS:
+            sec_name, name = key.split(".", 1) if "." in key else ("", key)
+            if key in _RESETS and data[sec_name].get(name) != value:  # another part
                 sec, sub = _RESETS[key].split(".")
                 data[sec][sub] = None if sub == "phases" else {}
             _set_dotted(data, key, value)

@@ -98,17 +98,26 @@ def scenario_config(
 
 
 def _check_file_scenario(data: dict[str, Any], sc: Scenario, path: str | Path) -> None:
-    """A ``scenario`` key in a config file must name the scenario being resolved (as the
-    file ``carrynet config show S2`` writes does): another name is an error, never ignored."""
-    if "scenario" not in data:
-        return
-    given = data["scenario"]
-    if isinstance(given, str) and given in SCENARIOS and SCENARIOS[given] is sc:
-        return
-    raise ConfigError(
-        f"{path}: scenario = {given!r} conflicts with the scenario asked for, {sc.name}; "
-        f"remove the key or make it {sc.name!r}"
-    )
+    """A config file must agree with the scenario being resolved, since the scenario's
+    settings win: its ``scenario`` key must name it (as the file ``carrynet config show S2``
+    writes does), and a setting the scenario fixes (``sampling.policy`` for S2) must have the
+    scenario's value. Anything else is an error, never silently overridden."""
+    if "scenario" in data:
+        given = data["scenario"]
+        if not (isinstance(given, str) and given in SCENARIOS and SCENARIOS[given] is sc):
+            raise ConfigError(
+                f"{path}: scenario = {given!r} conflicts with the scenario asked for, "
+                f"{sc.name}; remove the key or make it {sc.name!r}"
+            )
+    for key, value in sc.settings.items():
+        sec, name = key.split(".", 1)
+        table = data.get(sec)
+        if isinstance(table, dict) and name in table and table[name] != value:
+            raise ConfigError(
+                f"{path}: {key} = {table[name]!r} conflicts with scenario {sc.name}, which "
+                f"sets {key} = {value!r}; remove it from the file, or override the scenario "
+                f"with --set {key}=..."
+            )
 
 
 def apply_run_options(
