@@ -582,6 +582,16 @@ def test_a_file_agrees_with_the_scenario_or_is_refused(tmp_path):
     assert cfg.with_overrides({"sampling.policy": "fixed"}).sampling.params.to_table() == {}
 
 
+def test_an_edit_of_the_file_config_show_writes_is_kept(tmp_path):
+    # the README's workflow: `carrynet config show S2 > s2.toml`, edit, `run S2 --config`;
+    # the edited gain was silently replaced by the default when S2 named its policy again
+    text = scenario_config("S2").to_toml()
+    assert "kp = 1.2\n" in text
+    p = tmp_path / "s2.toml"
+    p.write_text(text.replace("kp = 1.2\n", "kp = 1.8\n"))
+    assert scenario_config("S2", config_file=p).sampling.params.kp == 1.8
+
+
 def test_a_profile_change_still_replaces_the_phases():
     # phases left out (None) take the profile's; naming another profile drops the old ones
     cfg = scenario_config("S0", profile="harsh")
