@@ -10,6 +10,8 @@ example ``sampling.params.kp``), the value and what is allowed.
 from __future__ import annotations
 
 import dataclasses
+import difflib
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, get_type_hints
@@ -32,6 +34,20 @@ def param(
         default=default,
         metadata={"lo": lo, "hi": hi, "lo_open": lo_open, "choices": choices, "doc": doc},
     )
+
+
+@functools.cache
+def _hints(cls: type) -> dict[str, Any]:
+    """``get_type_hints(cls)``, once per class (it is slow, and configurations are built
+    often)."""
+    return get_type_hints(cls)
+
+
+def did_you_mean(name: str, known: Any) -> str:
+    """``" (did you mean 'x'?)"`` when one of ``known`` is close to ``name``, else ``""``: the
+    hint that unknown-key messages end with."""
+    close = difflib.get_close_matches(str(name), [str(k) for k in known], n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""
 
 
 def is_number(v: Any) -> bool:
@@ -86,7 +102,7 @@ class Params:
     _owner: ClassVar[str] = ""
 
     def __post_init__(self) -> None:
-        hints = get_type_hints(type(self))
+        hints = _hints(type(self))
         where = f" ({self._owner})" if self._owner else ""
         for f in dataclasses.fields(self):
             check_value(
@@ -113,8 +129,9 @@ class Params:
         unknown = sorted(set(data) - set(known))
         if unknown:
             has = ", ".join(sorted(known)) if known else "no parameters"
-            raise ConfigError(f"unknown setting {prefix}{unknown[0]}{where}; it has {has}")
-        hints = get_type_hints(cls)
+            hint = did_you_mean(unknown[0], known)
+            raise ConfigError(f"unknown setting {prefix}{unknown[0]}{where}{hint}; it has {has}")
+        hints = _hints(cls)
         values = {k: coerce(v, hints[k]) for k, v in data.items()}
         meta = {f.name: f.metadata for f in dataclasses.fields(cls)}
         for k, v in values.items():  # checked here, so that messages name this table's part

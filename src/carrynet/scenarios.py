@@ -89,10 +89,35 @@ def scenario_config(
     sc = get_scenario(name)
     base = RunConfig().to_dict()
     if config_file is not None:
-        base = merge_dicts(base, load_toml(config_file))
+        data = load_toml(config_file)
+        _check_file_scenario(data, sc, config_file)
+        base = merge_dicts(base, data)
     cfg = from_dict(base).with_overrides(dict(sc.settings, scenario=sc.name))
     return apply_run_options(cfg, n_robots=n_robots, profile=profile, seed=seed,
                              overrides=overrides)  # fmt: skip
+
+
+def _check_file_scenario(data: dict[str, Any], sc: Scenario, path: str | Path) -> None:
+    """A config file must agree with the scenario being resolved, since the scenario's
+    settings win: its ``scenario`` key must name it (as the file ``carrynet config show S2``
+    writes does), and a setting the scenario fixes (``sampling.policy`` for S2) must have the
+    scenario's value. Anything else is an error, never silently overridden."""
+    if "scenario" in data:
+        given = data["scenario"]
+        if not (isinstance(given, str) and given in SCENARIOS and SCENARIOS[given] is sc):
+            raise ConfigError(
+                f"{path}: scenario = {given!r} conflicts with the scenario asked for, "
+                f"{sc.name}; remove the key or make it {sc.name!r}"
+            )
+    for key, value in sc.settings.items():
+        sec, name = key.split(".", 1)
+        table = data.get(sec)
+        if isinstance(table, dict) and name in table and table[name] != value:
+            raise ConfigError(
+                f"{path}: {key} = {table[name]!r} conflicts with scenario {sc.name}, which "
+                f"sets {key} = {value!r}; remove it from the file, or override the scenario "
+                f"with --set {key}=..."
+            )
 
 
 def apply_run_options(
