@@ -30,7 +30,14 @@ from numba import njit
 
 from carrynet import mission
 from carrynet.config import RunConfig
-from carrynet.metrics import comm_metrics, control_metrics, force_imbalance, lyapunov
+from carrynet.metrics import (
+    comm_metrics,
+    control_metrics,
+    force_imbalance,
+    lyapunov,
+    reading_comm_metrics,
+    stability_metrics,
+)
 from carrynet.net.episode import prepare
 from carrynet.net.mac.tdma import to_ns
 from carrynet.net.network import run_open_loop, simulate_network
@@ -351,7 +358,33 @@ def summarize(cfg: RunConfig, res: CoSimResult) -> dict[str, Any]:
         pt = res.trace
         out.update(control_metrics(pt.time_s, pt.force_n, pt.pos_err_m, pt.vel_err_m_s, cfg))
         out["sim_time_s"] = cfg.horizon_s
+    # the alternative readings (docs/model.md §5, "Readings"), after the default metrics
+    out.update(reading_comm_metrics(res.log, cfg, out))
+    if res.trace is not None:
+        pos_err, vel_err = received_state_errors(res)
+        out.update(stability_metrics(res.trace.time_s, pos_err, vel_err, cfg, "_received"))
     return out
+
+
+def received_state_errors(res: CoSimResult) -> tuple[np.ndarray, np.ndarray]:
+    """The errors of eqs. ``dxi``-``dvi`` against the payload state each robot last received
+    (docs/model.md §5, "Readings"): ``x_i - x_i^des`` and ``v_i - v_att,i`` with ``x_i^des``,
+    ``v_att,i`` from the payload pose and velocity at the generation time ``t - age`` of the
+    packet robot ``i`` uses at each trace sample (the true state for the leader, age 0, and
+    before a robot's first packet, infinite age). The payload state at that time is
+    interpolated linearly between trace samples. Returns two ``(T, N, 2)`` arrays."""
+    pt, plant = res.trace, res.plant
+    age = res.age_steps[np.rint(pt.time_s / plant.timestep_s).astype(np.int64)]  # (T, N)
+    t_gen = pt.time_s[:, None] - np.where(np.isfinite(age), age, 0.0)
+    n = age.shape[1]
+    state = np.concatenate((pt.payload_pose, pt.payload_vel), axis=1)  # (T, 6)
+    got = np.stack([np.interp(t_gen, pt.time_s, state[:, k]) for k in range(6)], axis=-1)
+    qpos = np.concatenate((got[..., :3], np.zeros(got.shape[:2] + (2 * n,))), axis=-1)
+    qvel = np.concatenate((got[..., 3:], np.zeros(got.shape[:2] + (2 * n,))), axis=-1)
+    x_att, v_att = attachment_kinematics(plant.geometry, qpos, qvel)  # (T, N, N, 2)
+    idx = np.arange(n)
+    x_des, v_des = x_att[:, idx, idx], v_att[:, idx, idx]  # robot i's own attachment point
+    return pt.robot_pos_m - x_des, pt.robot_vel_m_s - v_des
 
 
 def _step_values(t_s: np.ndarray, at_s: np.ndarray, v: np.ndarray, before: float) -> np.ndarray:

@@ -112,6 +112,46 @@ def comm_metrics(log: PacketLog, cfg: RunConfig) -> dict[str, float | int | list
     }
 
 
+def time_avg_delay_s(log: PacketLog, t0: float, t1: float) -> float:
+    """The time average of the one-way delay ``D(t)``: the step function that takes each
+    transmitted packet's delay (dropped CSMA packets have none) from its generation time until
+    the next transmitted packet's, averaged over ``[t_first, t1)`` from the window's first
+    transmitted packet (nan without one). At a fixed ``T_s`` it equals the per-packet mean up
+    to the window's edges; with an adaptive ``T_s`` a packet weighs by the time until the
+    next one (docs/model.md §5, "Readings")."""
+    sel = _in_window(log, t0, t1) & (log.status != DROPPED)
+    gen, d = log.gen_time_s[sel], log.delay_s[sel]
+    if gen.size == 0:
+        return float("nan")
+    order = np.argsort(gen, kind="stable")
+    gen, d = gen[order], d[order]
+    if gen[0] >= t1:
+        return float("nan")
+    return step_mean(gen, d, float(gen[0]), t1)
+
+
+def reading_comm_metrics(
+    log: PacketLog, cfg: RunConfig, base: dict[str, float | int | list[float]]
+) -> dict[str, float]:
+    """The alternative reading of eq. ``ccomm`` with a time-averaged ``D̄``
+    (:func:`time_avg_delay_s`): ``mean_delay_time_avg_s``, ``C_delay_time_avg``,
+    ``C_comm_time_avg`` and ``J_combined_time_avg`` (``base``: :func:`comm_metrics` of the same
+    log, whose ``J_D``, ``J_rate`` and ``C_loss`` are unchanged)."""
+    t0, t1 = cfg.window_s
+    d_bar = time_avg_delay_s(log, t0, t1)
+    c_delay = cfg.metrics.beta * d_bar
+    c_comm = float(base["C_loss"]) + c_delay
+    return {
+        "mean_delay_time_avg_s": d_bar,
+        "C_delay_time_avg": c_delay,
+        "C_comm_time_avg": c_comm,
+        "J_combined_time_avg": float(base["J_D"])
+        + float(base["J_rate"])
+        + float(base["C_loss"])
+        + c_delay,
+    }
+
+
 # ---- control metrics (plant trace) ----------------------------------------------------------
 def force_imbalance(force_n: np.ndarray) -> np.ndarray:
     """``J_imb(t) = sum_i ||F_i - F_mean||^2``: force_n ``(T, N, 2)`` N -> ``(T,)`` N^2."""
@@ -148,22 +188,41 @@ def control_metrics(
     sel = (time_s >= t0) & (time_s < t1)
     t = time_s[sel]
     j_imb = force_imbalance(force_n[sel])
-    v = lyapunov(pos_err_m[sel], vel_err_m_s[sel])
     ms = cfg.mission
     peaks = segment_peaks(t, j_imb, ms.segment_s, ms.n_segments)
-    v_peaks = segment_peaks(t, v, ms.segment_s, ms.n_segments)
-    ok = np.isfinite(v_peaks)
-    slope = (
-        float(np.polyfit(np.nonzero(ok)[0], v_peaks[ok], 1)[0]) if ok.sum() >= 2 else float("nan")
-    )
-    ss = t >= t0 + cfg.metrics.ss_fraction * (t1 - t0)
     peak_mean = float(np.nanmean(peaks))
     return {
         "J_imb_mean": float(np.mean(j_imb)),
         "J_imb_peak_mean": peak_mean,
         "J_imb_peaks": peaks.tolist(),
         "J_imb_peaks_norm": (peaks / peak_mean).tolist() if peak_mean > 0 else peaks.tolist(),
-        "V_ss_mean": float(np.mean(v[ss])),
-        "V_ss_max": float(np.max(v[ss])),
-        "V_peak_slope": slope,
+        **stability_metrics(time_s, pos_err_m, vel_err_m_s, cfg),
+    }
+
+
+def stability_metrics(
+    time_s: np.ndarray,
+    pos_err_m: np.ndarray,
+    vel_err_m_s: np.ndarray,
+    cfg: RunConfig,
+    suffix: str = "",
+) -> dict[str, float]:
+    """``V_ss_mean``, ``V_ss_max`` (after the first ``ss_fraction`` of the window) and
+    ``V_peak_slope`` of ``V(t)`` from the errors ``(T, N, 2)`` at ``time_s`` ``(T,)``; each name
+    followed by ``suffix`` (the readings of ``docs/model.md`` §5 use ``_received``)."""
+    t0, t1 = cfg.window_s
+    sel = (time_s >= t0) & (time_s < t1)
+    t = time_s[sel]
+    v = lyapunov(pos_err_m[sel], vel_err_m_s[sel])
+    ms = cfg.mission
+    v_peaks = segment_peaks(t, v, ms.segment_s, ms.n_segments)
+    ok = np.isfinite(v_peaks)
+    slope = (
+        float(np.polyfit(np.nonzero(ok)[0], v_peaks[ok], 1)[0]) if ok.sum() >= 2 else float("nan")
+    )
+    ss = t >= t0 + cfg.metrics.ss_fraction * (t1 - t0)
+    return {
+        f"V_ss_mean{suffix}": float(np.mean(v[ss])),
+        f"V_ss_max{suffix}": float(np.max(v[ss])),
+        f"V_peak_slope{suffix}": slope,
     }
