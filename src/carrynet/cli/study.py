@@ -211,6 +211,14 @@ def reproduce(
     no_report: NoReportOpt = False,
     traces: TracesOpt = "first",
     plugins: PluginOpt = None,
+    readings: Annotated[
+        bool,
+        typer.Option(
+            "--readings/--no-readings",
+            help="Also run the experiments that an override reading of the paper affects "
+            "(DIR/readings/<name>/; docs/report.md, Readings).",
+        ),
+    ] = True,
 ) -> None:
     """Run the paper's experiments for R seeds into a result store (resumable).
 
@@ -225,7 +233,7 @@ def reproduce(
       carrynet reproduce --only main --seeds 2 --horizon-s 20 --comm-only
       carrynet reproduce --executor dask://127.0.0.1:8786
     """
-    _run(ctx, run_reproduce, out, only=only, with_report=not no_report)
+    _run(ctx, run_reproduce, out, only=only, with_readings=readings, with_report=not no_report)
 
 
 def sweep(

@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -38,7 +38,8 @@ from carrynet.experiments.manifest import (
     now,
 )
 from carrynet.experiments.studies import get_study
-from carrynet.store.layout import run_key
+from carrynet.store.layout import Layout, run_key
+from carrynet.store.readings import Reading, reading_dir, readings
 from carrynet.store.tables import build_runs_table, build_summary_table
 from carrynet.store.writer import StoreWriter
 
@@ -78,10 +79,12 @@ class StudyResult:
     runs: pd.DataFrame
     summary: pd.DataFrame
     manifest: dict[str, Any]
+    #: the sub-studies of the override readings (``reproduce``), by reading name
+    readings: dict[str, StudyResult] = field(default_factory=dict)
 
     @property
     def n_failed(self) -> int:
-        """Rows with status failed."""
+        """Rows with status failed (of this study; each reading's are its own)."""
         return int((self.runs["status"] != "ok").sum()) if len(self.runs) else 0
 
 
@@ -286,30 +289,87 @@ def reproduce(
     command: list[str] | dict[str, Any] | None = None,
     plugins: tuple[str, ...] = (),
     traces: str = "first",
+    with_readings: bool = True,
+    reading_list: tuple[Reading, ...] | None = None,
 ) -> StudyResult:
-    """Run the paper's experiments (all, or those in ``only``) for seeds ``0..seeds-1``.
+    """Run the paper's experiments (all, or those in ``only``) for seeds ``0..seeds-1``, then
+    the override readings (``with_readings``; :func:`run_readings`).
 
     >>> res = reproduce("results", seeds=2, comm_only=True, only=["main"])  # doctest: +SKIP
     >>> res.summary.query("metric == 'J_combined'")  # doctest: +SKIP
 
-    ``horizon_s`` shortens the mission (``mission.n_segments = horizon_s / 10``). The report
-    is built separately, from the store: ``carrynet.report.build.build_report(res.out_dir)``.
+    ``horizon_s`` shortens the mission (``mission.n_segments = horizon_s / 10``).
+    ``reading_list``: the readings to consider (default: the registered ones,
+    :func:`carrynet.store.readings.readings`). The report is built separately, from the
+    store: ``carrynet.report.build.build_report(res.out_dir)``.
     """
-    return _named_study(
-        "reproduce",
-        select_experiments(only),
-        horizon_s=horizon_s,
-        seeds=seeds,
-        out_dir=out_dir,
-        executor=executor,
-        jobs=jobs,
-        comm_only=comm_only,
-        retry_failed=retry_failed,
-        progress=progress,
-        command=command,
-        plugins=plugins,
-        traces=traces,
-    )
+    experiments = select_experiments(only)
+    options: dict[str, Any] = {
+        "seeds": seeds, "executor": executor, "jobs": jobs, "comm_only": comm_only,
+        "retry_failed": retry_failed, "progress": progress, "command": command,
+        "plugins": plugins, "traces": traces,
+    }  # fmt: skip
+    res = _named_study("reproduce", experiments, horizon_s=horizon_s, out_dir=out_dir, **options)
+    if with_readings:
+        res.readings = run_readings(
+            res.out_dir, experiments, horizon_s=horizon_s, reading_list=reading_list, **options
+        )
+    return res
+
+
+def reading_experiments(reading: Reading, experiments: list[Experiment]) -> list[Experiment]:
+    """The experiments of ``experiments`` that the override ``reading`` affects, with its
+    overrides added to the cells it applies to (after the cells' own); the other cells are
+    left as they are (their runs are the main study's)."""
+    out = []
+    for exp in experiments:
+        if exp.name not in reading.experiments:
+            continue
+        cells = tuple(
+            replace(c, overrides=c.overrides + reading.overrides)
+            if reading.applies_to(c.scenario)
+            else c
+            for c in exp.cells
+        )
+        out.append(replace(exp, cells=cells))
+    return out
+
+
+def run_readings(
+    root: str | Path,
+    experiments: list[Experiment],
+    *,
+    horizon_s: float | None,
+    reading_list: tuple[Reading, ...] | None = None,
+    **options: Any,
+) -> dict[str, StudyResult]:
+    """Run each override reading's experiments (:func:`reading_experiments`) with the same
+    seeds into its sub-store ``root/readings/<name>/``. A run that the main store at ``root``
+    already holds (a cell the reading leaves unchanged) is taken from it, not run again.
+    Returns the sub-studies by reading name (readings that affect none of ``experiments`` are
+    skipped)."""
+    out: dict[str, StudyResult] = {}
+    main = Layout(root)
+    for r in readings() if reading_list is None else reading_list:
+        exps = reading_experiments(r, experiments) if r.kind == "override" else []
+        if not exps:
+            continue
+        sub = StoreWriter(reading_dir(main.root, r.name))
+        sub.create()
+        rows = plan(exps, options["seeds"], comm_only=options["comm_only"],
+                    overrides=horizon_overrides(horizon_s))  # fmt: skip
+        for rid in {row.run_id for row in rows}:
+            sub.adopt_run(main, rid)
+        info = {"name": r.name, "overrides": dict(r.overrides), "scenarios": list(r.scenarios)}
+        out[r.name] = _named_study(
+            f"reading:{r.name}",
+            exps,
+            horizon_s=horizon_s,
+            out_dir=sub.root,
+            manifest_extra={"reading": info},
+            **options,
+        )
+    return out
 
 
 def sweep(

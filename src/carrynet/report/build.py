@@ -1,6 +1,10 @@
 """Build the report of a result store: ``DIR/report/`` (figures as PNG + PDF, tables as Markdown +
 CSV), ``DIR/report.html`` (self-contained, images embedded) and ``DIR/report.md``.
 
+Order: the headline first (the verdict counts, the main tables, the key figures, the findings
+of the studies beyond the paper), then the readings of the paper and the claims they move,
+then the full claims table, the other figures and the other tables.
+
 The report reads the store only (:class:`carrynet.store.reader.StoreReader`: the statistics
 are those of ``summary.parquet``, as the study wrote them); it never simulates.
 """
@@ -21,7 +25,12 @@ from carrynet._version import __version__
 from carrynet.report import figures, tables
 from carrynet.report.claims import CONSISTENT, DIFFERS, MISSING, REPRODUCED, VERDICT_RULE
 from carrynet.report.findings import findings
+from carrynet.report.readings import ReadingResult, readings_report
 from carrynet.store.reader import StoreReader
+
+#: the figures and tables of the headline, in this order (the rest follow the claims)
+KEY_FIGURES = ("overall", "comm_cost_breakdown", "fairness", "scalability")
+HEADLINE_TABLES = ("main_nominal", "main_harsh")
 
 
 def build_report(out_dir: str | Path, *, progress: Callable[[str], None] | None = None) -> Path:
@@ -75,6 +84,7 @@ def build_report(out_dir: str | Path, *, progress: Callable[[str], None] | None 
         "built_s": time.perf_counter() - t0,
         "studies": studies,
         "findings": findings(store),
+        "readings": readings_report(store),
     }
     (root / "report.md").write_text(_markdown(figs, tabs, claims, meta, root))
     out = root / "report.html"
@@ -93,7 +103,25 @@ def _counts(claims: pd.DataFrame) -> str:
 
 
 # ---- Markdown ----------------------------------------------------------------------------------
+def _split(figs: list[dict[str, Any]]) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """(key figures in :data:`KEY_FIGURES` order, the others in theirs)."""
+    by = {f["spec"].name: f for f in figs}
+    key = [by[n] for n in KEY_FIGURES if n in by]
+    return key, [f for f in figs if f["spec"].name not in KEY_FIGURES]
+
+
+def _figure_markdown(f: dict[str, Any], root: Path) -> list[str]:
+    spec = f["spec"]
+    lines = [f"### {spec.title} ({spec.paper_ref})", ""]
+    if f["missing"]:
+        return [*lines, f"*{f['missing']}*", ""]
+    rel = f["png"].relative_to(root).as_posix()
+    pdf = f["pdf"].relative_to(root).as_posix()
+    return [*lines, f"![{spec.title}]({rel})", "", f"{_caption(spec)} ([PDF]({pdf}))", ""]
+
+
 def _markdown(figs, tabs, claims, meta, root: Path) -> str:
+    key, rest = _split(figs)
     lines = [
         "# carrynet report",
         "",
@@ -101,7 +129,20 @@ def _markdown(figs, tabs, claims, meta, root: Path) -> str:
         f"{'with' if meta['plant'] else 'without'} plant · built in "
         f"{meta['built_s']:.1f} s",
         "",
-        *_studies_markdown(meta, root),
+        "## What the study shows",
+        "",
+        f"The paper's quantitative claims: {_counts(claims)} (the full table and the verdict "
+        "rule follow the readings below).",
+        "",
+    ]
+    for t in tabs:
+        if t["name"] in HEADLINE_TABLES:
+            lines += [f"### {t['title']}", "", tables.to_markdown(t["df"]), ""]
+    for f in key:
+        lines += _figure_markdown(f, root)
+    lines += _studies_markdown(meta, root)
+    lines += _readings_markdown(meta["readings"])
+    lines += [
         "## Claims of the paper",
         "",
         f"**Verdict rule.** {VERDICT_RULE}",
@@ -113,25 +154,41 @@ def _markdown(figs, tabs, claims, meta, root: Path) -> str:
         "## Figures",
         "",
     ]
-    for f in figs:
-        spec = f["spec"]
-        lines.append(f"### {spec.title} ({spec.paper_ref})")
-        lines.append("")
-        if f["missing"]:
-            lines.append(f"*{f['missing']}*")
-        else:
-            rel = f["png"].relative_to(root).as_posix()
-            pdf = f["pdf"].relative_to(root).as_posix()
-            lines.append(f"![{spec.title}]({rel})")
-            lines.append("")
-            lines.append(f"{_caption(spec)} ([PDF]({pdf}))")
-        lines.append("")
+    for f in rest:
+        lines += _figure_markdown(f, root)
     lines += ["## Tables", ""]
     for t in tabs:
-        if t["name"] == "claims":
+        if t["name"] == "claims" or t["name"] in HEADLINE_TABLES:
             continue
         lines += [f"### {t['title']}", "", tables.to_markdown(t["df"]), ""]
     return "\n".join(lines)
+
+
+READINGS_INTRO = (
+    "Where the paper's text admits another reading than the one carrynet implements "
+    "(docs/model.md), the claims are evaluated again under it. Each reading follows from the "
+    "paper's words quoted below; none is fitted to its numbers. Listed: the claims whose "
+    "verdict moves."
+)
+
+
+def _readings_markdown(results: list[ReadingResult]) -> list[str]:
+    if not results:
+        return []
+    lines = ["## Readings of the paper", "", READINGS_INTRO, ""]
+    for r in results:
+        rd = r.reading
+        lines += [f"### {rd.name}: {rd.summary}", "", f"> {rd.sentence} ({rd.where})", ""]
+        if r.status:
+            lines += [f"*{r.status}*", ""]
+            continue
+        lines += [r.counts + ".", ""]
+        if r.moved.empty:
+            lines += ["No claim changes verdict.", ""]
+        else:
+            lines += [f"Claims that change verdict ({len(r.moved)}):", "",
+                      tables.to_markdown(r.moved), ""]  # fmt: skip
+    return lines
 
 
 def _studies_markdown(meta: dict[str, Any], root: Path) -> list[str]:
@@ -167,6 +224,8 @@ tr.missing td.verdict{background:#eee}
 figure{margin:1em 0} figure img{max-width:100%;height:auto;border:1px solid #eee}
 figcaption{font-size:13px;color:#444} .na{color:#a00;font-style:italic}
 .meta{color:#555;font-size:13px}
+blockquote{margin:.4em 1em;padding:.2em .8em;border-left:3px solid #ccc;color:#444;
+font-style:italic} details{margin:.4em 0} summary{cursor:pointer;color:#345}
 """
 
 
@@ -220,7 +279,48 @@ def _studies_html(meta: dict[str, Any]) -> list[str]:
     ]
 
 
+def _readings_html(results: list[ReadingResult]) -> list[str]:
+    if not results:
+        return []
+    parts = [
+        '<h2 id="readings">Readings of the paper</h2>',
+        f"<p>{html.escape(READINGS_INTRO)}</p>",
+    ]
+    for r in results:
+        rd = r.reading
+        parts += [
+            f'<h3 id="reading-{rd.name}">{html.escape(rd.name)}: {html.escape(rd.summary)}</h3>',
+            f"<blockquote>{html.escape(rd.sentence)} ({html.escape(rd.where)})</blockquote>",
+        ]
+        if r.status:
+            parts.append(f'<p class="na">{html.escape(r.status)}</p>')
+            continue
+        parts.append(f"<p>{html.escape(r.counts)}.</p>")
+        if r.moved.empty:
+            parts.append("<p>No claim changes verdict.</p>")
+        else:
+            parts += [f"<p>Claims that change verdict ({len(r.moved)}):</p>",
+                      _table_html(r.moved, "reading verdict")]  # fmt: skip
+        parts.append(
+            f"<details><summary>All {len(r.affected)} affected claims</summary>"
+            f"{_table_html(r.affected, 'reading verdict')}</details>"
+        )
+    return parts
+
+
+def _figure_or_missing_html(f: dict[str, Any]) -> str:
+    if not f["missing"]:
+        return _figure_html(f)
+    spec = f["spec"]
+    title = html.escape(f"{spec.title} ({spec.paper_ref})")
+    return (
+        f'<figure id="fig-{spec.name}"><figcaption><b>{title}</b>: '
+        f'<span class="na">{html.escape(f["missing"])}</span></figcaption></figure>'
+    )
+
+
 def _html(figs, tabs, claims, meta) -> str:
+    key, rest = _split(figs)
     parts = [
         "<!DOCTYPE html>",
         '<html lang="en"><head><meta charset="utf-8">',
@@ -231,27 +331,28 @@ def _html(figs, tabs, claims, meta) -> str:
         f"{html.escape(meta['version'])} · {meta['n_runs']} runs · "
         f"{'with' if meta['plant'] else 'without'} plant (MuJoCo) · built in "
         f"{meta['built_s']:.1f} s</p>",
-        *_studies_html(meta),
+        '<h2 id="headline">What the study shows</h2>',
+        f"<p>The paper's quantitative claims: {html.escape(_counts(claims))} "
+        '(<a href="#claims">full table and verdict rule</a>, after the '
+        '<a href="#readings">readings</a>).</p>',
+    ]
+    for t in tabs:
+        if t["name"] in HEADLINE_TABLES:
+            parts += [f"<h3>{html.escape(t['title'])}</h3>", _table_html(t["df"])]
+    parts += [_figure_or_missing_html(f) for f in key]
+    parts += _studies_html(meta)
+    parts += _readings_html(meta["readings"])
+    parts += [
         '<h2 id="claims">Claims of the paper</h2>',
         f"<p><b>Verdict rule.</b> {html.escape(VERDICT_RULE)}</p>",
         f"<p>{html.escape(_counts(claims))}</p>",
         _table_html(claims, "verdict"),
         '<h2 id="figures">Figures</h2>',
     ]
-    for f in figs:
-        spec = f["spec"]
-        title = html.escape(f"{spec.title} ({spec.paper_ref})")
-        if f["missing"]:
-            parts.append(
-                f'<figure id="fig-{spec.name}"><figcaption><b>{title}</b>: '
-                f'<span class="na">{html.escape(f["missing"])}</span></figcaption>'
-                "</figure>"
-            )
-            continue
-        parts.append(_figure_html(f))
+    parts += [_figure_or_missing_html(f) for f in rest]
     parts.append('<h2 id="tables">Tables</h2>')
     for t in tabs:
-        if t["name"] == "claims":
+        if t["name"] == "claims" or t["name"] in HEADLINE_TABLES:
             continue
         parts += [f"<h3>{html.escape(t['title'])}</h3>", _table_html(t["df"])]
     parts.append("</body></html>")

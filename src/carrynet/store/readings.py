@@ -94,7 +94,8 @@ TIME_AVG_DELAY = register_reading(
         name="time_avg_delay",
         summary="C_comm with the time average of the one-way delay D(t) instead of the mean "
         "over transmitted packets (J_combined with it)",
-        sentence="and $\\overline{D}$ is the time-averaged one-way delay",
+        sentence="where N_lost and N_total are the number of lost and total transmitted "
+        "packets over the evaluation window, and D̄ is the time-averaged one-way delay",
         where="§III-F, eq. ccomm",
         columns=(
             ("C_comm", "C_comm_time_avg"),
@@ -124,8 +125,8 @@ RECEIVED_STATE_V = register_reading(
 PER_ROBOT_HANDOVER = Reading(
     name="handover_per_robot",
     summary="S2's leadership handed over per robot (leadership.handover = per_robot)",
-    sentence="when robot $i$ becomes leader, it uses slot $i$, ensuring equal airtime over "
-    "the rotation cycle",
+    sentence="when robot i becomes leader, it uses slot i, ensuring equal airtime over the "
+    "rotation cycle",
     where="§III-C (TDMA frame)",
     overrides=(("leadership.handover", "per_robot"),),
     experiments=("main", "scalability", "sens_p_loss", "sens_t_rot", "sens_d_max", "sens_kp"),

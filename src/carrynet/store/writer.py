@@ -5,6 +5,8 @@ so a study killed at any moment resumes without loss or corrupt files."""
 from __future__ import annotations
 
 import contextlib
+import os
+import shutil
 from typing import Any
 
 import pandas as pd
@@ -76,6 +78,18 @@ class StoreWriter(Layout):
             dict(record, files=files, complete=True, record_format=RECORD_FORMAT),
         )
 
+    def adopt_run(self, source: Layout, run_id: str) -> bool:
+        """Take the complete run ``run_id`` of the store ``source`` into this one (its files
+        hard-linked, or copied where links are not possible, the record last); returns
+        whether it did (False when ``source`` lacks a complete record or this store has one)."""
+        rec = source.load_record(run_id)
+        if rec is None or self.load_record(run_id) is not None:
+            return False
+        for kind in rec.get("files", []):
+            _link_or_copy(source.file_path(kind, run_id), self.file_path(kind, run_id))
+        _link_or_copy(source.record_path(run_id), self.record_path(run_id))
+        return True
+
     def write_tables(self, runs: pd.DataFrame, summary: pd.DataFrame) -> None:
         """Write ``runs.parquet`` and ``summary.parquet`` (:mod:`carrynet.store.tables`)."""
         atomic_write_parquet(self.runs_path, runs)
@@ -84,3 +98,13 @@ class StoreWriter(Layout):
     def write_manifest(self, manifest: dict[str, Any]) -> None:
         """Write ``manifest.json`` (non-finite numbers become null)."""
         atomic_write_json(self.manifest_path, manifest)
+
+
+def _link_or_copy(src: os.PathLike, dst: os.PathLike) -> None:
+    """``dst`` as a hard link to ``src``, or a copy when the file system refuses links."""
+    with contextlib.suppress(FileNotFoundError):
+        os.unlink(dst)
+    try:
+        os.link(src, dst)
+    except OSError:
+        shutil.copy2(src, dst)
