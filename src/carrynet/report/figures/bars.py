@@ -23,6 +23,7 @@ from carrynet.report.figures.common import (
     stat,
     yerr,
 )
+from carrynet.report.figures.paper import mark_paper, paper_points
 from carrynet.store.reader import StoreReader
 from carrynet.store.stats import mean_ci
 
@@ -189,6 +190,15 @@ def fig_fairness(store: StoreReader) -> Figure:
         vals = [_nominal(store, m, sc) for m, _ in mets]
         series.append((sc, vals, style.bar_kw(sc)))
     _grouped(ax, [lab for _, lab in mets], series, annotate="{:.2f}")
+    width = 0.8 / max(len(scs), 1)  # the bar positions of _grouped
+    marks = []
+    for j, sc in enumerate(scs):
+        for g, (m, _) in enumerate(mets):
+            pts = paper_points(experiment="main", metric=m, x="scenario", scenario=sc,
+                               profile="nominal", n_robots=4)  # fmt: skip
+            x = g + (j - (len(scs) - 1) / 2) * width
+            marks += [(x, y, h) for _, y, h in pts]
+    mark_paper(ax, marks)
     ax.set_xlabel("airtime fairness metric")
     ax.set_ylabel("value (-)")
     ax.set_title("Airtime fairness (main, nominal)")

@@ -9,6 +9,7 @@ from matplotlib.figure import Figure
 
 from carrynet.report import style
 from carrynet.report.figures.common import COMM_ONLY, NotAvailable, ci_errors, na_panel, new_figure
+from carrynet.report.figures.paper import mark_paper, paper_points
 from carrynet.store.reader import StoreReader
 
 SENSITIVITY_PANELS = (
@@ -42,6 +43,8 @@ def _jain_twin(ax, store: StoreReader, experiment: str) -> None:
         color="#D55E00",
         label="Jain",
     )
+    mark_paper(tw, paper_points(experiment=experiment, metric="jain", x="param_value",
+                                scenario="S2"), label=False)  # fmt: skip
     tw.set_ylabel("Jain index $\\mathcal{J}$ (-)", color="#D55E00")
     tw.set_ylim(0, 1.05)
     tw.grid(False)
@@ -72,10 +75,14 @@ def fig_sensitivity(store: StoreReader) -> Figure:
             color=s2["color"],
             label="$J_{combined}$",
         )
+        mark_paper(ax, paper_points(experiment=exp, metric="J_combined", x="param_value",
+                                    scenario="S2"))  # fmt: skip
         ax.set_xlabel(xlabel)
         ax.set_ylabel("$J_{combined}$ (-)")
         if exp == "sens_t_rot":
             _jain_twin(ax, store, exp)
+        else:
+            ax.legend(fontsize=7)
     if not found:
         raise NotAvailable("not available: no sensitivity experiments in the store")
     for ax, t in zip(axes, "abcd", strict=True):
@@ -113,6 +120,8 @@ def fig_scalability(store: StoreReader) -> Figure:
             )
         if not ax.lines:
             na_panel(ax, COMM_ONLY, fontsize=7)
+        mark_paper(ax, paper_points(experiment="scalability", metric=m, x="n_robots",
+                                    scale=scale, scenario="S2"))  # fmt: skip
         ax.set_xlabel("team size N")
         ax.set_ylabel(lab)
         ax.set_xticks([4, 8, 12])
