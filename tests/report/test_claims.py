@@ -170,3 +170,23 @@ def test_a_bound_claim_has_no_one_run_tier(tmp_path):
     store = _seeded(tmp_path, "V_peak_slope", [0.0, 0.002, 0.004])
     row = evaluate(_claim("bound", "V_peak_slope", paper_lo="-0.001", paper_hi="0.001"), store)
     assert row["verdict"] == DIFFERS and math.isnan(row["pi95_lo"])
+
+
+def test_reasons_are_specific_or_say_the_cause_is_unknown(tmp_path):
+    # the same 10 seeds as above: mean 0.169, PI [0.15463, 0.18337]
+    values = [0.160 + 0.002 * k for k in range(10)]
+    store = _seeded(tmp_path, "loss_rate", values)
+    # differs, no known cause: "cause unknown", never a generic excuse
+    bare = evaluate(_claim(metric="loss_rate", paper="0.19"), store)
+    assert bare["reason"] == (
+        "carrynet is lower than the paper (-11%); cause unknown (beyond the run-to-run spread: "
+        "no difference of model or reading is known to explain it)"
+    )  # (0.169 - 0.19) / 0.19 = -11 %
+    known = evaluate(_claim(metric="loss_rate", paper="0.19", reason="the model says so"), store)
+    assert known["reason"] == "the model says so; carrynet is lower than the paper (-11%)"
+    # consistent with one run: run-to-run spread, and a known cause still said
+    one = evaluate(_claim(metric="loss_rate", paper="0.18", reason="the model says so"), store)
+    assert one["reason"] == (
+        "within run-to-run spread: one seed of carrynet could print the paper's value (the mean "
+        "over seeds is -6% off); a known difference remains: the model says so"
+    )  # (0.169 - 0.18) / 0.18 = -6.1 %

@@ -44,6 +44,8 @@ REPRODUCED, CONSISTENT, DIFFERS, MISSING = (
     "reproduced", "consistent with one run", "differs", "not available",
 )  # fmt: skip
 VERDICTS = (REPRODUCED, CONSISTENT, DIFFERS, MISSING)
+#: What is said of a difference without a known cause (``reason`` in ``claims.toml``).
+UNKNOWN_CAUSE = "no difference of model or reading is known to explain it"
 #: Summary metrics that exist only when the plant ran.
 PLANT_METRICS = ("J_imb_mean", "J_imb_peak_mean", "V_ss_mean", "V_ss_max", "V_peak_slope")
 #: Claim metrics that are not in the store but follow from one that is: ``success_rate`` is
@@ -226,8 +228,10 @@ def _one_run_interval(claim: Claim, store: StoreReader) -> tuple[float, float]:
 
 def _consistent_reason(claim: Claim, m: float, p0: float, p1: float) -> str:
     mid = 0.5 * (p0 + p1)
-    rel = f" ({(m - mid) / abs(mid):+.0%})" if mid != 0 else ""
-    parts = [f"within run-to-run spread: the mean over seeds{rel} differs, one seed could not"]
+    rel = f" (the mean over seeds is {(m - mid) / abs(mid):+.0%} off)" if mid != 0 else ""
+    parts = [f"within run-to-run spread: one seed of carrynet could print the paper's value{rel}"]
+    if claim.reason:
+        parts.append(f"a known difference remains: {claim.reason}")
     if claim.note:
         parts.append(f"note: {claim.note}")
     return "; ".join(parts)
@@ -265,10 +269,7 @@ def _differs_reason(claim: Claim, m: float, p0: float, p1: float) -> str:
     rel = f" ({(m - mid) / abs(mid):+.0%})" if mid != 0 else ""
     parts.append(f"carrynet is {side} than the paper{rel}")
     if not claim.reason:
-        parts.append(
-            "the paper reports one run of its own implementation; carrynet follows "
-            "the reading of the model in docs/model.md"
-        )
+        parts.append(f"cause unknown (beyond the run-to-run spread: {UNKNOWN_CAUSE})")
     if claim.note:
         parts.append(f"note: {claim.note}")
     return "; ".join(parts)
