@@ -110,7 +110,7 @@ RECEIVED_STATE_V = register_reading(
         "last received instead of the true one",
         sentence="the designated leader broadcasts payload state (position, velocity, "
         "orientation) while followers listen and update local estimates upon successful "
-        "reception; V uses the same position and velocity error terms driving the "
+        "reception. [...] the same position and velocity error terms driving the "
         "spring-damper control law",
         where="§III-C (TDMA frame), §III-F (eq. lyapunov)",
         columns=(
@@ -120,15 +120,26 @@ RECEIVED_STATE_V = register_reading(
         ),
     )
 )
-#: The handover reading: enabled by registering it (one line) once the configuration has the
-#: key ``leadership.handover`` (branch ``event``).
-PER_ROBOT_HANDOVER = Reading(
-    name="handover_per_robot",
-    summary="S2's leadership handed over per robot (leadership.handover = per_robot)",
-    sentence="when robot i becomes leader, it uses slot i, ensuring equal airtime over the "
-    "rotation cycle",
-    where="§III-C (TDMA frame)",
-    overrides=(("leadership.handover", "per_robot"),),
-    experiments=("main", "scalability", "sens_p_loss", "sens_t_rot", "sens_d_max", "sens_kp"),
-    scenarios=("S2",),
+PER_ROBOT_HANDOVER = register_reading(
+    Reading(
+        name="handover_per_robot",
+        summary="S2's sampling controller state (T_s, delay filter, integral, D_hat) kept per "
+        "robot and frozen while it does not lead, instead of passed on to the new leader "
+        "(leadership.handover = per_robot)",
+        sentence="S2 shows slightly higher peak variability than S1, attributable to the "
+        "additional phase uncertainty introduced at each T_rot = 10 s leadership handover. "
+        "[...] a feed-forward plus proportional-integral (FF+PI) feedback controller that "
+        "tracks network delay and dynamically adjusts the broadcast period T_s",
+        where="§V-B, §I",
+        overrides=(("leadership.handover", "per_robot"),),
+        experiments=(
+            "main",
+            "scalability",
+            "sens_p_loss",
+            "sens_t_rot",
+            "sens_d_max",
+            "sens_kp",
+        ),  # fmt: skip
+        scenarios=("S2",),
+    )
 )
