@@ -231,7 +231,7 @@ def _consistent_reason(claim: Claim, m: float, p0: float, p1: float) -> str:
     rel = f" (the mean over seeds is {(m - mid) / abs(mid):+.0%} off)" if mid != 0 else ""
     parts = [f"within run-to-run spread: one seed of carrynet could print the paper's value{rel}"]
     if claim.reason:
-        parts.append(f"a known difference remains: {claim.reason}")
+        parts.append(f"a known difference remains: {claim.reason.removeprefix('known: ')}")
     if claim.note:
         parts.append(f"note: {claim.note}")
     return "; ".join(parts)

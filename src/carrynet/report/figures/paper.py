@@ -47,15 +47,13 @@ def paper_points(
     return out
 
 
-def mark_paper(ax, points: list[tuple[float, float, float]], label: bool = True) -> None:
-    """Draw ``points`` (x, y, half range) as the paper's markers on ``ax``."""
+def mark_paper(
+    ax, points: list[tuple[float, float, float]], label: str | None = PAPER_LABEL, **kw: object
+) -> None:
+    """Draw ``points`` (x, y, half range) as the paper's markers on ``ax`` (``kw`` overrides
+    :data:`PAPER_MARK`, e.g. the colour of a second quantity on a twin axis)."""
     if not points:
         return
     xs, ys, hs = zip(*points, strict=True)
-    ax.errorbar(
-        xs,
-        ys,
-        yerr=[hs, hs] if any(hs) else None,
-        label=PAPER_LABEL if label else None,
-        **PAPER_MARK,
-    )
+    ax.errorbar(xs, ys, yerr=[hs, hs] if any(hs) else None, label=label,
+                **{**PAPER_MARK, **kw})  # fmt: skip

@@ -9,7 +9,7 @@ from matplotlib.figure import Figure
 
 from carrynet.report import style
 from carrynet.report.figures.common import COMM_ONLY, NotAvailable, ci_errors, na_panel, new_figure
-from carrynet.report.figures.paper import mark_paper, paper_points
+from carrynet.report.figures.paper import PAPER_LABEL, mark_paper, paper_points
 from carrynet.store.reader import StoreReader
 
 SENSITIVITY_PANELS = (
@@ -44,7 +44,8 @@ def _jain_twin(ax, store: StoreReader, experiment: str) -> None:
         label="Jain",
     )
     mark_paper(tw, paper_points(experiment=experiment, metric="jain", x="param_value",
-                                scenario="S2"), label=False)  # fmt: skip
+                                scenario="S2"), label=f"Jain, {PAPER_LABEL}", color="#D55E00",
+               mec="black")  # fmt: skip
     tw.set_ylabel("Jain index $\\mathcal{J}$ (-)", color="#D55E00")
     tw.set_ylim(0, 1.05)
     tw.grid(False)
