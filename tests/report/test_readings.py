@@ -111,3 +111,21 @@ def test_a_reading_is_columns_or_overrides():
     with pytest.raises(ConfigError):
         Reading("x", "x", "x", "x", overrides=(("k", 1),))  # names no experiment
     assert [r.name for r in readings()][:2] == ["time_avg_delay", "received_state_v"]
+
+
+def test_report_opens_with_the_headline_and_shows_the_readings(reproduced):
+    # the store of carrynet.reproduce (every experiment, comm-only, 20 s) with its report
+    md = (reproduced / "report.md").read_text()
+    heads = [line for line in md.splitlines() if line.startswith("## ")]
+    order = ["## What the study shows", "## Readings of the paper", "## Claims of the paper",
+             "## Figures", "## Tables"]  # fmt: skip
+    assert [h for h in heads if h in order] == order
+    head = md[: md.index("## Readings of the paper")]
+    assert "### Main results, nominal profile" in head and "### J_combined and loss rate" in head
+    # reproduce ran the registered override reading into its sub-store; the report shows it
+    assert (reading_dir(reproduced, "handover_per_robot") / "summary.parquet").is_file()
+    sec = md[md.index("### handover_per_robot") : md.index("## Claims of the paper")]
+    assert "not run" not in sec and "claims; as implemented:" in sec
+    # V needs the plant: the received-state reading says why it is not available
+    v = md[md.index("### received_state_v") : md.index("### handover_per_robot")]
+    assert "not available" in v and "comm-only" in v
