@@ -258,6 +258,14 @@ def reproduce(
     no_report: NoReportOpt = False,
     traces: TracesOpt = "first",
     plugins: PluginOpt = None,
+    readings: Annotated[
+        bool,
+        typer.Option(
+            "--readings/--no-readings",
+            help="Also run the experiments that an override reading of the paper affects "
+            "(DIR/readings/<name>/; docs/report.md, Readings).",
+        ),
+    ] = True,
 ) -> None:
     """Run the paper's experiments for R seeds into a result store (resumable).
 
@@ -272,7 +280,8 @@ def reproduce(
       carrynet reproduce --only main --seeds 2 --horizon-s 20 --comm-only
       carrynet reproduce --executor dask://127.0.0.1:8786
     """
-    _run(ctx, run_reproduce, out, out=out, only=only, with_report=not no_report)
+    _run(ctx, run_reproduce, out, out=out, only=only, with_readings=readings,
+         with_report=not no_report)  # fmt: skip
 
 
 def sweep(

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import os
+import shutil
 from typing import Any
 
 import pandas as pd
@@ -102,6 +104,20 @@ class StoreWriter(Layout):
         atomic_write_json(self.record_path(run_id), rec)
         return rec
 
+    def adopt_run(self, source: Layout, run_id: str) -> bool:
+        """Take the complete run ``run_id`` of the store ``source`` into this one (its files
+        hard-linked, or copied where links are not possible, the record last); returns
+        whether it did (False when the run does not verify in ``source``, :func:`check_run`,
+        or this store has a record of it)."""
+        found = check_run(source, run_id)
+        if not found.ok or self.load_record(run_id) is not None:
+            return False
+        rec = found.record
+        for kind in rec.get("files", []):
+            _link_or_copy(source.file_path(kind, run_id), self.file_path(kind, run_id))
+        _link_or_copy(source.record_path(run_id), self.record_path(run_id))
+        return True
+
     def write_tables(self, runs: pd.DataFrame, summary: pd.DataFrame) -> dict[str, str]:
         """Write ``runs.parquet`` and ``summary.parquet`` (:mod:`carrynet.store.tables`);
         returns their sha256 by file name (the manifest records them)."""
@@ -113,3 +129,13 @@ class StoreWriter(Layout):
     def write_manifest(self, manifest: dict[str, Any]) -> None:
         """Write ``manifest.json`` (non-finite numbers become null)."""
         atomic_write_json(self.manifest_path, manifest)
+
+
+def _link_or_copy(src: os.PathLike, dst: os.PathLike) -> None:
+    """``dst`` as a hard link to ``src``, or a copy when the file system refuses links."""
+    with contextlib.suppress(FileNotFoundError):
+        os.unlink(dst)
+    try:
+        os.link(src, dst)
+    except OSError:
+        shutil.copy2(src, dst)
