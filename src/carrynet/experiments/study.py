@@ -167,6 +167,7 @@ def run_study(
     traces: str = "first",
     allow_mixed: bool = False,
     notify: Callable[[str], None] | None = None,
+    adopt_from: Layout | None = None,
 ) -> StudyResult:
     """Run ``experiments`` x seeds into the store at ``out_dir`` and write its tables.
 
@@ -184,7 +185,8 @@ def run_study(
     unless ``allow_mixed``, which records the mix in the manifest's ``sessions`` and
     ``mixed``. ``plugins`` (modules or files, :mod:`carrynet.plugins`) are loaded in every
     worker before its runs; load them in this process first, so that the configurations
-    resolve.
+    resolve. ``adopt_from``: another store whose verified runs of this plan are taken (hard
+    links, :meth:`StoreWriter.adopt_run`) instead of run again, once the store is checked.
     """
     keeps_trace(traces, {})  # an unknown policy is refused before anything is written
     rows = plan(experiments, seeds, comm_only=comm_only, overrides=overrides)
@@ -206,6 +208,9 @@ def run_study(
     unique: dict[str, dict[str, Any]] = {}
     for r in rows:
         unique.setdefault(r.run_id, r.config)
+    if adopt_from is not None:
+        for rid in unique:
+            store.adopt_run(adopt_from, rid)
     keep = {rid: keeps_trace(traces, cfg) for rid, cfg in unique.items()}
     quarantine = Quarantine(store)
     todo = [
@@ -453,19 +458,14 @@ def run_readings(
         exps = reading_experiments(r, experiments) if r.kind == "override" else []
         if not exps:
             continue
-        sub = StoreWriter(reading_dir(main.root, r.name))
-        sub.create()
-        rows = plan(exps, options["seeds"], comm_only=options["comm_only"],
-                    overrides=horizon_overrides(horizon_s))  # fmt: skip
-        for rid in {row.run_id for row in rows}:
-            sub.adopt_run(main, rid)
         info = {"name": r.name, "overrides": dict(r.overrides), "scenarios": list(r.scenarios)}
         out[r.name] = _named_study(
             f"reading:{r.name}",
             exps,
             horizon_s=horizon_s,
-            out_dir=sub.root,
+            out_dir=reading_dir(main.root, r.name),
             manifest_extra={"reading": info},
+            adopt_from=main,
             **options,
         )
     return out

@@ -110,7 +110,7 @@ class StoreWriter(Layout):
         whether it did (False when the run does not verify in ``source``, :func:`check_run`,
         or this store has a record of it)."""
         found = check_run(source, run_id)
-        if not found.ok or self.load_record(run_id) is not None:
+        if not found.ok or self.record_path(run_id).exists():
             return False
         rec = found.record
         for kind in rec.get("files", []):
