@@ -29,6 +29,11 @@ def main() -> int:
     ap.add_argument("--horizon-s", type=float, default=None)
     ap.add_argument("--executor", default="local")
     ap.add_argument("--keep", type=Path, default=None, help="write results here, not a temp dir")
+    ap.add_argument(
+        "--with-readings",
+        action="store_true",
+        help="also run the override readings (readings/<name>/; not in the ratio's floor)",
+    )
     args = ap.parse_args()
 
     with tempfile.TemporaryDirectory(prefix="carrynet-bench-") as tmp:
@@ -48,6 +53,8 @@ def main() -> int:
         ]
         if args.comm_only:
             cmd.append("--comm-only")
+        if not args.with_readings:
+            cmd.append("--no-readings")
         if args.jobs:
             cmd += ["--jobs", str(args.jobs)]
         if args.horizon_s:

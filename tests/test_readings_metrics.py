@@ -7,11 +7,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from carrynet.config import RunConfig
+from carrynet.config import PlantConfig, RunConfig
 from carrynet.cosim import CoSimResult, received_state_errors
 from carrynet.metrics import comm_metrics, reading_comm_metrics, time_avg_delay_s
 from carrynet.net.packets import DELIVERED, DROPPED, ERASED, LATE, PacketLog
 from carrynet.physics.episode import PlantTrace
+from carrynet.physics.model import geometry
+from carrynet.physics.plant import attachment_kinematics, own_attachment
 
 REL = 1e-12
 
@@ -122,3 +124,20 @@ def test_received_state_interpolates_between_trace_samples():
     pos, _ = received_state_errors(res)
     assert pos[1, 1, 0] == pytest.approx(0.1, rel=REL)
     assert pos[2, 1, 0] == pytest.approx(0.15, rel=REL)
+
+
+def test_own_attachment_is_the_diagonal_of_the_full_kinematics():
+    """The O(N) form used for the received-state reading equals robot i's own entry of
+    ``attachment_kinematics`` evaluated at robot i's payload state, bit for bit."""
+    n = 5
+    geo = geometry(PlantConfig(), n)
+    rng = np.random.default_rng(7)
+    pose, vel = rng.normal(size=(11, n, 3)), rng.normal(size=(11, n, 3))
+    x_own, v_own = own_attachment(geo, pose, vel)
+    pad = np.zeros((11, n, 2 * n))
+    x_all, v_all = attachment_kinematics(
+        geo, np.concatenate((pose, pad), -1), np.concatenate((vel, pad), -1)
+    )  # (11, N, N, 2): every robot's attachment for each robot's payload state
+    idx = np.arange(n)
+    np.testing.assert_array_equal(x_own, x_all[:, idx, idx])
+    np.testing.assert_array_equal(v_own, v_all[:, idx, idx])

@@ -51,6 +51,7 @@ from carrynet.physics.plant import (
     PlantTrace,
     attachment_kinematics,
     formation_error_m,
+    own_attachment,
 )
 
 
@@ -385,14 +386,9 @@ def received_state_errors(res: CoSimResult) -> tuple[np.ndarray, np.ndarray]:
     pt, plant = res.trace, res.plant
     age = res.age_steps[np.rint(pt.time_s / plant.timestep_s).astype(np.int64)]  # (T, N)
     t_gen = pt.time_s[:, None] - np.where(np.isfinite(age), age, 0.0)
-    n = age.shape[1]
     state = np.concatenate((pt.payload_pose, pt.payload_vel), axis=1)  # (T, 6)
     got = np.stack([np.interp(t_gen, pt.time_s, state[:, k]) for k in range(6)], axis=-1)
-    qpos = np.concatenate((got[..., :3], np.zeros(got.shape[:2] + (2 * n,))), axis=-1)
-    qvel = np.concatenate((got[..., 3:], np.zeros(got.shape[:2] + (2 * n,))), axis=-1)
-    x_att, v_att = attachment_kinematics(plant.geometry, qpos, qvel)  # (T, N, N, 2)
-    idx = np.arange(n)
-    x_des, v_des = x_att[:, idx, idx], v_att[:, idx, idx]  # robot i's own attachment point
+    x_des, v_des = own_attachment(plant.geometry, got[..., :3], got[..., 3:])  # (T, N, 2)
     return pt.robot_pos_m - x_des, pt.robot_vel_m_s - v_des
 
 

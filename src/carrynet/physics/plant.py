@@ -89,6 +89,24 @@ def attachment_kinematics(
     return x_att, v_att
 
 
+def own_attachment(
+    geo: Geometry, pose: np.ndarray, vel: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each robot's own attachment point and its velocity for a payload state per robot:
+    pose ``(..., N, 3)`` (x, y, psi of the payload as robot ``i`` sees it) and vel ``(..., N, 3)``.
+    Returns ``x_att, v_att`` ``(..., N, 2)``: robot ``i``'s entries of
+    :func:`attachment_kinematics` for its own payload state, in O(N) instead of O(N^2)."""
+    psi = pose[..., 2]
+    c, s = np.cos(psi), np.sin(psi)
+    rx, ry = geo.attach_b_m[:, 0], geo.attach_b_m[:, 1]
+    wx = c * rx - s * ry
+    wy = s * rx + c * ry
+    x_att = np.stack([pose[..., 0] + wx, pose[..., 1] + wy], axis=-1)
+    w = vel[..., 2]
+    v_att = np.stack([vel[..., 0] - w * wy, vel[..., 1] + w * wx], axis=-1)
+    return x_att, v_att
+
+
 class Plant:
     """The team plant for one configuration; build once, simulate many episodes.
 
