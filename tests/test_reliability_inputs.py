@@ -513,6 +513,15 @@ EXAMPLES = [
     (["run", "S0", "--seed", "abc"], {}, ["--seed"]),
     (["run"], {}, ["Missing argument"]),
     (["report", "nostore"], {}, ["not a carrynet result store"]),
+    # a policy that reads the plant cannot run communication-only: refused before the store
+    (
+        ["run", "S1", "--set", "sampling.policy=event_triggered", "--comm-only"],
+        {},
+        ["event_triggered", "reads the plant"],
+    ),
+    (["study", "event", "--comm-only", "--out", "r"], {}, ["reads the plant"]),
+    (["run", "S2", "--set", "leadership.handover=own"], {}, ["shared, per_robot, reset"]),
+    (["render", "S2", "--start", "500"], {}, ["--start"]),
 ]
 
 

@@ -18,6 +18,7 @@ from carrynet._version import __version__
 from carrynet.config import RunConfig
 from carrynet.cosim import Plants, cosimulate, summarize, trace_columns
 from carrynet.errors import ConfigError
+from carrynet.net.episode import check_comm_only
 from carrynet.net.packets import PacketLog
 from carrynet.scenarios import apply_run_options, scenario_config
 
@@ -48,6 +49,7 @@ def run_config(
     """Run one fully resolved configuration. ``plants`` keeps compiled plants for reuse
     across calls (hold one :class:`~carrynet.cosim.Plants` per worker); without it each call
     compiles its own."""
+    check_comm_only(cfg, comm_only)
     wall0 = time.perf_counter()
     res = cosimulate(cfg, comm_only=comm_only, plants=plants)
     summary: dict[str, Any] = {

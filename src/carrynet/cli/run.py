@@ -30,6 +30,7 @@ from carrynet.cli.common import (
     use_plugins,
 )
 from carrynet.config import RunConfig
+from carrynet.net.episode import check_comm_only
 from carrynet.scenarios import scenario_config
 
 out = Console(highlight=False)
@@ -111,6 +112,7 @@ def run(
     """
     use_plugins(plugins)
     cfg = resolve(scenario, profile, robots, seed, sets, config)
+    check_comm_only(cfg, comm_only)
     # every output is checked before the run, so that a bad path does not cost the run
     check_output_file(json_out, "--json", dash_ok=True)
     check_output_file(trace, "--trace")

@@ -48,6 +48,7 @@ from carrynet.experiments.manifest import (
     session,
 )
 from carrynet.experiments.studies import get_study
+from carrynet.net.episode import check_comm_only
 from carrynet.store.files import read_json
 from carrynet.store.integrity import Quarantine
 from carrynet.store.layout import Layout, run_key
@@ -131,6 +132,7 @@ def plan(
             for seed in range(seeds):
                 try:
                     resolved = cell.config(seed, overrides)
+                    check_comm_only(resolved, comm_only)
                 except ConfigError as exc:
                     raise ConfigError(f"{exp.name} {cell.name}: {exc}") from None
                 cfg = resolved.to_dict()

@@ -13,12 +13,13 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from carrynet.config import RunConfig
+from carrynet.errors import ConfigError
 from carrynet.net.channel import PhaseTable
 from carrynet.net.leadership import is_dynamic, leader_schedule
 from carrynet.net.mac.tdma import to_ns
 from carrynet.net.packets import ChannelDraws
 from carrynet.params import Params
-from carrynet.parts import Part
+from carrynet.parts import Part, lookup
 from carrynet.rng import stream
 
 
@@ -152,3 +153,14 @@ def prepare(cfg: RunConfig) -> Episode:
         phases=phases,
         leadership=leadership,
     )
+
+
+def check_comm_only(cfg: RunConfig, comm_only: bool) -> None:
+    """Refuse, before any work, a communication-only run (``comm_only``) of a sampling policy
+    that reads the plant (``reads_plant``): it needs the co-simulation. ConfigError."""
+    part = lookup("sampling", cfg.sampling.policy)
+    if comm_only and getattr(part.impl, "reads_plant", False):
+        raise ConfigError(
+            f"sampling.policy={cfg.sampling.policy!r} reads the plant: it cannot run "
+            "communication-only (drop --comm-only)"
+        )
