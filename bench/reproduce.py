@@ -64,7 +64,10 @@ def main() -> int:
         wall_s = time.perf_counter() - t0
         manifest = json.loads((out / "manifest.json").read_text())
         run_s = sum(json.loads(p.read_text())["wall_s"] for p in (out / "runs").glob("*.json"))
-        size_mb = sum(p.stat().st_size for p in out.rglob("*") if p.is_file()) / 1e6
+        # on disk: a reading's sub-store hard-links the main store's runs, counted once here
+        sizes = {(st.st_dev, st.st_ino): st.st_size
+                 for st in (p.stat() for p in out.rglob("*") if p.is_file())}  # fmt: skip
+        size_mb = sum(sizes.values()) / 1e6
     n_runs, jobs = manifest["n_executed"], manifest["jobs"]
     print(
         f"carrynet reproduce --seeds {args.seeds}{' --comm-only' if args.comm_only else ''}"

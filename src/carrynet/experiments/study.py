@@ -451,11 +451,14 @@ def run_readings(
 ) -> dict[str, StudyResult]:
     """Run each override reading's experiments (:func:`reading_experiments`) with the same
     seeds into its sub-store ``root/readings/<name>/``. A run that the main store at ``root``
-    already holds (a cell the reading leaves unchanged) is taken from it, not run again.
+    already holds (a cell the reading leaves unchanged) is taken from it, not run again. The
+    reading's own runs keep no full trace (``traces="none"``: the claims need the tables only).
     Returns the sub-studies by reading name (readings that affect none of ``experiments`` are
     skipped)."""
     out: dict[str, StudyResult] = {}
     main = Layout(root)
+    # the readings are judged on the summary tables alone: their own runs keep no full trace
+    options = {**options, "traces": "none"}
     for r in readings() if reading_list is None else reading_list:
         exps = reading_experiments(r, experiments) if r.kind == "override" else []
         if not exps:
