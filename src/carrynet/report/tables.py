@@ -42,6 +42,7 @@ MAIN_METRICS = (
     "jain",
     "gini",
     "cov",
+    "leader_stints",
     "V_ss_mean",
     "V_ss_max",
 )
