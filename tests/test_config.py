@@ -4,10 +4,11 @@ import tomllib
 
 import pytest
 
-from carrynet.config import RunConfig, from_dict, load_toml, parse_override
+from carrynet.config import RunConfig, from_dict
 from carrynet.errors import ConfigError
 from carrynet.profiles import Phase
 from carrynet.scenarios import scenario_config
+from carrynet.userinput import load_toml, parse_override
 
 
 def test_paper_defaults():

@@ -36,10 +36,11 @@ from hypothesis import strategies as st
 
 from carrynet import parts
 from carrynet.cli import main
-from carrynet.config import SECTIONS, from_dict, load_toml, parse_override, parse_value
+from carrynet.config import SECTIONS, from_dict
 from carrynet.errors import ConfigError
 from carrynet.profiles import PROFILES
 from carrynet.scenarios import get_scenario, scenario_config
+from carrynet.userinput import load_toml, parse_override, parse_value
 
 #: Deterministic, database-less; examples per test are set on each test (> 300 in all).
 PROFILE = {

@@ -11,8 +11,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from carrynet.config import RunConfig, from_dict, load_toml, merge_dicts
+from carrynet.config import RunConfig, from_dict, merge_dicts
 from carrynet.errors import ConfigError
+from carrynet.userinput import load_toml
 
 
 @dataclass(frozen=True)

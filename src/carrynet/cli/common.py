@@ -15,9 +15,9 @@ from typing import Annotated, Any, NoReturn
 import typer
 from rich.console import Console
 
-from carrynet.config import parse_override
 from carrynet.errors import ConfigError
 from carrynet.plugins import load_plugins
+from carrynet.userinput import parse_override
 
 err = Console(stderr=True, highlight=False)
 

@@ -38,7 +38,6 @@ from carrynet.cli.common import (
     say,
     use_plugins,
 )
-from carrynet.config import parse_value
 from carrynet.errors import ConfigError
 from carrynet.experiments.definitions import EXPERIMENT_NAMES
 from carrynet.experiments.studies import STUDIES, get_study
@@ -46,6 +45,7 @@ from carrynet.experiments.study import DEFAULT_SEEDS, StudyResult, run_named_stu
 from carrynet.experiments.study import reproduce as run_reproduce
 from carrynet.experiments.study import sweep as run_sweep
 from carrynet.report.build import build_report
+from carrynet.userinput import parse_value
 
 SeedsOpt = Annotated[
     int,

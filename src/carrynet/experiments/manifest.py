@@ -1,21 +1,29 @@
 """What a study records about itself in ``manifest.json`` besides its counts: versions,
 platform and command line, the experiments with their cells and references, the scenarios with
 their descriptions (the report's scenario table reads them), timestamps, and the binding: what
-made the store, which a study resuming it must match (:func:`binding_differences`)."""
+made the store, which a study resuming it must match (:func:`binding_differences`,
+:func:`resume_check`)."""
 
 from __future__ import annotations
 
 import datetime as _dt
+import hashlib
 import importlib.metadata
 import json
 import platform
 import sys
-from typing import Any
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 from carrynet._version import __version__
+from carrynet.errors import ConfigError
 from carrynet.experiments.definitions import Experiment
 from carrynet.scenarios import SCENARIOS
-from carrynet.store.files import json_clean
+from carrynet.store.files import json_clean, read_json
+from carrynet.store.layout import Layout
+
+if TYPE_CHECKING:
+    from carrynet.experiments.study import PlannedRun
 
 
 def environment(command: list[str] | dict[str, Any] | None) -> dict[str, Any]:
@@ -111,3 +119,30 @@ def session(bound: dict[str, Any], mixed: list[str]) -> dict[str, Any]:
         "platform": platform.platform(),
         "mixed": mixed,
     }
+
+
+def plan_sha256(rows: Sequence[PlannedRun]) -> str:
+    """sha256 (hex) of the plan: every (experiment, cell, seed, run id), in order."""
+    ids = [[r.experiment, r.cell.name, r.seed, r.run_id] for r in rows]
+    return hashlib.sha256(json.dumps(ids).encode()).hexdigest()
+
+
+def resume_check(
+    store: Layout, bound: dict[str, Any], allow_mixed: bool
+) -> tuple[dict[str, Any], list[str]]:
+    """The store's previous manifest ({} for a new store) and what this study would mix into
+    it; a mix without ``allow_mixed`` is a one-line ConfigError, before anything is written."""
+    old = read_json(store.manifest_path)
+    if not isinstance(old, dict):
+        has_runs = store.runs_dir.is_dir() and any(store.runs_dir.glob("*.json"))
+        if not has_runs:
+            return {}, []
+        old, diffs = {}, ["runs/ holds records but manifest.json is missing or unreadable"]
+    else:
+        diffs = binding_differences(old.get("binding"), bound)
+    if diffs and not allow_mixed:
+        raise ConfigError(
+            f"{store.root} was made differently ({'; '.join(diffs)}): not resumed; use "
+            "another --out, or --allow-mixed to mix them (recorded in the manifest)"
+        )
+    return old, diffs

@@ -16,14 +16,11 @@ version or other options is refused unless ``allow_mixed``.
 
 from __future__ import annotations
 
-import hashlib
-import json
 import math
 import os
-import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -40,21 +37,22 @@ from carrynet.experiments.definitions import (
 from carrynet.experiments.executors import describe_executor, execute_run, make_executor
 from carrynet.experiments.manifest import (
     binding,
-    binding_differences,
     describe_experiments,
     describe_scenarios,
     environment,
     now,
+    plan_sha256,
+    resume_check,
     session,
 )
+from carrynet.experiments.readings import plans as reading_plans
 from carrynet.experiments.studies import get_study
 from carrynet.net.episode import check_comm_only
-from carrynet.store.files import read_json
 from carrynet.store.integrity import Quarantine
 from carrynet.store.layout import Layout, run_key
-from carrynet.store.readings import Reading, reading_dir, readings
+from carrynet.store.readings import Reading
 from carrynet.store.tables import build_runs_table, build_summary_table
-from carrynet.store.writer import StoreWriter, satisfies
+from carrynet.store.writer import StoreWriter
 
 DEFAULT_SEEDS = 10
 
@@ -204,7 +202,7 @@ def run_study(
         },
         plan_sha256(rows),
     )
-    old, mixed = _resume_check(store, bound, allow_mixed)
+    old, mixed = resume_check(store, bound, allow_mixed)
     store.create()
     store.clean_temp()
     unique: dict[str, dict[str, Any]] = {}
@@ -218,9 +216,13 @@ def run_study(
     todo = [
         rid
         for rid in unique
-        if not _finished(
-            store, rid, quarantine, notify, retry_failed=retry_failed, need_trace=keep[rid]
-        )
+        if not store.is_done(
+            rid,
+            retry_failed=retry_failed,
+            need_trace=keep[rid],
+            quarantine=quarantine,
+            notify=notify,
+        )  # fmt: skip
     ]
     jobs_n = jobs or os.cpu_count() or 1
     manifest = {
@@ -264,58 +266,6 @@ def run_study(
     )
     store.write_manifest(manifest)
     return StudyResult(store.root, runs, summary, manifest)
-
-
-def plan_sha256(rows: list[PlannedRun]) -> str:
-    """sha256 (hex) of the plan: every (experiment, cell, seed, run id), in order."""
-    ids = [[r.experiment, r.cell.name, r.seed, r.run_id] for r in rows]
-    return hashlib.sha256(json.dumps(ids).encode()).hexdigest()
-
-
-def _resume_check(
-    store: StoreWriter, bound: dict[str, Any], allow_mixed: bool
-) -> tuple[dict[str, Any], list[str]]:
-    """The store's previous manifest ({} for a new store) and what this study would mix into
-    it; a mix without ``allow_mixed`` is a one-line ConfigError, before anything is written."""
-    old = read_json(store.manifest_path)
-    if not isinstance(old, dict):
-        has_runs = store.runs_dir.is_dir() and any(store.runs_dir.glob("*.json"))
-        if not has_runs:
-            return {}, []
-        old, diffs = {}, ["runs/ holds records but manifest.json is missing or unreadable"]
-    else:
-        diffs = binding_differences(old.get("binding"), bound)
-    if diffs and not allow_mixed:
-        raise ConfigError(
-            f"{store.root} was made differently ({'; '.join(diffs)}): not resumed; use "
-            "another --out, or --allow-mixed to mix them (recorded in the manifest)"
-        )
-    return old, diffs
-
-
-def _finished(
-    store: StoreWriter,
-    run_id: str,
-    quarantine: Quarantine,
-    notify: Callable[[str], None] | None,
-    **options: bool,
-) -> bool:
-    """True when the run is finished in the store (verified, :func:`satisfies` ``options``);
-    a run whose record or files do not verify is moved to ``quarantine`` (one line per bad
-    file to ``notify``) and is not finished."""
-    chk = store.check(run_id)
-    if chk.problems:
-        say = notify or _stderr
-        quarantine.put_run(chk)
-        rel = quarantine.dir.relative_to(store.root) if quarantine.dir else "quarantine"
-        for p in chk.problems:
-            say(f"carrynet: {p.path}: {p.reason}; set aside in {rel}/, the run is redone")
-        return False
-    return chk.ok and satisfies(chk.record, **options)
-
-
-def _stderr(msg: str) -> None:
-    print(msg, file=sys.stderr)
 
 
 def _counts(experiments: list[Experiment], rows: list, n_unique: int, n_todo: int) -> dict:
@@ -423,24 +373,6 @@ def reproduce(
     return res
 
 
-def reading_experiments(reading: Reading, experiments: list[Experiment]) -> list[Experiment]:
-    """The experiments of ``experiments`` that the override ``reading`` affects, with its
-    overrides added to the cells it applies to (after the cells' own); the other cells are
-    left as they are (their runs are the main study's)."""
-    out = []
-    for exp in experiments:
-        if exp.name not in reading.experiments:
-            continue
-        cells = tuple(
-            replace(c, overrides=c.overrides + reading.overrides)
-            if reading.applies_to(c.scenario)
-            else c
-            for c in exp.cells
-        )
-        out.append(replace(exp, cells=cells))
-    return out
-
-
 def run_readings(
     root: str | Path,
     experiments: list[Experiment],
@@ -449,31 +381,25 @@ def run_readings(
     reading_list: tuple[Reading, ...] | None = None,
     **options: Any,
 ) -> dict[str, StudyResult]:
-    """Run each override reading's experiments (:func:`reading_experiments`) with the same
-    seeds into its sub-store ``root/readings/<name>/``. A run that the main store at ``root``
-    already holds (a cell the reading leaves unchanged) is taken from it, not run again. The
-    reading's own runs keep no full trace (``traces="none"``: the claims need the tables only).
-    Returns the sub-studies by reading name (readings that affect none of ``experiments`` are
-    skipped)."""
-    out: dict[str, StudyResult] = {}
+    """Run each override reading's sub-study (:func:`carrynet.experiments.readings.plans`)
+    with the same seeds. A run that the main store at ``root`` already holds (a cell the
+    reading leaves unchanged) is taken from it, not run again. The reading's own runs keep no
+    full trace (``traces="none"``: the claims need the tables only). Returns the sub-studies
+    by reading name."""
     main = Layout(root)
-    # the readings are judged on the summary tables alone: their own runs keep no full trace
     options = {**options, "traces": "none"}
-    for r in readings() if reading_list is None else reading_list:
-        exps = reading_experiments(r, experiments) if r.kind == "override" else []
-        if not exps:
-            continue
-        info = {"name": r.name, "overrides": dict(r.overrides), "scenarios": list(r.scenarios)}
-        out[r.name] = _named_study(
-            f"reading:{r.name}",
-            exps,
+    return {
+        plan.name: _named_study(
+            f"reading:{plan.name}",
+            plan.experiments,
             horizon_s=horizon_s,
-            out_dir=reading_dir(main.root, r.name),
-            manifest_extra={"reading": info},
+            out_dir=plan.out_dir,
+            manifest_extra=plan.manifest_extra,
             adopt_from=main,
             **options,
         )
-    return out
+        for plan in reading_plans(main.root, experiments, reading_list)
+    }
 
 
 def sweep(

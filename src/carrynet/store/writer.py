@@ -9,6 +9,8 @@ import contextlib
 import hashlib
 import os
 import shutil
+import sys
+from collections.abc import Callable
 from typing import Any
 
 import pandas as pd
@@ -20,7 +22,14 @@ from carrynet.store.files import (
     atomic_write_parquet,
     parquet_bytes,
 )
-from carrynet.store.integrity import FILE_BYTES, FILE_SHA256, RunCheck, check_run, seal
+from carrynet.store.integrity import (
+    FILE_BYTES,
+    FILE_SHA256,
+    Quarantine,
+    RunCheck,
+    check_run,
+    seal,
+)
 from carrynet.store.layout import RECORD_FORMAT, RUNS_TABLE, SUMMARY_TABLE, Layout
 
 
@@ -65,10 +74,26 @@ class StoreWriter(Layout):
         """:func:`carrynet.store.integrity.check_run` of ``run_id`` in this store."""
         return check_run(self, run_id, hash_files=hash_files)
 
-    def is_done(self, run_id: str, *, retry_failed: bool = False, need_trace: bool = False) -> bool:
+    def is_done(
+        self,
+        run_id: str,
+        *,
+        retry_failed: bool = False,
+        need_trace: bool = False,
+        quarantine: Quarantine | None = None,
+        notify: Callable[[str], None] | None = None,
+    ) -> bool:
         """True if the run has a verified record (:meth:`check`) that :func:`satisfies` the
-        options."""
+        options. With ``quarantine``, a run whose record or files do not verify is moved there
+        (one line per bad file to ``notify``, default stderr): it is not done."""
         chk = self.check(run_id)
+        if chk.problems and quarantine is not None:
+            quarantine.put_run(chk)
+            rel = quarantine.dir.relative_to(self.root) if quarantine.dir else "quarantine"
+            for p in chk.problems:
+                (notify or _stderr)(
+                    f"carrynet: {p.path}: {p.reason}; set aside in {rel}/, the run is redone"
+                )
         return chk.ok and satisfies(chk.record, retry_failed=retry_failed, need_trace=need_trace)
 
     def write_run(
@@ -129,6 +154,10 @@ class StoreWriter(Layout):
     def write_manifest(self, manifest: dict[str, Any]) -> None:
         """Write ``manifest.json`` (non-finite numbers become null)."""
         atomic_write_json(self.manifest_path, manifest)
+
+
+def _stderr(msg: str) -> None:
+    print(msg, file=sys.stderr)
 
 
 def _link_or_copy(src: os.PathLike, dst: os.PathLike) -> None:
