@@ -28,6 +28,11 @@ from carrynet.experiments.definitions import paper_experiments
 FIXTURES = Path(__file__).parent / "fixtures"
 _ID = ("experiment", "cell", "scenario", "profile", "n_robots", "param", "param_value", "seed")
 _RENAMED = {"sampling.kp": "sampling.params.kp"}
+#: Metrics computed through LAPACK (``np.polyfit``'s least squares): its blocked kernels are
+#: chosen per CPU, so their last bits differ between machines (measured: V_peak_slope
+#: 7.739670310440307e-06 here against the fixture's 7.739670310440332e-06, 3e-15 relative).
+#: They are compared to 1e-12 relative; every other number stays exact.
+_LAPACK = ("V_peak_slope",)
 
 
 def _rows(name: str) -> pd.DataFrame:
@@ -54,8 +59,9 @@ def _check(rows: pd.DataFrame, comm_only: bool, extra=None, rel: float = 0.0) ->
                 assert got is None or math.isnan(got), (row["cell"], row["seed"], m)
             elif isinstance(want, (list, np.ndarray)):
                 assert list(got) == list(want), (row["cell"], row["seed"], m)
-            elif rel:
-                assert got == pytest.approx(want, rel=rel, abs=1e-15), (row["cell"], m, got, want)
+            elif rel or m.startswith(_LAPACK):
+                tol = rel or 1e-12
+                assert got == pytest.approx(want, rel=tol, abs=1e-15), (row["cell"], m, got, want)
             else:
                 assert got == want, (row["cell"], row["seed"], m, got, want)
 
