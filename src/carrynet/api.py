@@ -34,8 +34,8 @@ class RunResult:
 
     @property
     def packets(self) -> pd.DataFrame:
-        """One row per packet (see :meth:`PacketLog.to_frame`)."""
-        return self.log.to_frame()
+        """One row per packet with each robot's outcome (see :meth:`PacketLog.to_frame`)."""
+        return self.log.to_frame(self.config.n_robots)
 
     @property
     def summary_frame(self) -> pd.DataFrame:

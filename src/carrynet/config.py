@@ -12,6 +12,7 @@ Validation is strict: an unknown key, a wrong type or an out-of-range value rais
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -19,6 +20,7 @@ import tomli_w
 
 from carrynet import parts
 from carrynet.errors import ConfigError
+from carrynet.ns3config import NS3_PROFILE_WINDOWS, NS3_PROFILES, NetworkConfig
 from carrynet.params import Params, check_value, coerce, did_you_mean
 from carrynet.params import param as _f
 from carrynet.profiles import PROFILES, Phase, profile_phases
@@ -240,10 +242,12 @@ SECTIONS: dict[str, type[_Section]] = {
     "leadership": LeadershipConfig,
     "metrics": MetricsConfig,
     "sim": SimConfig,
+    "network": NetworkConfig,
 }
 _TOP_LEVEL = ("scenario", "n_robots", "seed")
 #: Tables inside a section (part parameters), by section.
 _SUBTABLES = {sec: table for sec, _, table in parts.CONFIG_KEYS.values()}
+_SUBTABLES["network"] = "ns3"  # network.ns3.<option>
 #: Fields whose change invalidates a sibling (the part's parameters, the preset's phases).
 _RESETS = {
     **{f"{sec}.{name}": f"{sec}.{table}" for sec, name, table in parts.CONFIG_KEYS.values()},
@@ -267,6 +271,7 @@ class RunConfig:
     leadership: LeadershipConfig = field(default_factory=LeadershipConfig)
     metrics: MetricsConfig = field(default_factory=MetricsConfig)
     sim: SimConfig = field(default_factory=SimConfig)
+    network: NetworkConfig = field(default_factory=NetworkConfig)
 
     def __post_init__(self) -> None:
         check_value("n_robots", self.n_robots, int, {"lo": 2, "hi": 256})
@@ -277,6 +282,44 @@ class RunConfig:
                 f"leadership.static_leader={self.leadership.static_leader} must be "
                 f"below n_robots={self.n_robots}"
             )
+
+    def check_network(self) -> None:
+        """Refuse, before any work, a simulator that disagrees with the channel profile or the
+        MAC, or ns-3 when it is not installed (docs/ns3.md). Called with the run's other
+        checks once the configuration is complete (``check_comm_only``), not on every
+        intermediate configuration. ConfigError."""
+        profile, ns3 = self.channel.profile, self.network.simulator == "ns3"
+        if not ns3 and profile in NS3_PROFILES:
+            raise ConfigError(
+                f"channel.profile={profile!r} is an ns-3 profile: set network.simulator=ns3 "
+                f"(or use the parametric {NS3_PROFILE_WINDOWS[profile]!r})"
+            )
+        if not ns3:
+            return
+        if getattr(self.mac.part.impl, "ns3_release", None) is None:
+            raise ConfigError(
+                f"mac.name={self.mac.name!r} has no ns-3 form (network.simulator=ns3 runs MACs "
+                "with an ns3_release, e.g. tdma, csma)"
+            )
+        if not self.network.ns3.phases and profile not in NS3_PROFILES:
+            raise ConfigError(
+                f"channel.profile={profile!r} has no ns-3 load phases: use "
+                f"{' or '.join(sorted(NS3_PROFILES))}, or give [[network.ns3.phases]]"
+            )
+        if self.sim.trace_dt_s > self.network.ns3.mobility_dt_s:
+            raise ConfigError(
+                f"sim.trace_dt_s={self.sim.trace_dt_s} exceeds network.ns3.mobility_dt_s="
+                f"{self.network.ns3.mobility_dt_s}: the plant moves the radios once per trace step"
+            )
+        if importlib.util.find_spec("ns3") is None:
+            raise ConfigError(
+                'network.simulator=ns3 needs ns-3, which is not installed: pip install -e ".[ns3]"'
+            )
+
+    @property
+    def ns3_phases(self) -> tuple:
+        """The ns-3 load phases in force: ``network.ns3.phases``, else the ns-3 profile's."""
+        return self.network.ns3.phases or NS3_PROFILES[self.channel.profile]
 
     # ---- derived values -------------------------------------------------------------------
     @property
@@ -299,6 +342,10 @@ class RunConfig:
         """Plain nested dict (phases as a list of tables), the TOML layout."""
         out: dict[str, Any] = {k: getattr(self, k) for k in _TOP_LEVEL}
         for name in SECTIONS:
+            if name == "network":  # left out at its default: the run keys of today's runs stay
+                if self.network != NetworkConfig():
+                    out[name] = self.network.to_table()
+                continue
             sec = dataclasses.asdict(getattr(self, name))
             if name == "channel":
                 sec["phases"] = [dataclasses.asdict(p) for p in getattr(self, name).phases]
@@ -320,6 +367,7 @@ class RunConfig:
         if not overrides:
             return self
         data = self.to_dict()
+        data.setdefault("network", self.network.to_table())
         ordered = sorted(overrides.items(), key=lambda kv: kv[0] not in _RESETS)
         for key, value in ordered:
             sec_name, name = key.split(".", 1) if "." in key else ("", key)

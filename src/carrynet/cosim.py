@@ -43,8 +43,10 @@ from carrynet.metrics import (
 from carrynet.net.episode import prepare
 from carrynet.net.mac.tdma import to_ns
 from carrynet.net.network import run_open_loop, simulate_network
+from carrynet.net.ns3.loop import Ns3Loop
 from carrynet.net.packets import DELIVERED, DROPPED, PacketLog
 from carrynet.net.reference import ReferenceLoop
+from carrynet.physics.model import geometry
 from carrynet.physics.plant import (
     Plant,
     PlantDiverged,
@@ -70,12 +72,16 @@ def newest_generation_s(log: PacketLog, robot: int, t_s: np.ndarray) -> np.ndarr
 
 def _available(log: PacketLog, robot: int) -> tuple[np.ndarray, np.ndarray]:
     """``(available_at_s, generated_s)`` of every packet ``robot`` can use: the delivered ones
-    at arrival, its own (not dropped) at generation."""
-    delivered = log.status == DELIVERED
+    at arrival, its own (not dropped) at generation. With per-receiver outcomes, the packets
+    delivered to ``robot`` itself at its own arrival times."""
+    if log.rx_status is not None:
+        delivered = log.rx_status[:, robot] == DELIVERED
+        arrive = log.gen_time_s[delivered] + log.rx_delay_s[delivered, robot]
+    else:
+        delivered = log.status == DELIVERED
+        arrive = log.gen_time_s[delivered] + log.delay_s[delivered]
     own = (log.sender == robot) & (log.status != DROPPED)
-    avail = np.concatenate(
-        (log.gen_time_s[delivered] + log.delay_s[delivered], log.gen_time_s[own])
-    )
+    avail = np.concatenate((arrive, log.gen_time_s[own]))
     return avail, np.concatenate((log.gen_time_s[delivered], log.gen_time_s[own]))
 
 
@@ -186,7 +192,10 @@ class CoSimResult:
 def cosimulate(cfg: RunConfig, *, comm_only: bool = False, plants: Plants | None = None
                ) -> CoSimResult:  # fmt: skip
     """Run ``cfg``: the network alone (``comm_only``), or network and plant, open-loop when
-    no part reads the plant and closed-loop otherwise."""
+    no part reads the plant and closed-loop otherwise. Over ns-3 (``network.simulator``),
+    always closed-loop: the plant moves the radios."""
+    if cfg.network.simulator == "ns3":
+        return _ns3_cosim(cfg, comm_only, plants)
     if comm_only:
         return CoSimResult(simulate_network(cfg))
     plant = (plants or Plants(1)).get(cfg)
@@ -197,6 +206,24 @@ def cosimulate(cfg: RunConfig, *, comm_only: bool = False, plants: Plants | None
     t_steps = np.arange(plant.n_steps) * plant.timestep_s
     u_steps, age_steps = robot_commands(log, cfg, t_steps)
     return CoSimResult(log, plant, plant.simulate(u_steps, cfg.sim.trace_dt_s), age_steps)
+
+
+def start_positions_m(cfg: RunConfig) -> np.ndarray:
+    """``(N, 2)`` robot positions at the start (payload at the origin, yaw 0): where the
+    robots of a comm-only run stay."""
+    return np.array(geometry(cfg.plant, cfg.n_robots).attach_b_m, dtype=np.float64)
+
+
+def _ns3_cosim(cfg: RunConfig, comm_only: bool, plants: Plants | None) -> CoSimResult:
+    """One run over ns-3 (docs/ns3.md): comm-only with the robots at their start positions,
+    else the closed loop, the plant's positions pushed to ns-3 window by window."""
+    loop = Ns3Loop(prepare(cfg), start_positions_m(cfg))
+    try:
+        if comm_only:
+            return CoSimResult(loop.finish())
+        return _closed_loop(cfg, (plants or Plants(1)).get(cfg), loop)
+    finally:
+        loop.close()
 
 
 def _closed_loop(cfg: RunConfig, plant: Plant, loop: ReferenceLoop) -> CoSimResult:

@@ -11,7 +11,7 @@ import numpy as np
 
 from carrynet.config import RunConfig
 from carrynet.net.mac.base import packet_airtime_s
-from carrynet.net.packets import DELIVERED, DROPPED, ERASED, LATE, PacketLog
+from carrynet.net.packets import DELIVERED, DROPPED, ERASED, LATE, SENDER, PacketLog
 
 
 def step_mean(t_s: np.ndarray, v: np.ndarray, t0: float, t1: float, before: float = 0.0) -> float:
@@ -76,6 +76,8 @@ def comm_metrics(log: PacketLog, cfg: RunConfig) -> dict[str, float | int | list
     sel = _in_window(log, t0, t1)
     st = log.status[sel]
     n_total = int(st.size)
+    if log.per_receiver:  # per (packet, receiver): docs/model.md §5, "Per-receiver outcomes"
+        return _per_receiver_metrics(log, cfg, sel)
     counts = {
         name: int(np.sum(st == code))
         for name, code in (
@@ -107,6 +109,67 @@ def comm_metrics(log: PacketLog, cfg: RunConfig) -> dict[str, float | int | list
         "packets_erased": counts["erased"],
         "packets_late": counts["late"],
         "packets_dropped": counts["dropped"],
+        "loss_rate": loss_rate,
+        "mean_delay_s": mean_d,
+        "p95_delay_s": p95_d,
+        "mean_ts_s": step_mean(log.ts_time_s, log.ts_s, t0, t1, before=log.ts_s[0]),
+        "mean_dhat_s": step_mean(log.dhat_time_s, dhat, t0, t1),
+        "J_D": j_d,
+        "J_rate": j_rate,
+        "C_loss": c_loss,
+        "C_delay": c_delay,
+        "C_comm": c_loss + c_delay,
+        "J_combined": j_d + j_rate + c_loss + c_delay,
+        "airtime_s": air.tolist(),
+        "jain": jain(air),
+        "gini": gini(air),
+        "cov": cov(air),
+        "leader_stints": leader_stints(log.leaders, log.t_rot_s, t0, t1),
+    }
+
+
+def receiver_outcomes(log: PacketLog, sel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(status, delay_s)`` of every (packet, receiver) pair of the ``sel`` packets (the
+    sender of each excluded), flattened ``(K,)``; delay nan where it never arrived."""
+    st = log.rx_status[sel]
+    recv = st != SENDER
+    return st[recv], log.rx_delay_s[sel][recv]
+
+
+def _per_receiver_metrics(log: PacketLog, cfg: RunConfig, sel: np.ndarray) -> dict:
+    """:func:`comm_metrics` with loss and delay over (packet, receiver) pairs: ``loss_rate``
+    the share of pairs not delivered in time, ``mean_delay_s``/``p95_delay_s`` over the pairs
+    that arrived (late ones included, as the parametric path includes late packets). The
+    ``packets_*`` counts stay per packet (:func:`carrynet.net.ns3.loop.summarize_receivers`);
+    ``receptions_*`` count the pairs."""
+    t0, t1 = cfg.window_s
+    m = cfg.metrics
+    st = log.status[sel]
+    rx_st, rx_d = receiver_outcomes(log, sel)
+    n_pairs = int(rx_st.size)
+    n_lost = int(np.sum(rx_st != DELIVERED))
+    d = rx_d[np.isfinite(rx_d)]
+    mean_d = float(np.mean(d)) if d.size else float("nan")
+    p95_d = float(np.percentile(d, 95)) if d.size else float("nan")
+    loss_rate = n_lost / n_pairs if n_pairs else float("nan")
+    dhat = np.nan_to_num(log.dhat_s, nan=0.0)
+    viol = np.fmax(0.0, log.dhat_s - m.d_star_s) ** 2
+    j_d = m.w_d * step_mean(log.dhat_time_s, viol, t0, t1)
+    j_rate = m.w_rate * step_mean(
+        log.ts_time_s, cfg.frame_s / log.ts_s, t0, t1, before=cfg.frame_s / log.ts_s[0]
+    )
+    c_loss, c_delay = m.alpha * loss_rate, m.beta * mean_d
+    air = cfg.mac.part.impl.airtime_s(cfg.mac.params, cfg, log, sel)
+    return {
+        "packets_attempted": int(st.size),
+        "packets_delivered": int(np.sum(st == DELIVERED)),
+        "packets_erased": int(np.sum(st == ERASED)),
+        "packets_late": int(np.sum(st == LATE)),
+        "packets_dropped": int(np.sum(st == DROPPED)),
+        "receptions_expected": n_pairs,
+        "receptions_delivered": int(np.sum(rx_st == DELIVERED)),
+        "receptions_erased": int(np.sum(rx_st == ERASED)),
+        "receptions_late": int(np.sum(rx_st == LATE)),
         "loss_rate": loss_rate,
         "mean_delay_s": mean_d,
         "p95_delay_s": p95_d,

@@ -157,7 +157,9 @@ def prepare(cfg: RunConfig) -> Episode:
 
 def check_comm_only(cfg: RunConfig, comm_only: bool) -> None:
     """Refuse, before any work, a communication-only run (``comm_only``) of a sampling policy
-    that reads the plant (``reads_plant``): it needs the co-simulation. ConfigError."""
+    that reads the plant (``reads_plant``): it needs the co-simulation. ConfigError. Also
+    the network checks of :meth:`RunConfig.check_network` (simulator, profile, MAC)."""
+    cfg.check_network()
     part = lookup("sampling", cfg.sampling.policy)
     if comm_only and getattr(part.impl, "reads_plant", False):
         raise ConfigError(

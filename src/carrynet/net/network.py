@@ -101,7 +101,13 @@ def run_compiled(ep: Episode) -> PacketLog:
 
 def simulate_network(cfg: RunConfig, *, force_reference: bool = False) -> PacketLog:
     """Run the communication layer of ``cfg`` alone (no plant): the packet log. A policy
-    that reads the plant needs the co-simulation (:mod:`carrynet.cosim`) instead."""
+    that reads the plant needs the co-simulation (:mod:`carrynet.cosim`) instead, and so does
+    ns-3 (``network.simulator = "ns3"``: the robots' positions drive it)."""
+    if cfg.network.simulator != "parametric":
+        raise SimulationError(
+            f"network.simulator={cfg.network.simulator!r} runs through carrynet.cosim.cosimulate "
+            "(or carrynet.run), which gives it the robots' positions"
+        )
     return run_open_loop(prepare(cfg), force_reference=force_reference)
 
 

@@ -74,6 +74,11 @@ class MacBase:
 
     Params: ClassVar[type[Params]] = NoParams
     compiled: ClassVar[Callable[..., TxResult] | None] = None
+    #: The MAC's ns-3 form (``network.simulator = "ns3"``, docs/ns3.md): a method
+    #: ``ns3_release(ctx, consts, draws) -> (release_s, status)`` giving the time the
+    #: application hands the packet to ns-3's 802.11 (``status`` DELIVERED), or DROPPED /
+    #: ERASED for a packet it never sends. None: the MAC has no ns-3 form and is refused.
+    ns3_release: ClassVar[Callable[..., tuple[float, int]] | None] = None
 
     def constants(self, params: Params, cfg: RunConfig) -> NamedTuple:
         return NoConstants()

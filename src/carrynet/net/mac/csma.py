@@ -99,5 +99,10 @@ class Csma(MacBase):
     ) -> np.ndarray:
         return packet_airtime_s(log, cfg.n_robots, selected, params.airtime_s)
 
+    def ns3_release(self, ctx: TxContext, c: CsmaConsts, draws: np.ndarray) -> tuple[float, int]:
+        """802.11 DCF alone: the packet goes to ns-3 when it is generated; carrier sense,
+        backoff and collisions are ns-3's (this MAC's own parameters are not used)."""
+        return ctx.t_ns * 1e-9, DELIVERED
+
 
 register_mac("csma", Csma())

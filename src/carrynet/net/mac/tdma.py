@@ -151,5 +151,13 @@ class Tdma(MacBase):
         """Every row holds the run's ``(2N,)`` clock draws (``(capacity, 0)`` when off)."""
         return np.tile(clock_draws(params, cfg), (capacity, 1))
 
+    def ns3_release(self, ctx: TxContext, c: TdmaConsts, draws: np.ndarray) -> tuple[float, int]:
+        """Application-level TDMA over 802.11 broadcast: the packet goes to ns-3 at the start
+        of its sender's next slot (today's slot wait, clock offsets included); channel access
+        inside the slot is 802.11's. No ``D_q`` term: the queue is ns-3's."""
+        tx_s, _, status = slot_send(ctx.t_ns, ctx.t_ns, ctx.sender, ctx.n_robots, ctx.slot_ns,
+                                    ctx.frame_ns, c.clock, c.guard_ns, draws, 0)  # fmt: skip
+        return float(tx_s), int(status)
+
 
 register_mac("tdma", Tdma())

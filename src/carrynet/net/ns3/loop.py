@@ -1,0 +1,200 @@
+"""The episode driver: the plain reference loop (:class:`~carrynet.net.reference.ReferenceLoop`)
+with its channel replaced by ns-3.
+
+A packet is generated as today (sampling policy, leader, period); its MAC's ns-3 form
+(``ns3_release``) gives the time the application hands it to 802.11; ns-3 carries it to every
+other robot, or not. Before the loop processes its events up to a time ``t`` (a controller tick
+or the next generation), ns-3 runs up to ``t`` and each reception it recorded becomes an arrival
+event at its own time, so that ``D_hat`` is updated at each (packet, receiver) arrival, in time
+order with the ticks, exactly as in the parametric loop. Running ns-3 up to ``t`` is safe: no
+packet not yet generated can be on the air before ``t``. For a policy that may ask a tick to
+send now, ns-3 stops at every tick.
+
+Robot positions go to ns-3 when a window starts (:meth:`Ns3Loop.advance` with the plant), at
+most ``network.ns3.mobility_dt_s`` apart; comm-only runs keep the start positions.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from carrynet.errors import SimulationError
+from carrynet.net.episode import Episode
+from carrynet.net.mac.tdma import to_ns
+from carrynet.net.ns3 import runtime, topology
+from carrynet.net.packets import DELIVERED, DROPPED, ERASED, LATE, SENDER, PacketLog, TxContext
+from carrynet.net.reference import _ARRIVAL, ReferenceLoop
+
+#: After the horizon ns-3 runs this much longer (or 2 d_max if longer) for the packets still
+#: in flight; a packet that has not arrived by then counts as erased at that receiver.
+TAIL_S = 1.0
+_READ = 4096
+
+
+class Ns3Loop(ReferenceLoop):
+    """One episode over ns-3. ``positions_m``: ``(N, 2)`` robot positions at the start."""
+
+    def __init__(self, ep: Episode, positions_m: np.ndarray) -> None:
+        super().__init__(ep)
+        cfg = ep.cfg
+        n, cap = cfg.n_robots, ep.capacity
+        self.cppyy = runtime.load()
+        self.rx_delay = np.full((cap, n), np.nan)
+        self.rx_status = np.full((cap, n), ERASED, dtype=np.int8)
+        self.gen_ns = np.zeros(cap, dtype=np.int64)
+        self.n_read = 0
+        self.mob_dt_ns = to_ns(cfg.network.ns3.mobility_dt_s)
+        self.last_move_ns = 0
+        self.d_max_s = cfg.channel.d_max_s
+        self._buf = [np.zeros(_READ, dtype=np.int64) for _ in range(3)]
+        with runtime.stderr_to_log() as self.log_file:
+            try:
+                self.net = topology.build(self.cppyy, cfg, np.asarray(positions_m, float), cap)
+            except Exception as exc:  # a C++ exception from the helper or ns-3
+                raise self._failure(exc) from None
+
+    # ---- ns-3 ------------------------------------------------------------------------------
+    def _failure(self, exc: BaseException) -> runtime.Ns3Failure:
+        t = self.net.NowNs() * 1e-9 if hasattr(self, "net") else 0.0
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        return runtime.Ns3Failure(f"ns-3 failed at t={t:.3f} s ({msg}); its log: {self.log_file}")
+
+    def _run_ns3(self, t_ns: int) -> None:
+        """Run ns-3 up to ``t_ns`` and turn its new receptions into arrival events."""
+        try:
+            with runtime.stderr_to_log():
+                self.net.RunUntil(int(t_ns))
+            total = int(self.net.NReceptions())
+        except SimulationError:
+            raise
+        except Exception as exc:
+            raise self._failure(exc) from None
+        pk, rb, tn = self._buf
+        while self.n_read < total:
+            k = int(self.net.CopyReceptions(self.n_read, pk, rb, tn, _READ))
+            self.n_read += k
+            self._receive(pk[:k].copy(), rb[:k].copy(), tn[:k].copy())
+
+    def _receive(self, packet: np.ndarray, robot: np.ndarray, t_ns: np.ndarray) -> None:
+        d = (t_ns - self.gen_ns[packet]) * 1e-9
+        self.rx_delay[packet, robot] = d
+        self.rx_status[packet, robot] = np.where(d > self.d_max_s, LATE, DELIVERED)
+        for j, t, dj in zip(packet.tolist(), t_ns.tolist(), d.tolist(), strict=True):
+            self._push_arrival(t * 1e-9, j, dj)
+
+    def _push_arrival(self, t_s: float, j: int, d: float) -> None:
+        import heapq
+
+        heapq.heappush(self.events, (t_s, _ARRIVAL, j, d))
+
+    def _process_until(self, limit_ns: int) -> None:
+        while True:
+            stop = limit_ns
+            if self.triggers and self.next_tick_ns is not None:
+                stop = min(stop, self.next_tick_ns)
+            self._run_ns3(stop)
+            t_before = self.t_ns
+            super()._process_until(stop)
+            if stop >= limit_ns or self.t_ns != t_before:
+                return
+
+    # ---- packets ---------------------------------------------------------------------------
+    def _generate(self) -> None:
+        """Today's generation (leader, handover, period) with the channel left to ns-3."""
+        ep, cfg, j, t_ns = self.ep, self.ep.cfg, self.j, self.t_ns
+        if j >= ep.capacity:
+            raise SimulationError(
+                f"{ep.sampling.part.label} sent more packets than its min_period_s allows"
+            )
+        t_s = t_ns * 1e-9
+        lead = self._leader(t_ns)
+        if self.handover != "shared" and lead != self.holder:  # on leader change
+            self._hand_over(lead, t_s)
+        ctx = TxContext(t_ns, lead, j, self.period_s, cfg.n_robots, self.slot_ns,
+                        self.frame_ns, cfg.frame_s)  # fmt: skip
+        release_s, status = ep.mac.impl.ns3_release(ctx, ep.mac.consts, ep.mac.draws[j])
+        self.gen_ns[j] = t_ns
+        self.rx_status[j, lead] = SENDER
+        if status == DELIVERED:
+            self.net.ScheduleSend(lead, j, max(to_ns(release_s), t_ns))
+        else:  # never on the air: every receiver misses it
+            self.rx_status[j, :] = DROPPED if status == DROPPED else ERASED
+            self.rx_status[j, lead] = SENDER
+        if self.triggers and self.rows:  # T_s(t) on [t_prev, t_ns): the realised interval
+            self.ts_t.append(self.rows[-1][0] * 1e-9)
+            self.ts_v.append((t_ns - self.rows[-1][0]) * 1e-9)
+        tx = math.nan if status == DROPPED else release_s
+        self.rows.append((t_ns, lead, tx, math.nan, int(status)))
+        if status != DROPPED and self.window_ns[0] <= t_ns < self.window_ns[1]:
+            self.airtime_s[lead] += cfg.frame.slot_s
+        self.j += 1
+        self.t_ns += self.period_ns
+
+    # ---- driving ---------------------------------------------------------------------------
+    def advance(self, t1_ns: int, plant: Any = None) -> None:
+        """As :meth:`ReferenceLoop.advance`; a plant view moves the robots in ns-3 first (at
+        most every ``mobility_dt_s``; its ``robot_pos_m`` at the window's start)."""
+        pos = getattr(plant, "robot_pos_m", None)
+        now = int(self.net.NowNs())
+        if pos is not None and (now - self.last_move_ns >= self.mob_dt_ns or now == 0):
+            xy = np.ascontiguousarray(pos, dtype=np.float64).ravel().tolist()
+            self.net.SetRobotPositions(self.cppyy.gbl.std.vector["double"](xy))
+            self.last_move_ns = now
+        super().advance(t1_ns, plant)
+
+    def log(self, first: int = 0, *, series: bool = True) -> PacketLog:
+        """The packet log with the per-receiver outcomes so far (receptions still in flight
+        count as erased until they arrive)."""
+        base = super().log(first, series=series)
+        n = len(self.rows)
+        st, dl = self.rx_status[first:n].copy(), self.rx_delay[first:n].copy()
+        status, delay = summarize_receivers(st, dl, base.status)
+        on_air = np.array([self.net.OnAirNs(j) for j in range(first, n)], dtype=np.float64)
+        tx = np.where(on_air >= 0, on_air * 1e-9, np.nan)
+        return PacketLog(
+            gen_time_s=base.gen_time_s, sender=base.sender, tx_time_s=tx, delay_s=delay,
+            status=status, ts_time_s=base.ts_time_s, ts_s=base.ts_s,
+            dhat_time_s=base.dhat_time_s, dhat_s=base.dhat_s, leaders=base.leaders,
+            t_rot_s=base.t_rot_s, horizon_s=base.horizon_s, rx_status=st, rx_delay_s=dl,
+        )  # fmt: skip
+
+    def finish(self, plant: Any = None) -> PacketLog:
+        """Run to the horizon, then ns-3 on for the packets in flight, and free ns-3."""
+        try:
+            self.advance(self.horizon_ns, plant)
+            self._process_until(self.horizon_ns)
+            if self.triggers and self.rows and self.ts_t[-1] < self.rows[-1][0] * 1e-9:
+                self.ts_t.append(self.rows[-1][0] * 1e-9)
+                self.ts_v.append(self.period_s)
+            self._run_ns3(self.horizon_ns + to_ns(max(TAIL_S, 2 * self.d_max_s)))
+            return self.log()
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        """Free ns-3's simulation (``Simulator::Destroy``); the process keeps ns-3 loaded."""
+        net = getattr(self, "net", None)
+        if net is not None:
+            with runtime.stderr_to_log():
+                net.Destroy()
+            self.net = None
+
+
+def summarize_receivers(
+    rx_status: np.ndarray, rx_delay_s: np.ndarray, release_status: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-packet ``status`` and ``delay_s`` from the per-receiver outcomes ``(P, N)``
+    (docs/model.md §5): DROPPED when the MAC never sent it, DELIVERED when every receiver had
+    it in time, LATE when every receiver had it but some late, ERASED when some receiver never
+    had it; ``delay_s`` the last receiver's delay (nan when none received it)."""
+    recv = rx_status != SENDER
+    got = recv & ((rx_status == DELIVERED) | (rx_status == LATE))
+    all_got = np.all(got | ~recv, axis=1)
+    in_time = np.all((rx_status == DELIVERED) | ~recv, axis=1)
+    status = np.where(in_time, DELIVERED, np.where(all_got, LATE, ERASED)).astype(np.int8)
+    status[release_status == DROPPED] = DROPPED
+    d = np.where(got, rx_delay_s, -np.inf).max(axis=1, initial=-np.inf)
+    return status, np.where(np.isfinite(d), d, np.nan)

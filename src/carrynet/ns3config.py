@@ -1,0 +1,223 @@
+"""The ``[network]`` section: which network simulator runs (``parametric``, the paper's channel,
+or ``ns3``, packet-level IEEE 802.11 in ns-3) and the ns-3 options ``[network.ns3]`` with their
+load phases ``[[network.ns3.phases]]``. Validated like every section: a wrong value raises
+:class:`ConfigError` naming the field. ``docs/ns3.md`` gives every default and why.
+
+The ns-3 profiles (``nominal-ns3``, ``harsh-ns3``) are load phases as data, like the channel
+profiles of :mod:`carrynet.profiles`; they ship with the channel profile of the same name (the
+paper's phase windows, which the per-phase tables split by).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from carrynet.errors import ConfigError
+from carrynet.params import Params, coerce, did_you_mean
+from carrynet.params import param as _f
+
+#: Wi-Fi standards and, per standard, the data rates (Mbit/s) with ns-3's WifiMode name and
+#: the PHY's ChannelSettings ("" keeps the standard's default channel).
+STANDARDS: dict[str, tuple[str, dict[float, str]]] = {
+    "802.11a": (
+        "",
+        {r: f"OfdmRate{r:g}Mbps" for r in (6.0, 9.0, 12.0, 18.0, 24.0, 36.0, 48.0, 54.0)},
+    ),
+    "802.11g": (
+        "",
+        {r: f"ErpOfdmRate{r:g}Mbps" for r in (6.0, 9.0, 12.0, 18.0, 24.0, 36.0, 48.0, 54.0)},
+    ),
+    # HT, 20 MHz, long guard interval, one spatial stream: MCS 0-7
+    "802.11n": (
+        "{36, 20, BAND_5GHZ, 0}",
+        dict(
+            zip(
+                (6.5, 13.0, 19.5, 26.0, 39.0, 52.0, 58.5, 65.0),
+                (f"HtMcs{k}" for k in range(8)),
+                strict=True,
+            )
+        ),  # fmt: skip
+    ),
+}
+SIMULATORS = ("parametric", "ns3")
+FADING = ("none", "nakagami")
+
+
+@dataclass(frozen=True)
+class Ns3Phase(Params):
+    """One load phase, from ``start_s`` on: the first ``interferers`` interfering nodes offer
+    ``load_mbps`` in total (split evenly, Poisson arrivals of ``interferer_payload_bytes``)."""
+
+    _prefix = "network.ns3.phases."
+    start_s: float = _f(0.0, 0.0, None)
+    interferers: int = _f(0, 0, 64, doc="interfering nodes active in this phase")
+    load_mbps: float = _f(0.0, 0.0, 1000.0, doc="total offered load of the active interferers")
+    name: str = _f("", doc="label of the phase")
+
+
+@dataclass(frozen=True)
+class Ns3Options(Params):
+    """``[network.ns3]``: the 802.11 PHY/MAC, propagation, payload and interferers of ns-3."""
+
+    _prefix = "network.ns3."
+    standard: str = _f("802.11a", choices=tuple(STANDARDS), doc="Wi-Fi standard")
+    data_rate_mbps: float = _f(
+        6.0, 0.0, None, lo_open=True,
+        doc="PHY rate of every frame (ConstantRateWifiManager; broadcast has no rate control)",
+    )  # fmt: skip
+    tx_power_dbm: float = _f(16.0206, -30.0, 30.0, doc="robots' transmit power")
+    interferer_tx_power_dbm: float = _f(16.0206, -30.0, 30.0, doc="interferers' transmit power")
+    loss_exponent: float = _f(3.0, 1.0, 6.0, doc="log-distance path-loss exponent")
+    reference_loss_db: float = _f(46.6777, 0.0, 200.0, doc="path loss at reference_distance_m")
+    reference_distance_m: float = _f(1.0, 0.0, None, lo_open=True)
+    fading: str = _f("none", choices=FADING, doc="none, or Nakagami-m fading on top")
+    nakagami_m: float = _f(1.0, 0.5, 100.0, doc="Nakagami m (1: Rayleigh), with fading")
+    payload_bytes: int = _f(64, 12, 1400, doc="UDP payload of a robot's packet")
+    interferer_payload_bytes: int = _f(1500, 12, 2000, doc="UDP payload of an interferer frame")
+    interferer_radius_m: float = _f(
+        10.0, 0.0, None, lo_open=True,
+        doc="interferers on a circle of this radius around the team's start (no positions)",
+    )  # fmt: skip
+    #: ((x, y), ...) of the interfering nodes, m; empty: on the circle above
+    interferer_positions_m: tuple = ()
+    mobility_dt_s: float = _f(
+        0.1, 0.0, 0.1, lo_open=True, doc="robot positions pushed to ns-3 at least this often"
+    )
+    #: the load phases; empty: those of the ns-3 profile named by channel.profile
+    phases: tuple = ()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "phases", _phases(self.phases))
+        object.__setattr__(self, "interferer_positions_m", _positions(self.interferer_positions_m))
+        super().__post_init__()
+        rates = STANDARDS[self.standard][1]
+        if self.data_rate_mbps not in rates:
+            raise ConfigError(
+                f"network.ns3.data_rate_mbps={self.data_rate_mbps!r} is not a rate of "
+                f"{self.standard}: choose one of {', '.join(f'{r:g}' for r in rates)}"
+            )
+
+    @property
+    def wifi_mode(self) -> str:
+        """ns-3's WifiMode name of the data rate (``OfdmRate6Mbps``)."""
+        return STANDARDS[self.standard][1][self.data_rate_mbps]
+
+    @property
+    def channel_settings(self) -> str:
+        return STANDARDS[self.standard][0]
+
+    def to_table(self) -> dict[str, Any]:
+        out = dataclasses.asdict(self)
+        out["phases"] = [dataclasses.asdict(p) for p in self.phases]
+        out["interferer_positions_m"] = [list(p) for p in self.interferer_positions_m]
+        return out
+
+
+def _phases(items: Any) -> tuple[Ns3Phase, ...]:
+    if not isinstance(items, (list, tuple)):
+        raise ConfigError(f"network.ns3.phases: expected a list of tables, got {items!r}")
+    out = []
+    for i, item in enumerate(items):
+        prefix = f"network.ns3.phases[{i}]."
+        phase = Ns3Phase.from_table(item, prefix)
+        if out and phase.start_s <= out[-1].start_s:
+            raise ConfigError(f"{prefix}start_s={phase.start_s} must exceed the phase before's")
+        if not out and phase.start_s != 0.0:
+            raise ConfigError(f"{prefix}start_s={phase.start_s}: the first phase starts at 0")
+        out.append(phase)
+    return tuple(out)
+
+
+def _positions(items: Any) -> tuple[tuple[float, float], ...]:
+    if not isinstance(items, (list, tuple)):
+        raise ConfigError(
+            f"network.ns3.interferer_positions_m: expected [[x, y], ...], got {items!r}"
+        )
+    out = []
+    for i, p in enumerate(items):
+        ok = isinstance(p, (list, tuple)) and len(p) == 2
+        xy = [coerce(v, float) for v in p] if ok else []
+        if not ok or not all(isinstance(v, float) and math.isfinite(v) for v in xy):
+            raise ConfigError(
+                f"network.ns3.interferer_positions_m[{i}]: expected [x, y] in m, got {p!r}"
+            )
+        out.append((xy[0], xy[1]))
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class NetworkConfig(Params):
+    """``[network]``: the simulator (``parametric`` by default, today's model) and, for
+    ``ns3``, its options."""
+
+    _prefix = "network."
+    simulator: str = _f("parametric", choices=SIMULATORS, doc="parametric or ns3")
+    ns3: Any = None
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        value = {} if self.ns3 is None else self.ns3
+        if not isinstance(value, Ns3Options):
+            if isinstance(value, dict):
+                known = Ns3Options.field_names()
+                unknown = sorted(set(value) - set(known))
+                if unknown:
+                    raise ConfigError(
+                        f"unknown setting network.ns3.{unknown[0]}{did_you_mean(unknown[0], known)}"
+                        f"; it has {', '.join(sorted(known))}"
+                    )
+            value = Ns3Options.from_table(value)
+        object.__setattr__(self, "ns3", value)
+
+    def to_table(self) -> dict[str, Any]:
+        return {"simulator": self.simulator, "ns3": self.ns3.to_table()}
+
+
+def _p(start: float, n: int, load: float, name: str) -> Ns3Phase:
+    return Ns3Phase(start_s=start, interferers=n, load_mbps=load, name=name)
+
+
+#: ns-3 load profiles by name (the channel profile of the same name holds its phase windows).
+#: Values and their reasons: docs/ns3.md, "Profiles". At 802.11a 6 Mbit/s one 1500-byte
+#: interferer frame holds the medium ~2.2 ms, so the broadcast medium saturates near 5.4 Mbit/s.
+NS3_PROFILES: dict[str, tuple[Ns3Phase, ...]] = {
+    "nominal-ns3": (
+        _p(0.0, 2, 0.5, "good"),
+        _p(60.0, 4, 4.5, "congested"),
+        _p(120.0, 2, 0.5, "recovery"),
+    ),
+    "harsh-ns3": (
+        _p(0.0, 2, 1.5, "good"),
+        _p(60.0, 6, 6.0, "congested"),
+        _p(120.0, 2, 1.5, "recovery"),
+    ),
+}
+#: the parametric profile whose phase windows each ns-3 profile shares
+NS3_PROFILE_WINDOWS = {"nominal-ns3": "nominal", "harsh-ns3": "harsh"}
+
+
+def register_ns3_profile(name: str, phases: list[Ns3Phase] | tuple[Ns3Phase, ...],
+                         windows_from: str = "nominal") -> None:  # fmt: skip
+    """Make ``name`` usable as ``channel.profile`` with ``network.simulator = "ns3"``: its load
+    ``phases``, and the channel phases (windows) of the parametric profile ``windows_from``."""
+    from carrynet.profiles import PROFILES, register_profile
+
+    checked = _phases(list(phases))
+    if not checked:
+        raise ValueError("an ns-3 profile needs at least one phase")
+    NS3_PROFILES[name] = checked
+    NS3_PROFILE_WINDOWS[name] = windows_from
+    register_profile(name, PROFILES[windows_from])
+
+
+def _register_windows() -> None:
+    from carrynet.profiles import PROFILES, register_profile
+
+    for name, windows in NS3_PROFILE_WINDOWS.items():
+        register_profile(name, PROFILES[windows])
+
+
+_register_windows()
