@@ -199,25 +199,35 @@ NS3_PROFILES: dict[str, tuple[Ns3Phase, ...]] = {
 NS3_PROFILE_WINDOWS = {"nominal-ns3": "nominal", "harsh-ns3": "harsh"}
 
 
-def register_ns3_profile(name: str, phases: list[Ns3Phase] | tuple[Ns3Phase, ...],
-                         windows_from: str = "nominal") -> None:  # fmt: skip
+def register_ns3_profile(
+    name: str, phases: list[Ns3Phase] | tuple[Ns3Phase, ...], windows_from: str | None = None
+) -> None:
     """Make ``name`` usable as ``channel.profile`` with ``network.simulator = "ns3"``: its load
-    ``phases``, and the channel phases (windows) of the parametric profile ``windows_from``."""
-    from carrynet.profiles import PROFILES, register_profile
-
+    ``phases``, and as channel phases (the windows per-phase tables split by) those of the
+    parametric profile ``windows_from``, or (None) one per load phase, named after it."""
     checked = _phases(list(phases))
     if not checked:
         raise ValueError("an ns-3 profile needs at least one phase")
     NS3_PROFILES[name] = checked
-    NS3_PROFILE_WINDOWS[name] = windows_from
-    register_profile(name, PROFILES[windows_from])
+    if windows_from is not None:
+        NS3_PROFILE_WINDOWS[name] = windows_from
+    _register_windows(name)
 
 
-def _register_windows() -> None:
-    from carrynet.profiles import PROFILES, register_profile
+def _register_windows(name: str) -> None:
+    """The channel profile ``name`` of an ns-3 profile: its windows (see above)."""
+    from carrynet.profiles import PROFILES, Phase, register_profile
 
-    for name, windows in NS3_PROFILE_WINDOWS.items():
-        register_profile(name, PROFILES[windows])
+    if name in NS3_PROFILE_WINDOWS:
+        register_profile(name, PROFILES[NS3_PROFILE_WINDOWS[name]])
+        return
+    good = PROFILES["nominal"][0]  # any valid phase: ns-3 never reads its delay and loss
+    register_profile(name, [dataclasses.replace(good, start_s=p.start_s, name=p.name or f"phase{i}")
+                            for i, p in enumerate(NS3_PROFILES[name])])  # fmt: skip
 
 
-_register_windows()
+#: The corridor (scenario ``corridor``, docs/ns3.md): a constant load from interferers placed
+#: along one leg of the route; congestion comes from where the team is, not from when.
+NS3_PROFILES["corridor-ns3"] = (_p(0.0, 3, 4.5, "constant"),)
+for _name in NS3_PROFILES:
+    _register_windows(_name)

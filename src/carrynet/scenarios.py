@@ -59,6 +59,23 @@ _ALL = [
         "S2 with deterministic round-robin rotation (the paper's proposed fix)",
         {"mac.name": "tdma", "sampling.policy": "delay_aware", "leadership.policy": "round_robin"},
     ),
+    Scenario(
+        "corridor",
+        1,
+        "S1 over ns-3 carrying the payload past three interfering nodes along the route's "
+        "second leg (constant load; docs/ns3.md)",
+        {
+            "mac.name": "tdma",
+            "sampling.policy": "delay_aware",
+            "leadership.policy": "static",
+            "network.simulator": "ns3",
+            "channel.profile": "corridor-ns3",
+            # low-power radios: the interference range (~3 m) is smaller than the 5 m loop
+            "network.ns3.tx_power_dbm": -20.0,
+            "network.ns3.interferer_tx_power_dbm": -20.0,
+            "network.ns3.interferer_positions_m": [[6.5, 1.0], [6.5, 2.5], [6.5, 4.0]],
+        },
+    ),
 ]
 SCENARIOS: dict[str, Scenario] = {}
 for _s in _ALL:
