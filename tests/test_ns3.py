@@ -164,6 +164,68 @@ def test_cli_comm_only_writes_per_receiver_outcomes(ns3_stderr, tmp_path):
     assert (df["r1_status"] == "delivered").all()
 
 
+@needs_ns3
+def test_corridor_congestion_comes_from_where_the_team_is(ns3_stderr):
+    """The corridor's interferers stand beside the route's second leg (x = 6.5 m): a team
+    beside them waits longer and loses more than the same team at the start (6.5 m away)."""
+    cfg = scenario_config("corridor", overrides={"mission.n_segments": 1,
+                                                 "mission.segment_s": 6.0})  # fmt: skip
+    near = simulate_ns3(cfg, _team() + np.array([5.0, 2.5]))
+    far = simulate_ns3(cfg, _team())
+
+    def loss_delay(log):
+        recv = log.rx_status != SENDER
+        return np.mean(log.rx_status[recv] != DELIVERED), np.nanmean(log.rx_delay_s[recv])
+
+    (l_near, d_near), (l_far, d_far) = loss_delay(near), loss_delay(far)
+    assert l_near > l_far
+    assert d_near > d_far
+
+
+@needs_ns3
+def test_ns3_failure_mid_run_is_one_line_exit_1_with_the_log(ns3_stderr, monkeypatch, capsys):
+    from carrynet.net.ns3 import topology
+
+    real = topology.build
+
+    class Failing:
+        """The built episode, whose simulation fails once it passes 1 s."""
+
+        def __init__(self, ep):
+            self.ep = ep
+
+        def __getattr__(self, name):
+            return getattr(self.ep, name)
+
+        def RunUntil(self, t_ns):  # noqa: N802 - the C++ name
+            if t_ns > 1_000_000_000:
+                raise RuntimeError("simulated failure inside ns-3")
+            return self.ep.RunUntil(t_ns)
+
+    monkeypatch.setattr(topology, "build", lambda *a: Failing(real(*a)))
+    status = main(
+        [
+            "run",
+            "S0",
+            "--set",
+            "network.simulator=ns3",
+            "--profile",
+            "nominal-ns3",
+            "--comm-only",
+            "--set",
+            "mission.n_segments=1",
+            "--set",
+            "mission.segment_s=3",
+        ]
+    )
+    err = capsys.readouterr().err.strip().splitlines()
+    assert status == 1
+    assert len(err) == 1 and "ns-3 failed at t=1.0" in err[0] and "ns3-" in err[0], err
+    # the process can run the next episode (the failed one was destroyed)
+    log = simulate_ns3(_cfg("S0", n=2, seconds=1.0), np.array([[0.0, 0.0], [1.0, 0.0]]))
+    assert np.all(log.rx_status[:, 1] == DELIVERED)
+
+
 # ---- configuration (no ns-3 needed) -------------------------------------------------------
 def test_parametric_log_shares_one_fate_per_packet():
     import carrynet

@@ -306,6 +306,13 @@ class RunConfig:
                 f"channel.profile={profile!r} has no ns-3 load phases: use "
                 f"{' or '.join(sorted(NS3_PROFILES))}, or give [[network.ns3.phases]]"
             )
+        most = max(p.interferers for p in self.ns3_phases)
+        positions = self.network.ns3.interferer_positions_m
+        if positions and len(positions) < most:
+            raise ConfigError(
+                f"network.ns3.interferer_positions_m has {len(positions)} positions but a "
+                f"load phase activates {most} interferers"
+            )
         if self.sim.trace_dt_s > self.network.ns3.mobility_dt_s:
             raise ConfigError(
                 f"sim.trace_dt_s={self.sim.trace_dt_s} exceeds network.ns3.mobility_dt_s="

@@ -18,6 +18,7 @@ from typing import Any
 from carrynet.errors import ConfigError
 from carrynet.params import Params, coerce, did_you_mean
 from carrynet.params import param as _f
+from carrynet.profiles import PROFILES, register_profile
 
 #: Wi-Fi standards and, per standard, the data rates (Mbit/s) with ns-3's WifiMode name and
 #: the PHY's ChannelSettings ("" keeps the standard's default channel).
@@ -216,8 +217,6 @@ def register_ns3_profile(
 
 def _register_windows(name: str) -> None:
     """The channel profile ``name`` of an ns-3 profile: its windows (see above)."""
-    from carrynet.profiles import PROFILES, Phase, register_profile
-
     if name in NS3_PROFILE_WINDOWS:
         register_profile(name, PROFILES[NS3_PROFILE_WINDOWS[name]])
         return

@@ -39,9 +39,12 @@ class Ns3Loop(ReferenceLoop):
 
     def __init__(self, ep: Episode, positions_m: np.ndarray) -> None:
         super().__init__(ep)
+        self.net = None
+        self.cppyy = runtime.load()
+        runtime.EPISODE_LOCK.acquire()
+        self._locked = True
         cfg = ep.cfg
         n, cap = cfg.n_robots, ep.capacity
-        self.cppyy = runtime.load()
         self.rx_delay = np.full((cap, n), np.nan)
         self.rx_status = np.full((cap, n), ERASED, dtype=np.int8)
         self.gen_ns = np.zeros(cap, dtype=np.int64)
@@ -54,11 +57,12 @@ class Ns3Loop(ReferenceLoop):
             try:
                 self.net = topology.build(self.cppyy, cfg, np.asarray(positions_m, float), cap)
             except Exception as exc:  # a C++ exception from the helper or ns-3
+                self.close()
                 raise self._failure(exc) from None
 
     # ---- ns-3 ------------------------------------------------------------------------------
     def _failure(self, exc: BaseException) -> runtime.Ns3Failure:
-        t = self.net.NowNs() * 1e-9 if hasattr(self, "net") else 0.0
+        t = self.net.NowNs() * 1e-9 if self.net is not None else 0.0
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         return runtime.Ns3Failure(f"ns-3 failed at t={t:.3f} s ({msg}); its log: {self.log_file}")
 
@@ -176,11 +180,15 @@ class Ns3Loop(ReferenceLoop):
 
     def close(self) -> None:
         """Free ns-3's simulation (``Simulator::Destroy``); the process keeps ns-3 loaded."""
-        net = getattr(self, "net", None)
-        if net is not None:
-            with runtime.stderr_to_log():
-                net.Destroy()
-            self.net = None
+        net, self.net = self.net, None
+        try:
+            if net is not None:
+                with runtime.stderr_to_log():
+                    net.Destroy()
+        finally:
+            if self._locked:
+                self._locked = False
+                runtime.EPISODE_LOCK.release()
 
 
 def summarize_receivers(

@@ -15,6 +15,7 @@ import importlib.util
 import os
 import sys
 import tempfile
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -27,6 +28,8 @@ _HELPER = Path(__file__).with_name("helper.cc")
 #: Per process: the cppyy module once ns-3 and the helper are loaded (ns-3 cannot be
 #: unloaded or loaded twice, so this one piece of state lives in the module).
 _LOADED: dict[str, Any] = {}
+#: ns-3's simulator is one per process: episodes in one process run one at a time.
+EPISODE_LOCK = threading.Lock()
 
 
 class Ns3Failure(SimulationError):

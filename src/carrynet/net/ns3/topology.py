@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from carrynet.config import RunConfig
+from carrynet.errors import ConfigError
 from carrynet.net.mac.tdma import to_ns
 from carrynet.rng import stream
 
@@ -27,8 +28,6 @@ def interferer_positions_m(cfg: RunConfig, centre_m: np.ndarray) -> np.ndarray:
     if o.interferer_positions_m:
         pos = np.array(o.interferer_positions_m, dtype=np.float64).reshape(-1, 2)
         if pos.shape[0] < m:
-            from carrynet.errors import ConfigError
-
             raise ConfigError(
                 f"network.ns3.interferer_positions_m has {pos.shape[0]} positions but a phase "
                 f"activates {m} interferers"
