@@ -183,9 +183,12 @@ def test_corridor_congestion_comes_from_where_the_team_is(ns3_stderr):
 
 
 @needs_ns3
-def test_ns3_failure_mid_run_is_one_line_exit_1_with_the_log(ns3_stderr, monkeypatch, capsys):
+def test_ns3_failure_mid_run_is_one_line_exit_1_with_the_log(
+    ns3_stderr, monkeypatch, capsys, tmp_path
+):
     from carrynet.net.ns3 import topology
 
+    monkeypatch.setenv("CARRYNET_LOG_DIR", str(tmp_path))
     real = topology.build
 
     class Failing:
@@ -220,7 +223,9 @@ def test_ns3_failure_mid_run_is_one_line_exit_1_with_the_log(ns3_stderr, monkeyp
     )
     err = capsys.readouterr().err.strip().splitlines()
     assert status == 1
-    assert len(err) == 1 and "ns-3 failed at t=1.0" in err[0] and "ns3-" in err[0], err
+    assert len(err) == 1, err
+    assert err[0].startswith("carrynet: run failed: ns-3 failed at t=0.9"), err
+    assert err[0].endswith(f"its log: {tmp_path / f'ns3-{os.getpid()}.log'}"), err
     # the process can run the next episode (the failed one was destroyed)
     log = simulate_ns3(_cfg("S0", n=2, seconds=1.0), np.array([[0.0, 0.0], [1.0, 0.0]]))
     assert np.all(log.rx_status[:, 1] == DELIVERED)
