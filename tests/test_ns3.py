@@ -227,6 +227,7 @@ def test_ns3_failure_mid_run_is_one_line_exit_1_with_the_log(
     assert err[0].startswith("carrynet: run failed: ns-3 failed at t=0.9"), err
     assert err[0].endswith(f"its log: {tmp_path / f'ns3-{os.getpid()}.log'}"), err
     # the process can run the next episode (the failed one was destroyed)
+    monkeypatch.undo()
     log = simulate_ns3(_cfg("S0", n=2, seconds=1.0), np.array([[0.0, 0.0], [1.0, 0.0]]))
     assert np.all(log.rx_status[:, 1] == DELIVERED)
 
