@@ -150,6 +150,46 @@ def test_a_follower_out_of_range_loses_what_the_others_receive(ns3_stderr):
 
 
 @needs_ns3
+def test_dhat_is_updated_at_each_reception(ns3_stderr):
+    """FF+PI's D_hat takes one EWMA step per (packet, receiver) arrival, in time order."""
+    cfg = _cfg("S1", n=4, seconds=3.0, **{"channel.profile": "nominal-ns3"})
+    log = simulate_ns3(cfg, _team())
+    arrivals = (log.gen_time_s[:, None] + log.rx_delay_s)[log.rx_status != SENDER]
+    arrivals = np.sort(arrivals[arrivals <= cfg.horizon_s])
+    assert log.dhat_s.size == arrivals.size >= 3 * log.n_packets - 3  # N-1 = 3 receivers each
+    np.testing.assert_allclose(log.dhat_time_s, arrivals, rtol=0, atol=1e-9)
+    alpha, d = cfg.sampling.alpha_l, np.sort(log.rx_delay_s[log.rx_status != SENDER])
+    assert log.dhat_s[0] == pytest.approx(log.rx_delay_s[0, 1])  # the first estimate
+    assert 0 < alpha < 1 and np.all((log.dhat_s >= d.min()) & (log.dhat_s <= d.max()))
+
+
+@pytest.mark.parametrize(
+    ("scenario", "over"),
+    [("S1", {"sampling.policy": "event_triggered"}), ("S2", {"leadership.policy":
+                                                              "airtime_deficit"})],
+)  # fmt: skip
+@needs_ns3
+def test_closed_loop_policies_run_on_ns3_arrivals_with_the_plant(ns3_stderr, scenario, over):
+    import carrynet
+
+    res = carrynet.run(
+        scenario,
+        profile="nominal-ns3",
+        overrides={
+            "network.simulator": "ns3",
+            "mission.n_segments": 1,
+            "mission.segment_s": 2.0,
+            **over,
+        },
+    )
+    log = res.log
+    assert log.per_receiver and res.summary["receptions_delivered"] > 0
+    assert res.summary["loss_rate"] == 0.0  # a quiet medium, robots within 1.2 m
+    # the plant moved the team: robot 0 has left its start by ~0.5 m/s * 2 s
+    assert res.trace["r0_x_m"].iloc[-1] - res.trace["r0_x_m"].iloc[0] > 0.3
+
+
+@needs_ns3
 def test_cli_comm_only_writes_per_receiver_outcomes(ns3_stderr, tmp_path):
     import pandas as pd
 
