@@ -16,12 +16,13 @@ most ``network.ns3.mobility_dt_s`` apart; comm-only runs keep the start position
 
 from __future__ import annotations
 
+import heapq
 import math
 from typing import Any
 
 import numpy as np
 
-from carrynet.errors import SimulationError
+from carrynet.errors import CarrynetError, SimulationError
 from carrynet.net.episode import Episode
 from carrynet.net.mac.tdma import to_ns
 from carrynet.net.ns3 import runtime, topology
@@ -39,26 +40,32 @@ class Ns3Loop(ReferenceLoop):
 
     def __init__(self, ep: Episode, positions_m: np.ndarray) -> None:
         super().__init__(ep)
-        self.net = None
+        self.net: Any = None
+        self._log: Any = None
+        self._locked = False
+        self.log_file = runtime.log_path()
         self.cppyy = runtime.load()
         runtime.EPISODE_LOCK.acquire()
         self._locked = True
-        cfg = ep.cfg
-        n, cap = cfg.n_robots, ep.capacity
-        self.rx_delay = np.full((cap, n), np.nan)
-        self.rx_status = np.full((cap, n), ERASED, dtype=np.int8)
-        self.gen_ns = np.zeros(cap, dtype=np.int64)
-        self.n_read = 0
-        self.mob_dt_ns = to_ns(cfg.network.ns3.mobility_dt_s)
-        self.last_move_ns = 0
-        self.d_max_s = cfg.channel.d_max_s
-        self._buf = [np.zeros(_READ, dtype=np.int64) for _ in range(3)]
-        with runtime.stderr_to_log() as self.log_file:
-            try:
+        try:
+            cfg = ep.cfg
+            n, cap = cfg.n_robots, ep.capacity
+            self.rx_delay = np.full((cap, n), np.nan)
+            self.rx_status = np.full((cap, n), ERASED, dtype=np.int8)
+            self.gen_ns = np.zeros(cap, dtype=np.int64)
+            self.n_read = 0
+            self.mob_dt_ns = to_ns(cfg.network.ns3.mobility_dt_s)
+            self.last_move_ns = 0
+            self.d_max_s = cfg.channel.d_max_s
+            self._buf = [np.zeros(_READ, dtype=np.int64) for _ in range(3)]
+            self._log = open(self.log_file, "ab")  # noqa: SIM115 - closed in close()
+            with runtime.stderr_to_log(self._log):
                 self.net = topology.build(self.cppyy, cfg, np.asarray(positions_m, float), cap)
-            except Exception as exc:  # a C++ exception from the helper or ns-3
-                self.close()
-                raise self._failure(exc) from None
+        except Exception as exc:  # a C++ exception from the helper or ns-3
+            self.close()
+            if isinstance(exc, CarrynetError):
+                raise
+            raise self._failure(exc) from None
 
     # ---- ns-3 ------------------------------------------------------------------------------
     def _failure(self, exc: BaseException) -> runtime.Ns3Failure:
@@ -69,7 +76,7 @@ class Ns3Loop(ReferenceLoop):
     def _run_ns3(self, t_ns: int) -> None:
         """Run ns-3 up to ``t_ns`` and turn its new receptions into arrival events."""
         try:
-            with runtime.stderr_to_log():
+            with runtime.stderr_to_log(self._log):
                 self.net.RunUntil(int(t_ns))
             total = int(self.net.NReceptions())
         except SimulationError:
@@ -90,8 +97,6 @@ class Ns3Loop(ReferenceLoop):
             self._push_arrival(t * 1e-9, j, dj)
 
     def _push_arrival(self, t_s: float, j: int, d: float) -> None:
-        import heapq
-
         heapq.heappush(self.events, (t_s, _ARRIVAL, j, d))
 
     def _process_until(self, limit_ns: int) -> None:
@@ -183,9 +188,11 @@ class Ns3Loop(ReferenceLoop):
         net, self.net = self.net, None
         try:
             if net is not None:
-                with runtime.stderr_to_log():
+                with runtime.stderr_to_log(self._log):
                     net.Destroy()
         finally:
+            if self._log is not None and not self._log.closed:
+                self._log.close()
             if self._locked:
                 self._locked = False
                 runtime.EPISODE_LOCK.release()

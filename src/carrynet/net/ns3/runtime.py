@@ -65,16 +65,18 @@ def log_path() -> Path:
 
 
 @contextlib.contextmanager
-def stderr_to_log() -> Iterator[Path]:
-    """File descriptor 2 (C and C++ writes) appended to :func:`log_path` inside the block."""
-    path = log_path()
+def stderr_to_log(log: Any = None) -> Iterator[Path]:
+    """File descriptor 2 (C and C++ writes) appended to :func:`log_path` inside the block
+    (to the open binary file ``log`` when given: no open per block)."""
     sys.stderr.flush()
     saved = os.dup(2)
     try:
-        with open(path, "ab") as log:
+        with contextlib.ExitStack() as stack:
+            if log is None:
+                log = stack.enter_context(open(log_path(), "ab"))
             os.dup2(log.fileno(), 2)
             try:
-                yield path
+                yield Path(log.name)
             finally:
                 with contextlib.suppress(Exception):
                     sys.stderr.flush()
