@@ -221,6 +221,12 @@ class Episode {
 
     int64_t NReceptions() { return (int64_t)rxPacket.size(); }
 
+    // Copy the PHY start (ns, -1 if never on the air) of packets [from, from + n) into out.
+    void CopyOnAir(int64_t from, int64_t n, int64_t* out)
+    {
+        for (int64_t k = 0; k < n; ++k) out[k] = OnAirNs(from + k);
+    }
+
     int64_t OnAirNs(int64_t packet)
     {
         return packet < (int64_t)onAirNs.size() ? onAirNs[packet] : -1;

@@ -161,7 +161,9 @@ class Ns3Loop(ReferenceLoop):
         n = len(self.rows)
         st, dl = self.rx_status[first:n].copy(), self.rx_delay[first:n].copy()
         status, delay = summarize_receivers(st, dl, base.status)
-        on_air = np.array([self.net.OnAirNs(j) for j in range(first, n)], dtype=np.float64)
+        on_air = np.zeros(n - first, dtype=np.int64)
+        if n > first:
+            self.net.CopyOnAir(first, n - first, on_air)
         tx = np.where(on_air >= 0, on_air * 1e-9, np.nan)
         return PacketLog(
             gen_time_s=base.gen_time_s, sender=base.sender, tx_time_s=tx, delay_s=delay,
