@@ -283,7 +283,8 @@ def test_parametric_log_shares_one_fate_per_packet():
     assert np.all(st[np.arange(log.n_packets), log.sender] == SENDER)
     others = st[log.sender != 1][:, 1]
     np.testing.assert_array_equal(others, log.status[log.sender != 1])
-    assert {"r3_status", "r3_delay_s"} <= set(res.packets.columns)
+    assert {"r3_status", "r3_delay_s"} <= set(log.to_frame(4).columns)  # what --packets writes
+    assert "r3_status" not in res.packets.columns
 
 
 @pytest.mark.parametrize(

@@ -34,8 +34,9 @@ class RunResult:
 
     @property
     def packets(self) -> pd.DataFrame:
-        """One row per packet with each robot's outcome (see :meth:`PacketLog.to_frame`)."""
-        return self.log.to_frame(self.config.n_robots)
+        """One row per packet (see :meth:`PacketLog.to_frame`; each robot's outcome too when
+        the log has per-receiver outcomes, as over ns-3)."""
+        return self.log.to_frame()
 
     @property
     def summary_frame(self) -> pd.DataFrame:

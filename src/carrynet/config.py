@@ -147,9 +147,10 @@ class ChannelConfig(_PartSection):
             )
         if self.phases is None:
             if self.profile not in PROFILES:
+                plain = sorted(set(PROFILES) - set(NS3_PROFILES))
                 raise ConfigError(
-                    f"channel.profile={self.profile!r} is not one of "
-                    f"{', '.join(sorted(PROFILES))} (or give channel.phases)"
+                    f"channel.profile={self.profile!r} is not one of {', '.join(plain)} (or "
+                    f"give channel.phases; with ns-3: {', '.join(sorted(NS3_PROFILES))})"
                 )
             object.__setattr__(self, "phases", profile_phases(self.profile))
         starts = [p.start_s for p in self.phases]

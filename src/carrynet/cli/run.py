@@ -123,7 +123,7 @@ def run(
     if trace is not None:
         res.trace.to_parquet(trace, index=False)
     if packets is not None:
-        res.packets.to_parquet(packets, index=False)
+        res.log.to_frame(res.config.n_robots).to_parquet(packets, index=False)  # per receiver
     if json_out is not None:
         write_json(res.summary, json_out)
     if json_out != "-":
