@@ -34,7 +34,8 @@ class RunResult:
 
     @property
     def packets(self) -> pd.DataFrame:
-        """One row per packet (see :meth:`PacketLog.to_frame`)."""
+        """One row per packet (see :meth:`PacketLog.to_frame`; each robot's outcome too when
+        the log has per-receiver outcomes, as over ns-3)."""
         return self.log.to_frame()
 
     @property
