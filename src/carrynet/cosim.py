@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from carrynet import mission
+from carrynet import closedloop, mission
 from carrynet.config import RunConfig
 from carrynet.metrics import (
     comm_metrics,
@@ -183,15 +183,20 @@ class CoSimResult:
     age_steps: np.ndarray | None = None
 
 
-def cosimulate(cfg: RunConfig, *, comm_only: bool = False, plants: Plants | None = None
-               ) -> CoSimResult:  # fmt: skip
+def cosimulate(cfg: RunConfig, *, comm_only: bool = False, plants: Plants | None = None,
+               reference: bool = False) -> CoSimResult:  # fmt: skip
     """Run ``cfg``: the network alone (``comm_only``), or network and plant, open-loop when
-    no part reads the plant and closed-loop otherwise."""
+    no part reads the plant and closed-loop otherwise: compiled
+    (:mod:`carrynet.closedloop`) when every part has a compiled form, else (or with
+    ``reference``) the plain closed loop, the reference."""
     if comm_only:
         return CoSimResult(simulate_network(cfg))
     plant = (plants or Plants(1)).get(cfg)
     ep = prepare(cfg)
     if ep.reads_plant:
+        if not reference and closedloop.supported(ep, plant):
+            log, trace, ages = closedloop.CompiledClosedLoop(cfg, plant, ep).finish()
+            return CoSimResult(log, plant, trace, ages)
         return _closed_loop(cfg, plant, ReferenceLoop(ep))
     log = run_open_loop(ep)  # the episode prepared above: its draws are made once
     t_steps = np.arange(plant.n_steps) * plant.timestep_s

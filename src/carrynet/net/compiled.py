@@ -124,6 +124,30 @@ def sampling_cfunc(fn: Callable, consts_type: type) -> Any:
 
 
 @functools.cache
+def closed_sampling_cfunc(tick_fn: Callable, send_fn: Callable, consts_type: type) -> Any:
+    """Wrap a plant-reading policy's ``compiled_closed`` pair for the compiled closed loop:
+    ``tick_fn(t_s, dhat_s, state: (S,), c, view: (V,)) -> period_s`` and ``send_fn(t_s,
+    last_sent_s, state, c, view) -> bool`` (``view``: :mod:`carrynet.net.view`). The loop
+    passes ``args = [t_s, dhat_s or last_sent_s, S, mode, V]`` (mode 0: tick, ``out[0] =
+    period_s``; mode 1: send now?, returned as 1 or 0) and the view in the ``draws`` slot."""
+    unpack, nc = unpacker(consts_type), _n_consts(consts_type)
+
+    @cfunc(SIGNATURE)
+    def wrapper(args, consts, view, state, out):  # pragma: no cover - compiled
+        a = carray(args, N_ARGS)
+        st = carray(state, int64(a[2]))
+        v = carray(view, int64(a[4]))
+        c = unpack(carray(consts, nc))
+        if a[3] == 0.0:
+            o = carray(out, N_OUT)
+            o[0] = tick_fn(a[0], a[1], st, c, v)
+            return 0
+        return int64(1) if send_fn(a[0], a[1], st, c, v) else int64(0)
+
+    return wrapper
+
+
+@functools.cache
 def loss_cfunc(fn: Callable, consts_type: type) -> Any:
     """Wrap ``fn(j, erase_u, p_phase, state: (S,), c: consts_type, draws: (K,)) -> bool``
     (True: erased). The kernel passes ``args = [j, erase_u, p_phase, S, K]`` and the

@@ -17,6 +17,11 @@ tick (command ages advanced to the tick); the leader is assumed to know it witho
 loss (an idealised feedback, [A16]). The policy runs in the plain loop (it reads the plant and
 triggers packets), so always with the plant; its ``T_s(t)`` series is the realised interval
 between packets (docs/model.md §2).
+
+The plain closed loop runs :func:`send_rule` (Python); the compiled one
+(:mod:`carrynet.closedloop`) runs ``compiled_closed``, the same arithmetic as ``@njit``
+functions reading the plant from the view array of :mod:`carrynet.net.view` (the tests check
+that both loops give the same packets).
 """
 
 from __future__ import annotations
@@ -26,10 +31,12 @@ from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
+from numba import njit
 
 from carrynet.config import RunConfig
 from carrynet.errors import ConfigError
 from carrynet.net.sampling import SamplingBase, register_sampling
+from carrynet.net.view import command_ages_nb, formation_errors_nb
 from carrynet.params import Params, param
 
 
@@ -73,18 +80,82 @@ def command_segment(t_s: float, segment_s: float, n_segments: int) -> int:
     return min(max(int(math.floor(t_s / segment_s)), 0), n_segments - 1)
 
 
+def _max_plus(x: np.ndarray, add: float) -> float:
+    """``max(x + add)`` over ``x (N,)`` (nan if any entry is nan, as ``np.max``)."""
+    out = -math.inf
+    for i in range(x.shape[0]):
+        v = x[i] + add
+        if v != v:
+            return v
+        if v > out:
+            out = v
+    return out
+
+
+def rule_fires(t_s: float, view_time_s: float, ages_s: np.ndarray, errors_m: np.ndarray,
+               c: EventConsts) -> bool:  # fmt: skip
+    """True when a follower's command age at ``t_s`` (the view's ``ages_s (N,)``, advanced by
+    the time since the view at ``view_time_s``) exceeds ``age_threshold_s``, or a robot's
+    formation error (``errors_m (N,)``) exceeds ``error_threshold_m`` (a threshold of 0: that
+    rule is off)."""
+    if c.age_threshold_s > 0 and _max_plus(ages_s, t_s - view_time_s) > c.age_threshold_s:
+        return True
+    return c.error_threshold_m > 0 and _max_plus(errors_m, 0.0) > c.error_threshold_m
+
+
+def send_rule(t_s: float, last_sent_s: float, c: EventConsts, view_time_s: float,
+              ages_s: np.ndarray, errors_m: np.ndarray, has_view: bool) -> bool:  # fmt: skip
+    """The policy's answer after the tick at ``t_s``: send at the first tick, at a command
+    change, and when a plant rule fires at least ``min_gap_s`` after the last packet."""
+    if not math.isfinite(last_sent_s):  # nothing sent yet
+        return True
+    if c.on_command_change and command_segment(t_s, c.segment_s, c.n_segments) != command_segment(
+        last_sent_s, c.segment_s, c.n_segments
+    ):
+        return True
+    if t_s - last_sent_s < c.min_gap_s - 1e-12:
+        return False
+    return has_view and rule_fires(t_s, view_time_s, ages_s, errors_m, c)
+
+
 def plant_rule_fires(t_s: float, plant: Any, c: EventConsts) -> bool:
-    """True when a follower's command age at ``t_s`` (the view's, advanced by the time since
-    the view) exceeds ``age_threshold_s``, or a robot's formation error exceeds
-    ``error_threshold_m`` (a threshold of 0: that rule is off)."""
+    """:func:`rule_fires` on a :class:`~carrynet.cosim.PlantView` (False without one)."""
     if plant is None:
         return False
-    if c.age_threshold_s > 0:
-        age = np.asarray(plant.command_age_s) + (t_s - plant.time_s)
-        if float(np.max(age)) > c.age_threshold_s:
-            return True
-    err_m = float(np.max(plant.formation_error_m))
-    return c.error_threshold_m > 0 and err_m > c.error_threshold_m
+    ages = np.asarray(plant.command_age_s, dtype=np.float64).ravel()
+    errors = np.asarray(plant.formation_error_m, dtype=np.float64).ravel()
+    return rule_fires(t_s, float(plant.time_s), ages, errors, c)
+
+
+_max_plus_nb = njit(cache=True)(_max_plus)
+command_segment_nb = njit(cache=True)(command_segment)
+
+
+@njit(cache=True)
+def _rule_fires_nb(t_s, view_time_s, ages_s, errors_m, c):
+    if c.age_threshold_s > 0 and _max_plus_nb(ages_s, t_s - view_time_s) > c.age_threshold_s:
+        return True
+    return c.error_threshold_m > 0 and _max_plus_nb(errors_m, 0.0) > c.error_threshold_m
+
+
+@njit(cache=True)
+def event_tick_nb(t_s, dhat_s, state, c, view):
+    """The compiled tick: the period in force, ``state[0]``."""
+    return state[0]
+
+
+@njit(cache=True)
+def event_send_now_nb(t_s, last_sent_s, state, c, view):
+    """:func:`send_rule` compiled, on the view array (:mod:`carrynet.net.view`)."""
+    if not np.isfinite(last_sent_s):
+        return True
+    if c.on_command_change and command_segment_nb(
+        t_s, c.segment_s, c.n_segments
+    ) != command_segment_nb(last_sent_s, c.segment_s, c.n_segments):
+        return True
+    if t_s - last_sent_s < c.min_gap_s - 1e-12:
+        return False
+    return _rule_fires_nb(t_s, view[0], command_ages_nb(view), formation_errors_nb(view), c)
 
 
 class EventTriggered(SamplingBase):
@@ -94,6 +165,8 @@ class EventTriggered(SamplingBase):
     Params = EventParams
     reads_plant = True
     triggers = True
+    #: ``(tick, send_now)`` on the view array, for the compiled closed loop
+    compiled_closed = (event_tick_nb, event_send_now_nb)
 
     def tick_s(self, params: EventParams, cfg: RunConfig) -> float:
         return params.tick_s
@@ -136,16 +209,12 @@ class EventTriggered(SamplingBase):
         return float(state[0])
 
     def send_now(self, t_s, last_sent_s, state, consts, plant=None) -> bool:
-        c = consts
-        if not math.isfinite(last_sent_s):  # nothing sent yet
-            return True
-        if c.on_command_change and command_segment(
-            t_s, c.segment_s, c.n_segments
-        ) != command_segment(last_sent_s, c.segment_s, c.n_segments):
-            return True
-        if t_s - last_sent_s < c.min_gap_s - 1e-12:
-            return False
-        return plant_rule_fires(t_s, plant, c)
+        if plant is None:
+            empty = np.zeros(0)
+            return send_rule(t_s, last_sent_s, consts, 0.0, empty, empty, False)
+        ages = np.asarray(plant.command_age_s, dtype=np.float64).ravel()
+        errors = np.asarray(plant.formation_error_m, dtype=np.float64).ravel()
+        return send_rule(t_s, last_sent_s, consts, float(plant.time_s), ages, errors, True)
 
 
 register_sampling("event_triggered", EventTriggered())

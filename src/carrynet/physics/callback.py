@@ -265,10 +265,16 @@ def _compile(lay: Layout):
 
 
 @functools.cache
+def layout() -> Layout:
+    """This process's :class:`Layout` (probed once)."""
+    return probe_layout()
+
+
+@functools.cache
 def passive():
     """The compiled callback, built on first use (about 0.2 s) and kept for the process:
     MuJoCo holds only its address, so a reference must live as long as it may be called."""
-    return _compile(probe_layout())
+    return _compile(layout())
 
 
 # ---- installing -------------------------------------------------------------------------------

@@ -8,7 +8,7 @@ convention is that module's.
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -202,6 +202,21 @@ class _CallbackRun(PlantRun):
             self._ctx.set_commands(None, 0)
         self.steps_done += k
         self._check(k0 + k)
+
+    def drive(self, fn: Callable[[callback.Context, mujoco.MjData], int]) -> None:
+        """Let compiled code step this run: ``fn(ctx, data)`` runs with the callback attached
+        to this run's ``MjData`` and context (trace bound; it sets its own command table
+        and calls ``mj_step`` / ``mj_forward`` itself) and returns the steps done by then.
+        Afterwards the run stands there, checked as after :meth:`step` (``PlantDiverged``)."""
+        with _captured_mujoco_warnings() as warnings:
+            try:
+                with callback.attached(self._data, self._ctx):
+                    k_end = int(fn(self._ctx, self._data))
+            finally:
+                self._ctx.set_commands(None, 0)
+        self._warnings.extend(warnings)
+        self.steps_done = k_end
+        self._check(k_end)
 
     def _check(self, k_end: int) -> None:
         """Raise :class:`PlantDiverged` for the first bad state the callback recorded, or when

@@ -1,0 +1,497 @@
+"""The compiled event loop, advanced in windows: the plain loop of :mod:`carrynet.net.reference`
+(its event order, its "send now" and its series) with the parts as function pointers and the
+whole state in arrays, so that compiled code can run it window by window with a plant view
+and pause anywhere (:mod:`carrynet.closedloop`).
+
+Same model, same order as the plain loop (``tests/test_closedloop.py`` checks them packet for
+packet):
+
+1. at equal times an arrival comes before a tick, and both before a generation;
+2. after a tick a policy that ``triggers`` may answer "send now": the next packet is then
+   generated at the tick, and the one after it a period later; its ``T_s`` series is the
+   realised interval between packets;
+3. with ``leadership.handover`` other than ``shared`` each robot has its own controller state
+   (sampling state, period, ``D_hat``), swapped at a new leader's first packet;
+4. a dynamic leadership policy decides at the first generation of each frame.
+
+The sampling policy is called through :func:`carrynet.net.compiled.closed_sampling_cfunc`
+(mode 0: tick, mode 1: send now?) with the view array of :mod:`carrynet.net.view`.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from carrynet.config import HANDOVER_MODES
+from carrynet.errors import SimulationError
+from carrynet.net.channel import base_delay_s_nb, phase_index_nb
+from carrynet.net.compiled import (
+    N_ARGS,
+    N_OUT,
+    NoConstants,
+    closed_sampling_cfunc,
+    leadership_cfunc,
+    loss_cfunc,
+    mac_cfunc,
+    pack,
+)
+from carrynet.net.episode import Episode
+from carrynet.net.kernel import _earliest
+from carrynet.net.leadership import keep_leader
+from carrynet.net.mac.tdma import to_ns
+from carrynet.net.packets import DROPPED, ERASED, LATE, PacketLog
+from carrynet.net.sampling import ewma_nb
+
+# integer state: next generation (ns), packets, period (ns), next tick (ns), pending arrivals,
+# the robot whose controller state is live, a dynamic policy's leader and last frame, series
+# lengths, error code
+T_NS, N_PK, PER_NS, NEXT_TICK, NPEND, HOLDER, LEAD_NOW, LAST_E, N_TS, N_DH, ERR = range(11)
+N_ISTATE = 11
+# float state: period (s), D_hat; an error's value and time
+PER_S, DHAT, ERR_V, ERR_T = range(4)
+N_FSTATE = 4
+#: Error codes (``ist[ERR]``): packet capacity exceeded, a period below 1 ns, a leader out of
+#: range.
+ERR_CAPACITY, ERR_PERIOD, ERR_LEADER = 1, 2, 3
+
+
+class LoopParams(NamedTuple):
+    """The episode's fixed numbers (ns where exact); ``tick_ns = 0``: the policy never ticks;
+    ``handover`` indexes :data:`carrynet.config.HANDOVER_MODES`; ``lead_dynamic``: 1 when a
+    dynamic leadership policy decides at the first generation of each frame (``trot_ns``)."""
+
+    horizon_ns: int
+    frame_ns: int
+    slot_ns: int
+    trot_ns: int
+    n_robots: int
+    frame_s: float
+    slot_s: float
+    d_max_s: float
+    alpha_l: float
+    period0_s: float
+    tick_ns: int
+    handover: int
+    lead_dynamic: int
+    win0_ns: int
+    win1_ns: int
+    triggers: int
+
+
+class LoopArrays(NamedTuple):
+    """The loop's state and inputs: ``ist (11,)`` int64, ``fst (4,)``; the packet rows
+    ``(P,)``; pending arrivals ``(P,)``; the ``T_s`` and ``D_hat`` series; the sampling state
+    ``(S,)``, its initial copy and the per-robot copies ``(N, S)``, periods and ``D_hat``
+    ``(N,)``; the airtime ``(N,)``; the leaders ``(E,)``; the phase table; the channel draws
+    ``(P,)``; each part's packed constants, draws and state; scratch ``args (10,)``,
+    ``out (4,)``."""
+
+    ist: np.ndarray
+    fst: np.ndarray
+    gen_ns: np.ndarray
+    sender: np.ndarray
+    tx_s: np.ndarray
+    delay_s: np.ndarray
+    status: np.ndarray
+    pend_t: np.ndarray
+    pend_d: np.ndarray
+    pend_j: np.ndarray
+    ts_t: np.ndarray
+    ts_v: np.ndarray
+    dh_t: np.ndarray
+    dh_v: np.ndarray
+    samp_state: np.ndarray
+    st_init: np.ndarray
+    st_all: np.ndarray
+    per_all: np.ndarray
+    dh_all: np.ndarray
+    air: np.ndarray
+    leaders: np.ndarray
+    phase_start: np.ndarray
+    jit_lo: np.ndarray
+    jit_hi: np.ndarray
+    exp_mean: np.ndarray
+    p_erase: np.ndarray
+    exp_std: np.ndarray
+    jitter_u: np.ndarray
+    erase_u: np.ndarray
+    mac_consts: np.ndarray
+    mac_draws: np.ndarray
+    loss_consts: np.ndarray
+    loss_draws: np.ndarray
+    loss_state: np.ndarray
+    samp_consts: np.ndarray
+    lead_consts: np.ndarray
+    lead_state: np.ndarray
+    args: np.ndarray
+    out: np.ndarray
+
+
+@njit(cache=True)
+def _ts(a, t_s, v):
+    n = a.ist[N_TS]
+    a.ts_t[n] = t_s
+    a.ts_v[n] = v
+    a.ist[N_TS] = n + 1
+
+
+@njit(cache=True)
+def _dh(a, t_s, v):
+    n = a.ist[N_DH]
+    a.dh_t[n] = t_s
+    a.dh_v[n] = v
+    a.ist[N_DH] = n + 1
+
+
+@njit(cache=True)
+def _to_ns(t_s):
+    return np.int64(np.round(t_s * 1e9))
+
+
+@njit(cache=True)
+def _arrive(kp, a, k):
+    """Pending arrival ``k`` happens: it updates ``D_hat`` (its sender's when the states are
+    per robot) and leaves the pending set."""
+    ist, fst = a.ist, a.fst
+    t_ev, d, j = a.pend_t[k], a.pend_d[k], a.pend_j[k]
+    npend = ist[NPEND] - 1
+    a.pend_t[k] = a.pend_t[npend]
+    a.pend_d[k] = a.pend_d[npend]
+    a.pend_j[k] = a.pend_j[npend]
+    ist[NPEND] = npend
+    src = a.sender[j]
+    if kp.handover != 0 and src != ist[HOLDER]:
+        a.dh_all[src] = ewma_nb(a.dh_all[src], d, kp.alpha_l)
+        return
+    fst[DHAT] = ewma_nb(fst[DHAT], d, kp.alpha_l)
+    _dh(a, t_ev, fst[DHAT])
+
+
+@njit(cache=True)
+def process_until(limit_ns, kp, a, view, samp_fn):
+    """Process the events at or before ``limit_ns``; stop early after a tick that asks to send
+    now (the next generation is then the tick's time), or on an error."""
+    ist, fst = a.ist, a.fst
+    has_tick = kp.tick_ns > 0
+    while True:
+        npend = ist[NPEND]
+        k = _earliest(a.pend_t, a.pend_j, npend) if npend > 0 else -1
+        tick_t = ist[NEXT_TICK] * 1e-9 if has_tick else np.inf
+        if k >= 0 and a.pend_t[k] <= tick_t:  # an arrival comes first
+            if not a.pend_t[k] <= limit_ns * 1e-9:
+                return
+            _arrive(kp, a, k)
+            continue
+        if not has_tick or ist[NEXT_TICK] > limit_ns:
+            return
+        tick_ns = ist[NEXT_TICK]
+        args, out = a.args, a.out
+        args[0] = tick_t
+        args[1] = fst[DHAT]
+        args[2] = a.samp_state.shape[0]
+        args[3] = 0.0
+        args[4] = view.shape[0]
+        samp_fn(args.ctypes, a.samp_consts.ctypes, view.ctypes, a.samp_state.ctypes, out.ctypes)
+        period_s = out[0]
+        p_ns = np.round(period_s * 1e9)
+        if not p_ns >= 1.0:
+            ist[ERR], fst[ERR_V], fst[ERR_T] = ERR_PERIOD, period_s, tick_t
+            return
+        fst[PER_S] = period_s
+        ist[PER_NS] = np.int64(p_ns)
+        if not kp.triggers:  # a triggering policy's series is its packets' intervals
+            _ts(a, tick_t, period_s)
+        ist[NEXT_TICK] = tick_ns + kp.tick_ns
+        if kp.triggers and tick_ns < min(ist[T_NS], kp.horizon_ns):
+            n = ist[N_PK]
+            args[0] = tick_t
+            args[1] = a.gen_ns[n - 1] * 1e-9 if n > 0 else -np.inf
+            args[2] = a.samp_state.shape[0]
+            args[3] = 1.0
+            args[4] = view.shape[0]
+            if samp_fn(args.ctypes, a.samp_consts.ctypes, view.ctypes, a.samp_state.ctypes,
+                       out.ctypes) != 0:  # fmt: skip
+                ist[T_NS] = tick_ns  # the next packet now, right after this tick
+                return
+
+
+@njit(cache=True)
+def _leader(t_ns, kp, a, lead_fn):
+    """The sender of a packet generated at ``t_ns`` (-1 on an error)."""
+    ist = a.ist
+    e = t_ns // kp.trot_ns
+    if not kp.lead_dynamic:
+        return a.leaders[min(e, a.leaders.shape[0] - 1)]
+    if e > ist[LAST_E]:
+        a.leaders[ist[LAST_E] + 1 : e] = ist[LEAD_NOW]
+        args = a.args
+        args[0] = e * kp.trot_ns * 1e-9
+        args[1] = ist[LEAD_NOW]
+        args[2] = kp.win0_ns * 1e-9
+        args[3] = kp.win1_ns * 1e-9
+        args[4] = kp.n_robots
+        args[5] = a.lead_state.shape[0]
+        lead = lead_fn(args.ctypes, a.lead_consts.ctypes, a.air.ctypes, a.lead_state.ctypes,
+                       a.out.ctypes)  # fmt: skip
+        if not 0 <= lead < kp.n_robots:
+            ist[ERR], a.fst[ERR_V], a.fst[ERR_T] = ERR_LEADER, lead, t_ns * 1e-9
+            return -1
+        ist[LEAD_NOW] = lead
+        a.leaders[e] = lead
+        ist[LAST_E] = e
+    return ist[LEAD_NOW]
+
+
+@njit(cache=True)
+def _hand_over(lead, t_s, kp, a):
+    """A new leader's first packet: store the outgoing leader's state, load the new one's."""
+    ist, fst = a.ist, a.fst
+    h = ist[HOLDER]
+    if h >= 0:
+        a.st_all[h, :] = a.samp_state
+        a.per_all[h] = fst[PER_S]
+        a.dh_all[h] = fst[DHAT]
+        if kp.handover == 2:  # reset: the new leader starts from the initial state
+            a.st_all[lead, :] = a.st_init
+            a.per_all[lead] = kp.period0_s
+            a.dh_all[lead] = np.nan
+        a.samp_state[:] = a.st_all[lead, :]
+        fst[PER_S] = a.per_all[lead]
+        ist[PER_NS] = _to_ns(fst[PER_S])
+        fst[DHAT] = a.dh_all[lead]
+        if not kp.triggers:
+            _ts(a, t_s, fst[PER_S])
+        _dh(a, t_s, fst[DHAT])
+    ist[HOLDER] = lead
+
+
+@njit(cache=True)
+def _generate(kp, a, mac_fn, loss_fn, lead_fn):
+    """Generate the next packet at ``ist[T_NS]`` (sets ``ist[ERR]`` instead on an error)."""
+    ist, fst, args, out = a.ist, a.fst, a.args, a.out
+    j, t_ns = ist[N_PK], ist[T_NS]
+    if j >= a.gen_ns.shape[0]:
+        ist[ERR] = ERR_CAPACITY
+        return
+    t_s = t_ns * 1e-9
+    lead = _leader(t_ns, kp, a, lead_fn)
+    if lead < 0:
+        return
+    if kp.handover != 0 and lead != ist[HOLDER]:
+        _hand_over(lead, t_s, kp, a)
+    ph = phase_index_nb(t_s, a.phase_start)
+    base = base_delay_s_nb(a.exp_std[j], a.jitter_u[j], a.exp_mean[ph], a.jit_lo[ph],
+                           a.jit_hi[ph])  # fmt: skip
+    args[0] = t_ns
+    args[1] = lead
+    args[2] = j
+    args[3] = fst[PER_S]
+    args[4] = kp.n_robots
+    args[5] = kp.slot_ns
+    args[6] = kp.frame_ns
+    args[7] = kp.frame_s
+    args[8] = a.mac_draws.shape[1]
+    st = mac_fn(args.ctypes, a.mac_consts.ctypes, a.mac_draws.ctypes, args.ctypes, out.ctypes)
+    if st == DROPPED:
+        tx, d = np.nan, np.nan
+    else:
+        tx = out[0]
+        d = out[1] + base
+        d = d + out[2]
+        args[0] = j
+        args[1] = a.erase_u[j]
+        args[2] = a.p_erase[ph]
+        args[3] = a.loss_state.shape[0]
+        args[4] = a.loss_draws.shape[1]
+        if loss_fn(args.ctypes, a.loss_consts.ctypes, a.loss_draws.ctypes,
+                   a.loss_state.ctypes, out.ctypes) != 0:  # fmt: skip
+            st = ERASED
+        if st != ERASED:
+            if d > kp.d_max_s:
+                st = LATE
+            q = ist[NPEND]
+            a.pend_t[q] = t_s + d
+            a.pend_d[q] = d
+            a.pend_j[q] = j
+            ist[NPEND] = q + 1
+    if kp.triggers and j > 0:  # T_s(t) on [t_prev, t_ns): the realised interval
+        _ts(a, a.gen_ns[j - 1] * 1e-9, (t_ns - a.gen_ns[j - 1]) * 1e-9)
+    a.gen_ns[j] = t_ns
+    a.sender[j] = lead
+    a.tx_s[j] = tx
+    a.delay_s[j] = d
+    a.status[j] = st
+    if st != DROPPED and kp.win0_ns <= t_ns < kp.win1_ns:
+        a.air[lead] += kp.slot_s
+    ist[N_PK] = j + 1
+    ist[T_NS] = t_ns + ist[PER_NS]
+
+
+@njit(cache=True)
+def advance(t1_ns, kp, a, view, mac_fn, loss_fn, samp_fn, lead_fn):
+    """Generate every packet due before ``min(t1_ns, horizon)`` and process every event
+    before it (the plain loop's ``advance``); ``view`` is the plant the ticks on the way see.
+    Stops at once on an error (``ist[ERR]``)."""
+    ist = a.ist
+    stop = min(t1_ns, kp.horizon_ns)
+    while ist[ERR] == 0:
+        if ist[T_NS] < stop:
+            process_until(ist[T_NS], kp, a, view, samp_fn)  # a tick may move T_NS earlier
+            if ist[ERR] != 0:
+                return
+            _generate(kp, a, mac_fn, loss_fn, lead_fn)
+            continue
+        process_until(stop - 1, kp, a, view, samp_fn)
+        if ist[T_NS] >= stop:
+            return
+
+
+@njit(cache=True)
+def finish(kp, a, view, mac_fn, loss_fn, samp_fn, lead_fn):
+    """Run to the horizon (the plain loop's ``finish``)."""
+    advance(kp.horizon_ns, kp, a, view, mac_fn, loss_fn, samp_fn, lead_fn)
+    if a.ist[ERR] != 0:
+        return
+    process_until(kp.horizon_ns, kp, a, view, samp_fn)
+    n = a.ist[N_PK]
+    if kp.triggers and n > 0 and a.ts_t[a.ist[N_TS] - 1] < a.gen_ns[n - 1] * 1e-9:
+        _ts(a, a.gen_ns[n - 1] * 1e-9, a.fst[PER_S])  # after the last packet
+
+
+@njit(cache=True)
+def first_generated_from(t_ns, start, a):
+    """Index of the first packet generated at or after ``t_ns`` (from ``start``)."""
+    k = start
+    while k < a.ist[N_PK] and a.gen_ns[k] < t_ns:
+        k += 1
+    return k
+
+
+# ---- the loop of one episode, from Python ----------------------------------------------------
+def has_compiled_form(ep: Episode) -> bool:
+    """True when every part of ``ep`` can run here: compiled MAC, loss model and (dynamic)
+    leadership policy, and a sampling policy with a ``compiled_closed`` pair."""
+    return (
+        ep.mac.part.compiled
+        and ep.loss.part.compiled
+        and (ep.leadership is None or ep.leadership.part.compiled)
+        and getattr(ep.sampling.impl, "compiled_closed", None) is not None
+    )
+
+
+class SteppedLoop:
+    """One episode in the compiled loop: :attr:`kp`, :attr:`a` and the parts' function
+    pointers (:attr:`fns`: mac, loss, sampling, leadership) to pass to :func:`advance` and
+    :func:`finish`; :meth:`log` reads the packet log, :meth:`check` raises a part's error."""
+
+    def __init__(self, ep: Episode) -> None:
+        if not has_compiled_form(ep):
+            raise ValueError("SteppedLoop: every part needs a compiled form")
+        self.ep = ep
+        cfg, cap, n = ep.cfg, ep.capacity, ep.cfg.n_robots
+        tick_s = ep.tick_s
+        tick_ns = to_ns(tick_s) if tick_s else 0
+        horizon_ns = to_ns(cfg.horizon_s)
+        period0 = ep.initial_period_s
+        win0_s, win1_s = cfg.window_s
+        samp = ep.sampling.impl
+        self.kp = LoopParams(
+            horizon_ns=horizon_ns, frame_ns=to_ns(cfg.frame_s), slot_ns=to_ns(cfg.frame.slot_s),
+            trot_ns=ep.epoch_ns, n_robots=n, frame_s=cfg.frame_s, slot_s=cfg.frame.slot_s,
+            d_max_s=cfg.channel.d_max_s, alpha_l=cfg.sampling.alpha_l, period0_s=period0,
+            tick_ns=tick_ns, handover=HANDOVER_MODES.index(cfg.leadership.handover),
+            lead_dynamic=int(ep.leadership is not None), win0_ns=to_ns(win0_s),
+            win1_ns=to_ns(win1_s), triggers=int(bool(getattr(samp, "triggers", False))),
+        )  # fmt: skip
+        n_ticks = horizon_ns // tick_ns + 2 if tick_ns else 1
+        n_epochs = ep.leaders.shape[0]
+        ist = np.zeros(N_ISTATE, np.int64)
+        ist[PER_NS], ist[NEXT_TICK], ist[HOLDER] = to_ns(period0), tick_ns, -1
+        ist[LEAD_NOW], ist[LAST_E], ist[N_TS] = cfg.leadership.static_leader, -1, 1
+        fst = np.array([period0, np.nan, 0.0, 0.0])
+        n_ts = 2 + n_ticks + cap + n_epochs
+        ts_t, ts_v = np.zeros(n_ts), np.zeros(n_ts)
+        ts_v[0] = period0
+        state = ep.sampling.state.copy()
+        ph, dr = ep.phases, ep.draws
+        if ep.leadership is not None:
+            lead_c, lead_s = pack(ep.leadership.consts), ep.leadership.state.copy()
+            lead_fn = leadership_cfunc(type(ep.leadership.impl).compiled,
+                                       type(ep.leadership.consts))  # fmt: skip
+        else:  # a schedule policy: never called
+            lead_c, lead_s = pack(NoConstants()), np.zeros(1)
+            lead_fn = leadership_cfunc(keep_leader, NoConstants)
+        self.a = LoopArrays(
+            ist=ist, fst=fst, gen_ns=np.zeros(cap, np.int64), sender=np.zeros(cap, np.int64),
+            tx_s=np.zeros(cap), delay_s=np.zeros(cap), status=np.zeros(cap, np.int8),
+            pend_t=np.zeros(cap), pend_d=np.zeros(cap), pend_j=np.zeros(cap, np.int64),
+            ts_t=ts_t, ts_v=ts_v, dh_t=np.zeros(cap + n_epochs + 1),
+            dh_v=np.zeros(cap + n_epochs + 1), samp_state=state, st_init=state.copy(),
+            st_all=np.tile(state, (n, 1)), per_all=np.full(n, period0),
+            dh_all=np.full(n, np.nan), air=np.zeros(n), leaders=ep.leaders.copy(),
+            phase_start=ph.start_s, jit_lo=ph.jitter_lo_s, jit_hi=ph.jitter_hi_s,
+            exp_mean=ph.exp_mean_s, p_erase=ph.p_erase, exp_std=dr.exp_std,
+            jitter_u=dr.jitter_u, erase_u=dr.erase_u, mac_consts=pack(ep.mac.consts),
+            mac_draws=ep.mac.draws, loss_consts=pack(ep.loss.consts), loss_draws=ep.loss.draws,
+            loss_state=ep.loss.state.copy(), samp_consts=pack(ep.sampling.consts),
+            lead_consts=lead_c, lead_state=lead_s, args=np.zeros(N_ARGS), out=np.zeros(N_OUT),
+        )  # fmt: skip
+        tick_fn, send_fn = type(samp).compiled_closed
+        self.fns = (
+            mac_cfunc(type(ep.mac.impl).compiled, type(ep.mac.consts)),
+            loss_cfunc(type(ep.loss.impl).compiled, type(ep.loss.consts)),
+            closed_sampling_cfunc(tick_fn, send_fn, type(ep.sampling.consts)),
+            lead_fn,
+        )
+
+    @property
+    def n_packets(self) -> int:
+        return int(self.a.ist[N_PK])
+
+    @property
+    def dhat(self) -> float:
+        return float(self.a.fst[DHAT])
+
+    @property
+    def period_s(self) -> float:
+        return float(self.a.fst[PER_S])
+
+    def check(self) -> None:
+        """Raise the ``SimulationError`` of a part that broke its contract, if one did."""
+        code, ep = int(self.a.ist[ERR]), self.ep
+        value, t_s = float(self.a.fst[ERR_V]), float(self.a.fst[ERR_T])
+        if code == ERR_CAPACITY:
+            raise SimulationError(
+                f"{ep.sampling.part.label} sent more packets than its min_period_s allows"
+            )
+        if code == ERR_PERIOD:
+            raise SimulationError(
+                f"{ep.sampling.part.label} returned the period {value!r} s at t={t_s:.3f} s"
+            )
+        if code == ERR_LEADER:
+            raise SimulationError(
+                f"{ep.leadership.part.label}: it returned a leader out of range ({int(value)!r})"
+            )
+
+    def leaders_so_far(self) -> np.ndarray:
+        """The leaders, a dynamic policy's undecided frames held by its current leader."""
+        out = self.a.leaders.copy()
+        if self.kp.lead_dynamic:
+            out[self.a.ist[LAST_E] + 1 :] = self.a.ist[LEAD_NOW]
+        return out
+
+    def log(self) -> PacketLog:
+        """The packets generated so far and the ``T_s`` and ``D_hat`` series."""
+        a, ep = self.a, self.ep
+        n, n_ts, n_dh = int(a.ist[N_PK]), int(a.ist[N_TS]), int(a.ist[N_DH])
+        return PacketLog(
+            gen_time_s=a.gen_ns[:n] * 1e-9, sender=a.sender[:n].copy(),
+            tx_time_s=a.tx_s[:n].copy(), delay_s=a.delay_s[:n].copy(),
+            status=a.status[:n].copy(), ts_time_s=a.ts_t[:n_ts].copy(),
+            ts_s=a.ts_v[:n_ts].copy(), dhat_time_s=a.dh_t[:n_dh].copy(),
+            dhat_s=a.dh_v[:n_dh].copy(), leaders=self.leaders_so_far(), t_rot_s=ep.epoch_s,
+            horizon_s=ep.cfg.horizon_s,
+        )  # fmt: skip
