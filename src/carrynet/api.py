@@ -67,6 +67,18 @@ def run_config(
     return RunResult(config=cfg, summary=summary, log=res.log, trace=trace)
 
 
+def late_warning(cfg: RunConfig, summary: dict[str, Any]) -> str | None:
+    """The one-line warning of a run in which every packet missed the deadline (its summary's
+    ``every_packet_late``), or None: such a configuration is valid, but its loss is 100 %."""
+    if not summary.get("every_packet_late"):
+        return None
+    return (
+        f"carrynet: warning: every packet missed the deadline (channel.d_max_s = "
+        f"{cfg.channel.d_max_s:g} s; N = {cfg.n_robots}, TDMA frame {cfg.frame_s * 1e3:.0f} ms): "
+        'the loss is 100 % (docs/experiments.md, "Large N")'
+    )
+
+
 def run(
     scenario: str | RunConfig = "S2",
     *,

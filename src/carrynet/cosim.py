@@ -33,6 +33,7 @@ from carrynet.config import RunConfig
 from carrynet.metrics import (
     comm_metrics,
     control_metrics,
+    every_packet_late,
     force_imbalance,
     lyapunov,
     reading_comm_metrics,
@@ -359,11 +360,13 @@ def _view(plant: Plant, run: Any, t_s: float, age_s: np.ndarray) -> PlantView:
 
 # ---- metrics and trace ----------------------------------------------------------------------
 def summarize(cfg: RunConfig, res: CoSimResult) -> dict[str, Any]:
-    """The run's summary metrics: the network's (:func:`carrynet.metrics.comm_metrics`) and,
+    """The run's summary metrics: the network's (:func:`carrynet.metrics.comm_metrics`, and
+    the flag :func:`carrynet.metrics.every_packet_late`) and,
     with the plant, the control metrics (:func:`carrynet.metrics.control_metrics`) and the
     mean time from a direction switch until every robot applies the new command
     (``switch_lag_s``, :func:`carrynet.metrics.switch_lags_s`)."""
     out = comm_metrics(res.log, cfg)
+    out["every_packet_late"] = every_packet_late(out)
     if res.trace is not None:
         pt = res.trace
         out.update(control_metrics(pt.time_s, pt.force_n, pt.pos_err_m, pt.vel_err_m_s, cfg))

@@ -7,6 +7,8 @@ counts as no violation there.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from carrynet.config import RunConfig
@@ -66,6 +68,14 @@ def leader_stints(leaders: np.ndarray, epoch_s: float, t0: float, t1: float) -> 
 
 def _in_window(log: PacketLog, t0: float, t1: float) -> np.ndarray:
     return (log.gen_time_s >= t0) & (log.gen_time_s < t1)
+
+
+def every_packet_late(comm: dict[str, Any]) -> int:
+    """1 when packets reached the receivers but every one after the deadline (none delivered
+    in time, at least one late), else 0; from the counts of :func:`comm_metrics`. With the
+    defaults it happens from N = 20 (S1, S2), where the TDMA frame and its queueing wait
+    exceed ``D_max`` (docs/experiments.md, "Large N")."""
+    return int(comm["packets_delivered"] == 0 and comm["packets_late"] > 0)
 
 
 def comm_metrics(log: PacketLog, cfg: RunConfig) -> dict[str, float | int | list[float]]:

@@ -3,8 +3,8 @@ to the one recorded before the result store was refactored
 (``tests/fixtures/regression_all_2seeds_comm_summary.parquet``, from 9ab1919). Only the
 wall-clock metric ``wall_s`` may differ, and the labels of the cells that name a setting whose
 key changed (``sampling.kp`` became ``sampling.params.kp``). Metrics added after the fixture
-(``NEW``: the leadership stints and the metrics of the alternative readings, docs/model.md §5,
-"Readings") are left out; the rest stays bit-identical."""
+(``NEW``: the leadership stints, the flag ``every_packet_late`` and the metrics of the
+alternative readings, docs/model.md §5, "Readings") are left out; the rest stays bit-identical."""
 
 from __future__ import annotations
 
@@ -20,8 +20,8 @@ READING_METRICS = {
     "mean_delay_time_avg_s", "C_delay_time_avg", "C_comm_time_avg", "J_combined_time_avg",
 }  # fmt: skip
 STATS = ["mean", "std", "ci95_lo", "ci95_hi", "diff_mean", "diff_ci95_lo", "diff_ci95_hi"]
-#: metrics the recorded summary predates
-NEW = {"leader_stints"} | READING_METRICS
+#: metrics the recorded summary predates (``every_packet_late``: docs/experiments.md, "Large N")
+NEW = {"leader_stints", "every_packet_late"} | READING_METRICS
 
 
 def test_summary_identical_to_the_recorded_one(tmp_path):

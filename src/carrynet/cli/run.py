@@ -120,6 +120,12 @@ def run(
     spinner = err.status(f"running {scenario}", spinner="dots")
     with spinner if err.is_terminal else contextlib.nullcontext():
         res = run_config(cfg, comm_only=comm_only)
+    from carrynet.api import late_warning  # beside its one use
+    from carrynet.cli.common import say
+
+    warning = late_warning(res.config, res.summary)
+    if warning:  # a valid configuration whose every packet is late (docs/experiments.md)
+        say(warning)
     if trace is not None:
         res.trace.to_parquet(trace, index=False)
     if packets is not None:

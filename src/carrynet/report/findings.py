@@ -151,11 +151,30 @@ def _event(s: pd.DataFrame) -> str | None:
     )
 
 
+def _deadline(s: pd.DataFrame) -> str | None:
+    """The cells in which every packet of some run missed the deadline (large N)."""
+    r = s[(s["metric"] == "every_packet_late") & (s["mean"] > 0)]
+    if r.empty:
+        return None
+    cells = []
+    for _, row in r.iterrows():
+        n = row.get("n_robots")
+        at = f"N = {int(n)}, " if n is not None and not pd.isna(n) else ""
+        share = f"{float(row['mean']):.0%} of its runs"
+        cells.append(f"{row['experiment']}/{row['cell']} ({at}{share})")
+    return (
+        f"Every packet missed the deadline in {len(cells)} cell(s): " + ", ".join(cells) + "; "
+        "their loss is 100 % by construction, because the TDMA frame and its queueing wait "
+        'exceed D_max (docs/experiments.md, "Large N").'
+    )
+
+
 #: The event study's metrics in its finding.
 EVENT_METRICS = ("packets_attempted", "switch_lag_s", "J_imb_switch_area", "J_imb_mean",
                  "V_ss_mean", "loss_rate", "J_combined")  # fmt: skip
 
 FINDINGS = (
+    ("deadline", _deadline),
     ("burst", _burst),
     ("handover", _handover),
     ("clock", _clock),
