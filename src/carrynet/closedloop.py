@@ -29,14 +29,15 @@ from numba import carray, njit
 
 from carrynet import mission
 from carrynet.config import RunConfig
+from carrynet.metrics import force_imbalance, lyapunov
 from carrynet.net import stepped
 from carrynet.net.episode import Episode
 from carrynet.net.mac.tdma import to_ns
 from carrynet.net.packets import DELIVERED, DROPPED, PacketLog
-from carrynet.net.view import view_size
+from carrynet.net.view import PlantView, view_size
 from carrynet.physics import callback, native
 from carrynet.physics.callback import C_BAD_K, C_COUNT, C_K0, _f64_at
-from carrynet.physics.episode import PlantTrace
+from carrynet.physics.episode import PlantDiverged, PlantTrace
 from carrynet.physics.plant import Plant
 
 
@@ -114,82 +115,174 @@ def _fill_commands(k0, k1, first, wp, a, directions, newest, u, ages):
         newest[i] = gen
 
 
+#: :func:`run_windows`' answers: done; a network error; a window whose plant failed; paused
+#: just before a tick (its time in ``cursor[3]``); no tick left before the horizon.
+DONE, NET_ERROR, PLANT_FAILED, AT_TICK, NO_TICK = range(5)
+
+
 @njit(cache=True)
-def run_windows(k_stop, wp, kp, a, mac_fn, loss_fn, samp_fn, lead_fn, cursor, ages, newest,
-                u, view, ctx, qpos, qvel, rx, ry, directions, hw):  # fmt: skip
-    """Run the windows from ``cursor[0]`` (first step of the next window; ``cursor[1]``: the
-    first packet of the tail) until ``k_stop``. ``hw = [mjModel, mjData, mj_step,
-    mj_forward]`` addresses. Returns 0 when done, 1 on a network error (``a.ist[ERR]``), 2
-    after a window whose plant failed its guard or clock (the caller raises)."""
+def _open(cursor, wp, ages, view, qpos, qvel, rx, ry):
+    """Open the window at ``cursor[0]`` (if none is open): the view of its start."""
+    if cursor[2] == 1:
+        return
+    k0, nr, dt = cursor[0], rx.shape[0], wp.dt
+    age0 = np.empty(nr)
+    for i in range(nr):
+        age0[i] = ages[k0 - 1, i] + dt if k0 > 0 else np.inf
+    _fill_view(view, k0 * dt, qpos, qvel, age0, rx, ry)
+    cursor[2] = 1
+
+
+@njit(cache=True)
+def run_windows(t_stop_ns, at_tick, tick_ns, wp, kp, a, cursor, ages, newest, u, view, ctx,
+                qpos, qvel, rx, ry, directions, hw):  # fmt: skip
+    """Run the windows that end at or before ``t_stop_ns``; with ``at_tick``, stop instead
+    just before the network's next tick inside the open window (:data:`AT_TICK`), or at once
+    when no tick is left before the horizon (:data:`NO_TICK`). ``tick_ns >= 0``: first run
+    that tick (where the previous call stopped, :meth:`CompiledClosedLoop.pass_tick`).
+    ``cursor = [first step of the open or next window, first packet of the tail, 1 if that
+    window is open, tick]``;
+    ``hw = [mjModel, mjData, mj_step, mj_forward]`` addresses. A window whose plant fails its
+    guard or clock stays the current one, closed (:data:`PLANT_FAILED`; the caller raises)."""
     n, stride, dt = wp.n_steps, wp.stride, wp.dt
     m_addr, d_addr, step, fwd = hw[0], hw[1], hw[2], hw[3]
     clock = carray(_f64_at(d_addr), (wp.d_time_word + 1,))
-    nr = newest.shape[0]
-    age0 = np.empty(nr)
-    while cursor[0] < k_stop:
+    if tick_ns >= 0:  # first the tick the last call stopped before (in the open window)
+        stepped.advance(tick_ns + 1, kp, a, view)
+        if a.ist[stepped.ERR] != 0:
+            return NET_ERROR
+    while cursor[0] < n:
         k0 = cursor[0]
         k1 = min(n, k0 + stride)
-        for i in range(nr):
-            age0[i] = ages[k0 - 1, i] + dt if k0 > 0 else np.inf
-        _fill_view(view, k0 * dt, qpos, qvel, age0, rx, ry)
-        stepped.advance(stepped._to_ns(k1 * dt), kp, a, view, mac_fn, loss_fn, samp_fn,
-                        lead_fn)  # fmt: skip
+        end_ns = stepped._to_ns(k1 * dt)
+        if at_tick:
+            t = a.ist[stepped.NEXT_TICK]
+            if kp.tick_ns <= 0 or t >= kp.horizon_ns:
+                return NO_TICK
+            if t < end_ns:
+                _open(cursor, wp, ages, view, qpos, qvel, rx, ry)
+                cursor[3] = stepped.advance_to_tick(kp, a, view)
+                return NET_ERROR if a.ist[stepped.ERR] != 0 else AT_TICK
+        if end_ns > t_stop_ns:
+            return DONE
+        _open(cursor, wp, ages, view, qpos, qvel, rx, ry)
+        stepped.advance(end_ns, kp, a, view)
         if a.ist[stepped.ERR] != 0:
-            return 1
+            return NET_ERROR
         t0_ns = stepped._to_ns(k0 * dt)
         cursor[1] = stepped.first_generated_from(t0_ns - wp.d_max_ns - 1, cursor[1], a)
         _fill_commands(k0, k1, cursor[1], wp, a, directions, newest, u, ages)
+        cursor[2] = 0
         ctx[C_K0] = k0
         ctx[C_COUNT] = k1 - k0
         for _ in range(k1 - k0):
             native.call_model_data(step, m_addr, d_addr)
         native.call_model_data(fwd, m_addr, d_addr)  # the guard sees the final state too
         ctx[C_COUNT] = 0
-        cursor[0] = k1
         if ctx[C_BAD_K] >= 0.0:
-            return 2
+            return PLANT_FAILED
         if abs(clock[wp.d_time_word] - k1 * dt) > 1e-6 * dt + 1e-9 * k1 * dt:
-            return 2
-    return 0
+            return PLANT_FAILED
+        cursor[0] = k1
+    return DONE
 
 
 class CompiledClosedLoop:
-    """One closed-loop episode in compiled code, resumable at window boundaries:
-    :meth:`until` runs the windows that end at or before a step, :meth:`finish` the rest and
-    the network to the horizon."""
+    """One closed-loop episode in compiled code, resumable as the plain
+    :class:`carrynet.cosim.ClosedLoop` (same methods, same results): :meth:`until_tick` runs
+    windows until the network stands just before its next tick, :meth:`pass_tick` runs the
+    tick, :meth:`until` the windows that end by a time, :meth:`finish` the rest.
+
+    ``samples``: ``(time_s, J_imb N^2, V)`` of the trace sample at the start of every window
+    run (from the trace the callback wrote); ``diverged``: the ``PlantDiverged`` a window
+    raised, if one did."""
 
     def __init__(self, cfg: RunConfig, plant: Plant, ep: Episode) -> None:
         self.cfg, self.plant = cfg, plant
         self.net = stepped.SteppedLoop(ep)
         self.run = plant.start(cfg.sim.trace_dt_s)
         nr, geo = cfg.n_robots, plant.geometry
+        self.dt = plant.timestep_s
         self.wp = WindowParams(
-            n_steps=plant.n_steps, stride=self.run.stride, dt=plant.timestep_s,
+            n_steps=plant.n_steps, stride=self.run.stride, dt=self.dt,
             d_max_ns=to_ns(cfg.channel.d_max_s), segment_s=cfg.mission.segment_s,
             n_segments=cfg.mission.n_segments, t_rot_s=ep.epoch_s,
             lead_dynamic=int(ep.leadership is not None), d_time_word=callback.layout().d_time,
         )  # fmt: skip
         self.ages = np.zeros((plant.n_steps, nr))
         self.newest = np.full(nr, -np.inf)
-        self.cursor = np.zeros(2, np.int64)
+        self.cursor = np.zeros(4, np.int64)
         self.u = np.zeros((self.run.stride, nr, 2))
-        self.view = np.zeros(view_size(nr))
+        self.view_array = np.zeros(view_size(nr))
         self.rx = np.ascontiguousarray(geo.attach_b_m[:, 0])
         self.ry = np.ascontiguousarray(geo.attach_b_m[:, 1])
         self._fns = native.functions()
+        self._samples: list[tuple[float, float, float]] = []
+        self.diverged: PlantDiverged | None = None
+        self._pending_tick = -1
+
+    # ---- state --------------------------------------------------------------------------------
+    @property
+    def loop(self) -> stepped.SteppedLoop:
+        """The network (the plain closed loop's ``loop``)."""
+        return self.net
 
     @property
     def k0(self) -> int:
-        """First physics step of the next window."""
+        """First physics step of the open (or next) window."""
         return int(self.cursor[0])
 
-    def until(self, k_stop: int) -> None:
-        """Run the windows that start before step ``k_stop`` (raises ``PlantDiverged`` after
-        a window whose plant failed, ``SimulationError`` when a part broke its contract)."""
-        k_stop = min(k_stop, self.plant.n_steps)
-        if self.k0 >= k_stop:
-            return
-        code = [0]
+    @property
+    def done(self) -> bool:
+        return self.k0 >= self.plant.n_steps
+
+    @property
+    def window_end_ns(self) -> int:
+        """End of the open (or next) window (ns)."""
+        return to_ns(min(self.plant.n_steps, self.k0 + self.run.stride) * self.dt)
+
+    @property
+    def view(self) -> PlantView | None:
+        """The plant at the start of the open window (None between windows)."""
+        return self._as_view() if self.cursor[2] == 1 else None
+
+    def open_view(self) -> PlantView:
+        """Open the next window (if none is open) and return the plant at its start."""
+        _open(self.cursor, self.wp, self.ages, self.view_array, self.run.qpos, self.run.qvel,
+              self.rx, self.ry)  # fmt: skip
+        return self._as_view()
+
+    def _as_view(self) -> PlantView:
+        v, nr = self.view_array, self.cfg.n_robots
+        return PlantView(
+            time_s=float(v[0]), payload_pose=v[1:4].copy(), payload_vel=v[4:7].copy(),
+            robot_pos_m=v[7 : 7 + 2 * nr].reshape(nr, 2).copy(),
+            robot_vel_m_s=v[7 + 2 * nr : 7 + 4 * nr].reshape(nr, 2).copy(),
+            formation_error_m=v[7 + 4 * nr : 7 + 5 * nr].copy(),
+            command_age_s=v[7 + 5 * nr : 7 + 6 * nr].copy(),
+        )  # fmt: skip
+
+    @property
+    def samples(self) -> list[tuple[float, float, float]]:
+        """``(time_s, J_imb, V)`` of every window run so far: the values of the plain loop's
+        ``_sample`` (the trace row at the window's start is its state and commands; the
+        metrics over several rows give each row's value, bit for bit)."""
+        n_run = -(-(self.k0 + (1 if self._failed else 0)) // self.run.stride)
+        tr, stride = self.run._arrays, self.run.stride
+        j0, j1 = len(self._samples), min(n_run, tr[0].shape[0])
+        if j1 > j0:
+            imb = force_imbalance(tr[4][j0:j1]).tolist()
+            v = lyapunov(tr[5][j0:j1], tr[6][j0:j1]).tolist()
+            t = (np.arange(j0, j1) * stride).tolist()
+            self._samples.extend((k * self.dt, a, b) for k, a, b in zip(t, imb, v, strict=True))
+        return self._samples
+
+    _failed = False
+
+    # ---- running ------------------------------------------------------------------------------
+    def _run(self, t_stop_ns: int, at_tick: bool) -> int:
+        code = [DONE]
+        tick_ns, self._pending_tick = self._pending_tick, -1
 
         def drive(ctx: callback.Context, data) -> int:
             ctx.set_commands(self.u, 0)
@@ -197,23 +290,50 @@ class CompiledClosedLoop:
                            self._fns.mj_forward], dtype=np.int64)  # fmt: skip
             net = self.net
             code[0] = run_windows(
-                k_stop, self.wp, net.kp, net.a, *net.fns, self.cursor, self.ages, self.newest,
-                self.u, self.view, ctx.array, data.qpos, data.qvel, self.rx, self.ry,
-                mission.DIRECTIONS, hw,
+                t_stop_ns, at_tick, tick_ns, self.wp, net.kp, net.a, self.cursor, self.ages,
+                self.newest, self.u, self.view_array, ctx.array, data.qpos, data.qvel,
+                self.rx, self.ry, mission.DIRECTIONS, hw,
             )  # fmt: skip
+            if code[0] == PLANT_FAILED:
+                self._failed = True
+                return min(self.plant.n_steps, self.k0 + self.run.stride)
             return self.k0
 
-        self.run.drive(drive)  # raises PlantDiverged as the plain loop's window would
-        if code[0] == 1:
+        try:
+            self.run.drive(drive)  # raises PlantDiverged as the plain loop's window would
+        except PlantDiverged as exc:
+            self.diverged = exc
+            raise
+        if code[0] == NET_ERROR:
             self.net.check()
+        return code[0]
+
+    def until_tick(self) -> int | None:
+        """Run windows until the network stands just before its next tick, inside the window
+        that holds it; the tick's time (ns), or None when none is left before the horizon."""
+        if self.done and self._pending_tick < 0:
+            return None
+        code = self._run(2**62, True)
+        return int(self.cursor[3]) if code == AT_TICK else None
+
+    def pass_tick(self, t_ns: int) -> None:
+        """Run the tick at ``t_ns`` (returned by :meth:`until_tick`) within its window: on
+        the next call that runs (:meth:`until_tick`, :meth:`until`, :meth:`finish`), first
+        thing, so that one compiled call does both; read the network's state after that."""
+        self._pending_tick = int(t_ns)
+
+    def until(self, t_ns: int) -> None:
+        """Run every window that ends at or before ``t_ns``."""
+        if not self.done or self._pending_tick >= 0:
+            self._run(t_ns, False)
 
     def finish(self) -> tuple[PacketLog, PlantTrace, np.ndarray]:
         """Run the rest: ``(packet log, trace, command ages (n_steps, N))``."""
-        self.until(self.plant.n_steps)
-        n, dt = self.plant.n_steps, self.wp.dt
-        _fill_view(self.view, n * dt, self.run.qpos, self.run.qvel, self.ages[-1] + dt,
+        self.until(2**62)
+        n, dt = self.plant.n_steps, self.dt
+        _fill_view(self.view_array, n * dt, self.run.qpos, self.run.qvel, self.ages[-1] + dt,
                    self.rx, self.ry)  # fmt: skip
         net = self.net
-        stepped.finish(net.kp, net.a, self.view, *net.fns)
+        stepped.finish(net.kp, net.a, self.view_array)
         net.check()
         return net.log(), self.run.finish(), self.ages

@@ -46,6 +46,7 @@ from carrynet.net.mac.tdma import to_ns
 from carrynet.net.network import run_open_loop, simulate_network
 from carrynet.net.packets import DELIVERED, DROPPED, PacketLog
 from carrynet.net.reference import ReferenceLoop
+from carrynet.net.view import PlantView
 from carrynet.physics.plant import (
     Plant,
     PlantDiverged,
@@ -136,24 +137,6 @@ def _fill_commands(t_s, avail, newest, offsets, before, leaders, t_rot_s, segmen
                 u[k, i, 0] = directions[seg % 4, 0]
                 u[k, i, 1] = directions[seg % 4, 1]
             age[k, i] = 0.0 if lead == i else t - gen
-
-
-@dataclass(frozen=True)
-class PlantView:
-    """What a plant-reading policy sees: the plant at ``time_s`` (all SI, world frame).
-
-    payload_pose: (3,) x m, y m, yaw rad; payload_vel: (3,); robot_pos_m, robot_vel_m_s:
-    (N, 2); formation_error_m: (N,) ``|x_i - x_i^des|``; command_age_s: (N,) age of the
-    command each robot applies (0 for the leader, inf before its first packet).
-    """
-
-    time_s: float
-    payload_pose: np.ndarray
-    payload_vel: np.ndarray
-    robot_pos_m: np.ndarray
-    robot_vel_m_s: np.ndarray
-    formation_error_m: np.ndarray
-    command_age_s: np.ndarray
 
 
 class Plants:

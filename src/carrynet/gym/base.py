@@ -52,9 +52,11 @@ class CarrynetEnv(gymnasium.Env):
 
     metadata: dict[str, Any] = {"render_modes": []}
 
-    def __init__(self, cfg: RunConfig, comm_only: bool, plants: Plants | None) -> None:
+    def __init__(self, cfg: RunConfig, comm_only: bool, plants: Plants | None,
+                 reference: bool = False) -> None:  # fmt: skip
         self._cfg = cfg
         self._comm_only = comm_only
+        self._reference = bool(reference)
         self._plants = None if comm_only else (plants or Plants(1))
         self.run: EpisodeRun | None = None
         self.run_seed: int | None = None
@@ -66,7 +68,7 @@ class CarrynetEnv(gymnasium.Env):
         run_seed = seed if seed is not None else int(self.np_random.integers(0, MAX_SEED))
         self.run_seed = int(run_seed)
         self.run = EpisodeRun(self._cfg.replace(seed=self.run_seed), comm_only=self._comm_only,
-                              plants=self._plants)  # fmt: skip
+                              plants=self._plants, reference=self._reference)  # fmt: skip
         self._ended = False
         return self.run
 

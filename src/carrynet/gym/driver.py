@@ -1,10 +1,15 @@
 """One episode being stepped, shared by the environments: the network's reference event loop
-alone (communication only) or in the co-simulation's closed loop with the plant
-(:class:`carrynet.cosim.ClosedLoop`), both advanced to a tick or to a time and paused there.
+alone (communication only) or in the co-simulation's closed loop with the plant, both advanced
+to a tick or to a time and paused there. With the plant the closed loop is compiled
+(:class:`carrynet.closedloop.CompiledClosedLoop`) when every part has a compiled form, else
+(or with ``reference``) the plain :class:`carrynet.cosim.ClosedLoop`; both give the same
+numbers.
 """
 
 from __future__ import annotations
 
+from carrynet import closedloop
+from carrynet.closedloop import CompiledClosedLoop
 from carrynet.config import RunConfig
 from carrynet.cosim import ClosedLoop, CoSimResult, Plants, PlantView
 from carrynet.net.episode import prepare
@@ -13,18 +18,28 @@ from carrynet.net.reference import ReferenceLoop
 
 
 class EpisodeRun:
-    """``cfg``'s episode, paused between calls. ``loop``: its :class:`ReferenceLoop` (the
-    packet rows, the ``D_hat`` series, the policy's state); ``closed``: the closed loop with
-    the plant, or None for communication only. A plant divergence raises ``PlantDiverged``
+    """``cfg``'s episode, paused between calls. ``loop``: its event loop (the packet rows,
+    the ``D_hat`` series, the policy's state: a :class:`ReferenceLoop`, or the compiled
+    closed loop's network); ``closed``: the closed loop with the plant, or None for
+    communication only. A plant divergence raises ``PlantDiverged``
     from the call that ran the window."""
 
-    def __init__(self, cfg: RunConfig, *, comm_only: bool, plants: Plants | None) -> None:
+    def __init__(self, cfg: RunConfig, *, comm_only: bool, plants: Plants | None,
+                 reference: bool = False) -> None:  # fmt: skip
         self.cfg = cfg
         self.ep = prepare(cfg)
-        self.loop = ReferenceLoop(self.ep)
-        self.closed = None if comm_only else ClosedLoop(cfg, (plants or Plants(1)).get(cfg),
-                                                        self.loop)  # fmt: skip
+        self.closed: ClosedLoop | CompiledClosedLoop | None = None
         self.result: CoSimResult | None = None
+        if comm_only:
+            self.loop = ReferenceLoop(self.ep)
+            return
+        plant = (plants or Plants(1)).get(cfg)
+        if not reference and closedloop.supported(self.ep, plant):
+            self.closed = CompiledClosedLoop(cfg, plant, self.ep)
+            self.loop = self.closed.loop
+        else:
+            self.loop = ReferenceLoop(self.ep)
+            self.closed = ClosedLoop(cfg, plant, self.loop)
 
     @property
     def view(self) -> PlantView | None:
@@ -57,6 +72,9 @@ class EpisodeRun:
         """Run to the horizon; the whole packet log (``result`` holds the plant's trace)."""
         if self.closed is None:
             self.result = CoSimResult(self.loop.finish())
+        elif isinstance(self.closed, CompiledClosedLoop):
+            log, trace, ages = self.closed.finish()
+            self.result = CoSimResult(log, self.closed.plant, trace, ages)
         else:
             self.result = self.closed.finish()
         return self.result.log

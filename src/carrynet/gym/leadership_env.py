@@ -37,7 +37,8 @@ class LeadershipEnv(CarrynetEnv):
 
     Options: ``scenario`` (default ``"S2"``; its leader schedule is replaced by the agent's),
     ``profile``, ``n_robots``, ``comm_only``, ``horizon_s``, ``reward_weights``
-    (``unfairness, loss, diverged``), ``loss_window_s``, ``overrides``, ``plants``.
+    (``unfairness, loss, diverged``), ``loss_window_s``, ``overrides``, ``plants``,
+    ``reference`` (as for ``SamplingPeriod-v0``).
 
     Observation (float64): each robot's share of the airtime so far ``(N,)``, the previous
     epoch's leader one-hot ``(N,)`` (zeros at the start), ``D_hat`` (s, 0 before the first
@@ -48,7 +49,8 @@ class LeadershipEnv(CarrynetEnv):
                  n_robots: int | None = None, comm_only: bool = True,
                  horizon_s: float | None = None, reward_weights: dict | None = None,
                  loss_window_s: float = 1.0, overrides: dict | None = None,
-                 plants: Plants | None = None, render_mode: None = None) -> None:  # fmt: skip
+                 plants: Plants | None = None, render_mode: None = None,
+                 reference: bool = False) -> None:  # fmt: skip
         if render_mode is not None:
             raise ValueError(f"render_mode={render_mode!r} is not one of None")
         check_flag("comm_only", comm_only)
@@ -60,7 +62,8 @@ class LeadershipEnv(CarrynetEnv):
         if is_dynamic(cfg.leadership.part):
             raise ValueError(f"{cfg.leadership.part.label} decides during the run: this "
                              "environment chooses the leaders (use a schedule policy)")  # fmt: skip
-        super().__init__(cfg, bool(comm_only), plants)
+        check_flag("reference", reference)
+        super().__init__(cfg, bool(comm_only), plants, reference)
         self.weights = check_weights(reward_weights, LEADERSHIP_WEIGHTS, bool(comm_only))
         self.n_epochs = max(1, math.ceil(cfg.horizon_s / cfg.leadership.t_rot_s - 1e-12))
         self._trot_ns = to_ns(cfg.leadership.t_rot_s)

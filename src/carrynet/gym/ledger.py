@@ -113,8 +113,9 @@ def metric_constants(cfg: RunConfig) -> tuple[float, float, float, float, float,
 
 
 class Ledger:
-    """The running objective of one episode in the single environment, fed from the
-    reference loop's packet rows and ``D_hat`` series (:meth:`update`)."""
+    """The running objective of one episode in the single environment, fed from the event
+    loop's packet rows and ``D_hat`` series (:meth:`update`; the plain loop or the compiled
+    one)."""
 
     def __init__(self, cfg: RunConfig, period0_s: float, capacity: int) -> None:
         self.cfg = cfg
@@ -133,7 +134,7 @@ class Ledger:
         """Read the packets and ``D_hat`` points ``loop`` added, and integrate to
         ``t_end_ns`` with the period in force (:attr:`period_s`)."""
         _, _, _, _, _, w0, w1 = self.consts
-        for t_ns, _lead, _tx, d, status in loop.rows[self.rows :]:
+        for t_ns, _lead, _tx, d, status in loop.rows_from(self.rows):
             c, lost, has_d = packet_counts(t_ns * 1e-9, status, w0, w1)
             self.n_total += c
             self.n_lost += lost
@@ -143,7 +144,8 @@ class Ledger:
             self.gen_ns[self.rows] = t_ns
             self.lost[self.rows] = int(status != DELIVERED)
             self.rows += 1
-        for t_s, v in zip(loop.dh_t[self.points :], loop.dh_v[self.points :], strict=True):
+        dh_t, dh_v = loop.dhat_from(self.points)
+        for t_s, v in zip(dh_t, dh_v, strict=True):
             width = overlap_s(self.last_d, t_s, w0, w1)
             self.area_d = violation_area(self.area_d, width, self.dhat_s, self.d_star_s)
             self.last_d, self.dhat_s = t_s, v

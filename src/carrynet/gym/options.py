@@ -4,7 +4,8 @@ the options, validated; the sampling policy part the environment drives; the act
 The environment decides the sampling period through a sampling policy part of its own,
 ``gym_external`` (``gym_external_plant`` with the plant): a plain-Python policy that ticks
 every ``sampling.k_frames`` frames like FF+PI and returns ``state[0]``, which the environment
-writes just before each tick. So the network runs exactly as for any other policy, in the
+writes just before each tick (with the plant, its compiled form runs in the compiled closed
+loop, :mod:`carrynet.closedloop`). So the network runs exactly as for any other policy, in the
 reference event loop, and a seed gives the channel draws of ``carrynet run`` with that seed.
 """
 
@@ -15,6 +16,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from carrynet.config import RunConfig
 from carrynet.net.mac.tdma import to_ns
@@ -44,10 +46,24 @@ class ExternalPeriod(SamplingBase):
         return float(state[0])
 
 
+@njit(cache=True)
+def external_tick_nb(t_s, dhat_s, state, c, view):
+    """The compiled tick of :class:`ExternalPeriodPlant`: ``state[0]``."""
+    return state[0]
+
+
+@njit(cache=True)
+def never_send_nb(t_s, last_sent_s, state, c, view):
+    """It never asks to send now."""
+    return False
+
+
 class ExternalPeriodPlant(ExternalPeriod):
-    """:class:`ExternalPeriod` in the closed loop (the environment reads the plant)."""
+    """:class:`ExternalPeriod` in the closed loop (the environment reads the plant); its
+    ``compiled_closed`` form runs in the compiled closed loop (:mod:`carrynet.closedloop`)."""
 
     reads_plant = True
+    compiled_closed = (external_tick_nb, never_send_nb)
 
 
 register_sampling("gym_external", ExternalPeriod())

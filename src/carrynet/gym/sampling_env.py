@@ -18,7 +18,7 @@ from gymnasium import spaces
 from carrynet.cosim import PlantDiverged, Plants
 from carrynet.gym.base import CarrynetEnv, PlantTerms
 from carrynet.gym.ledger import PARTS, Ledger, reward_of
-from carrynet.gym.options import SamplingOptions, period_of, sampling_options
+from carrynet.gym.options import SamplingOptions, check_flag, period_of, sampling_options
 from carrynet.net.channel import phase_index
 from carrynet.net.mac.tdma import to_ns
 
@@ -64,7 +64,8 @@ class SamplingPeriodEnv(CarrynetEnv):
     closed loop), ``horizon_s`` (whole mission segments), ``action_type`` (``"continuous"`` or
     ``"discrete"``), ``observe_phase``, ``reward_weights`` (``J_D, J_rate, C_loss, C_delay,
     J_imb, V, diverged``), ``loss_window_s``, ``overrides`` (dotted settings, as ``--set``),
-    ``plants`` (a :class:`carrynet.Plants` to reuse compiled plants).
+    ``plants`` (a :class:`carrynet.Plants` to reuse compiled plants), ``reference`` (with
+    the plant: the plain closed loop even where the compiled one can run; the same numbers).
     """
 
     def __init__(self, scenario: str = "S1", *, profile: str | None = None,
@@ -72,7 +73,8 @@ class SamplingPeriodEnv(CarrynetEnv):
                  horizon_s: float | None = None, action_type: str = "continuous",
                  observe_phase: bool = False, reward_weights: dict | None = None,
                  loss_window_s: float = 1.0, overrides: dict | None = None,
-                 plants: Plants | None = None, render_mode: None = None) -> None:  # fmt: skip
+                 plants: Plants | None = None, render_mode: None = None,
+                 reference: bool = False) -> None:  # fmt: skip
         if render_mode is not None:
             raise ValueError(f"render_mode={render_mode!r} is not one of None")
         self.opts = sampling_options(
@@ -80,7 +82,8 @@ class SamplingPeriodEnv(CarrynetEnv):
             horizon_s=horizon_s, action_type=action_type, observe_phase=observe_phase,
             reward_weights=reward_weights, loss_window_s=loss_window_s, overrides=overrides,
         )  # fmt: skip
-        super().__init__(self.opts.cfg, self.opts.comm_only, plants)
+        check_flag("reference", reference)
+        super().__init__(self.opts.cfg, self.opts.comm_only, plants, reference)
         self.observation_space = observation_space(self.opts)
         self.action_space = action_space(self.opts)
         self.observation_names = observation_names(self.opts)

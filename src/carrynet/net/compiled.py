@@ -24,7 +24,9 @@ from collections.abc import Callable
 from typing import Any, NamedTuple, get_type_hints
 
 import numpy as np
+from llvmlite import ir
 from numba import carray, cfunc, float64, int64, njit, types
+from numba.extending import intrinsic
 
 from carrynet.net.packets import TxContext
 
@@ -187,3 +189,20 @@ def python_form(fn: Callable) -> Callable:
     """The plain-Python function behind an ``@njit`` function (itself if it is not one): what
     the reference loop calls, so that it checks the compiled path against plain code."""
     return getattr(fn, "py_func", fn)
+
+
+@intrinsic
+def call_part(typingctx, fn, a, b, c, d, e):
+    """``((int64 (*)(double*, double*, double*, double*, double*)) fn)(a, b, c, d, e)``: a
+    part's cfunc (:data:`SIGNATURE`) called by its address, every argument an integer
+    address (``arr.ctypes.data``). Code that calls parts this way takes their addresses as
+    plain int64 (cached on disk, cheap to pass at every call)."""
+    sig = types.int64(fn, a, b, c, d, e)
+
+    def codegen(context, builder, signature, args):
+        dp = ir.DoubleType().as_pointer()
+        fnty = ir.FunctionType(ir.IntType(64), [dp] * 5)
+        f = builder.inttoptr(args[0], fnty.as_pointer())
+        return builder.call(f, [builder.inttoptr(v, dp) for v in args[1:]])
+
+    return sig, codegen

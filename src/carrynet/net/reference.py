@@ -267,6 +267,14 @@ class ReferenceLoop:
             raise ValueError(f"epoch {epoch} has begun: its packets already have a leader")
         leaders[epoch] = robot
 
+    def rows_from(self, start: int) -> list[tuple[int, int, float, float, int]]:
+        """The packet rows ``(gen_ns, sender, tx_s, delay_s, status)`` from ``start`` on."""
+        return self.rows[start:]
+
+    def dhat_from(self, start: int) -> tuple[list[float], list[float]]:
+        """The ``D_hat`` series points ``(times, values)`` from ``start`` on."""
+        return self.dh_t[start:], self.dh_v[start:]
+
     def first_generated_from(self, t_ns: int, start: int = 0) -> int:
         """Index of the first packet generated at or after ``t_ns`` (searching from
         ``start``; the packet count if none)."""

@@ -32,6 +32,7 @@ from carrynet.net.compiled import (
     N_ARGS,
     N_OUT,
     NoConstants,
+    call_part,
     closed_sampling_cfunc,
     leadership_cfunc,
     loss_cfunc,
@@ -56,6 +57,8 @@ N_FSTATE = 4
 #: Error codes (``ist[ERR]``): packet capacity exceeded, a period below 1 ns, a leader out of
 #: range.
 ERR_CAPACITY, ERR_PERIOD, ERR_LEADER = 1, 2, 3
+#: Entries of ``LoopArrays.fns``.
+MAC, LOSS, SAMP, LEAD = range(4)
 
 
 class LoopParams(NamedTuple):
@@ -87,7 +90,8 @@ class LoopArrays(NamedTuple):
     ``(S,)``, its initial copy and the per-robot copies ``(N, S)``, periods and ``D_hat``
     ``(N,)``; the airtime ``(N,)``; the leaders ``(E,)``; the phase table; the channel draws
     ``(P,)``; each part's packed constants, draws and state; scratch ``args (10,)``,
-    ``out (4,)``."""
+    ``out (4,)``; the parts' cfunc addresses ``fns (4,)`` (:data:`MAC`, :data:`LOSS`,
+    :data:`SAMP`, :data:`LEAD`)."""
 
     ist: np.ndarray
     fst: np.ndarray
@@ -128,6 +132,7 @@ class LoopArrays(NamedTuple):
     lead_state: np.ndarray
     args: np.ndarray
     out: np.ndarray
+    fns: np.ndarray
 
 
 @njit(cache=True)
@@ -171,7 +176,7 @@ def _arrive(kp, a, k):
 
 
 @njit(cache=True)
-def process_until(limit_ns, kp, a, view, samp_fn):
+def process_until(limit_ns, kp, a, view):
     """Process the events at or before ``limit_ns``; stop early after a tick that asks to send
     now (the next generation is then the tick's time), or on an error."""
     ist, fst = a.ist, a.fst
@@ -194,7 +199,8 @@ def process_until(limit_ns, kp, a, view, samp_fn):
         args[2] = a.samp_state.shape[0]
         args[3] = 0.0
         args[4] = view.shape[0]
-        samp_fn(args.ctypes, a.samp_consts.ctypes, view.ctypes, a.samp_state.ctypes, out.ctypes)
+        call_part(a.fns[SAMP], args.ctypes.data, a.samp_consts.ctypes.data, view.ctypes.data,
+                  a.samp_state.ctypes.data, out.ctypes.data)  # fmt: skip
         period_s = out[0]
         p_ns = np.round(period_s * 1e9)
         if not p_ns >= 1.0:
@@ -212,14 +218,21 @@ def process_until(limit_ns, kp, a, view, samp_fn):
             args[2] = a.samp_state.shape[0]
             args[3] = 1.0
             args[4] = view.shape[0]
-            if samp_fn(args.ctypes, a.samp_consts.ctypes, view.ctypes, a.samp_state.ctypes,
-                       out.ctypes) != 0:  # fmt: skip
+            answer = call_part(
+                a.fns[SAMP],
+                args.ctypes.data,
+                a.samp_consts.ctypes.data,
+                view.ctypes.data,
+                a.samp_state.ctypes.data,
+                out.ctypes.data,
+            )
+            if answer != 0:
                 ist[T_NS] = tick_ns  # the next packet now, right after this tick
                 return
 
 
 @njit(cache=True)
-def _leader(t_ns, kp, a, lead_fn):
+def _leader(t_ns, kp, a):
     """The sender of a packet generated at ``t_ns`` (-1 on an error)."""
     ist = a.ist
     e = t_ns // kp.trot_ns
@@ -234,8 +247,14 @@ def _leader(t_ns, kp, a, lead_fn):
         args[3] = kp.win1_ns * 1e-9
         args[4] = kp.n_robots
         args[5] = a.lead_state.shape[0]
-        lead = lead_fn(args.ctypes, a.lead_consts.ctypes, a.air.ctypes, a.lead_state.ctypes,
-                       a.out.ctypes)  # fmt: skip
+        lead = call_part(
+            a.fns[LEAD],
+            args.ctypes.data,
+            a.lead_consts.ctypes.data,
+            a.air.ctypes.data,
+            a.lead_state.ctypes.data,
+            a.out.ctypes.data,
+        )
         if not 0 <= lead < kp.n_robots:
             ist[ERR], a.fst[ERR_V], a.fst[ERR_T] = ERR_LEADER, lead, t_ns * 1e-9
             return -1
@@ -269,7 +288,7 @@ def _hand_over(lead, t_s, kp, a):
 
 
 @njit(cache=True)
-def _generate(kp, a, mac_fn, loss_fn, lead_fn):
+def _generate(kp, a):
     """Generate the next packet at ``ist[T_NS]`` (sets ``ist[ERR]`` instead on an error)."""
     ist, fst, args, out = a.ist, a.fst, a.args, a.out
     j, t_ns = ist[N_PK], ist[T_NS]
@@ -277,7 +296,7 @@ def _generate(kp, a, mac_fn, loss_fn, lead_fn):
         ist[ERR] = ERR_CAPACITY
         return
     t_s = t_ns * 1e-9
-    lead = _leader(t_ns, kp, a, lead_fn)
+    lead = _leader(t_ns, kp, a)
     if lead < 0:
         return
     if kp.handover != 0 and lead != ist[HOLDER]:
@@ -294,7 +313,8 @@ def _generate(kp, a, mac_fn, loss_fn, lead_fn):
     args[6] = kp.frame_ns
     args[7] = kp.frame_s
     args[8] = a.mac_draws.shape[1]
-    st = mac_fn(args.ctypes, a.mac_consts.ctypes, a.mac_draws.ctypes, args.ctypes, out.ctypes)
+    st = call_part(a.fns[MAC], args.ctypes.data, a.mac_consts.ctypes.data,
+                   a.mac_draws.ctypes.data, args.ctypes.data, out.ctypes.data)  # fmt: skip
     if st == DROPPED:
         tx, d = np.nan, np.nan
     else:
@@ -306,8 +326,9 @@ def _generate(kp, a, mac_fn, loss_fn, lead_fn):
         args[2] = a.p_erase[ph]
         args[3] = a.loss_state.shape[0]
         args[4] = a.loss_draws.shape[1]
-        if loss_fn(args.ctypes, a.loss_consts.ctypes, a.loss_draws.ctypes,
-                   a.loss_state.ctypes, out.ctypes) != 0:  # fmt: skip
+        if call_part(a.fns[LOSS], args.ctypes.data, a.loss_consts.ctypes.data,
+                     a.loss_draws.ctypes.data, a.loss_state.ctypes.data,
+                     out.ctypes.data) != 0:  # fmt: skip
             st = ERASED
         if st != ERASED:
             if d > kp.d_max_s:
@@ -331,7 +352,7 @@ def _generate(kp, a, mac_fn, loss_fn, lead_fn):
 
 
 @njit(cache=True)
-def advance(t1_ns, kp, a, view, mac_fn, loss_fn, samp_fn, lead_fn):
+def advance(t1_ns, kp, a, view):
     """Generate every packet due before ``min(t1_ns, horizon)`` and process every event
     before it (the plain loop's ``advance``); ``view`` is the plant the ticks on the way see.
     Stops at once on an error (``ist[ERR]``)."""
@@ -339,26 +360,47 @@ def advance(t1_ns, kp, a, view, mac_fn, loss_fn, samp_fn, lead_fn):
     stop = min(t1_ns, kp.horizon_ns)
     while ist[ERR] == 0:
         if ist[T_NS] < stop:
-            process_until(ist[T_NS], kp, a, view, samp_fn)  # a tick may move T_NS earlier
+            process_until(ist[T_NS], kp, a, view)  # a tick may move T_NS earlier
             if ist[ERR] != 0:
                 return
-            _generate(kp, a, mac_fn, loss_fn, lead_fn)
+            _generate(kp, a)
             continue
-        process_until(stop - 1, kp, a, view, samp_fn)
+        process_until(stop - 1, kp, a, view)
         if ist[T_NS] >= stop:
             return
 
 
 @njit(cache=True)
-def finish(kp, a, view, mac_fn, loss_fn, samp_fn, lead_fn):
+def finish(kp, a, view):
     """Run to the horizon (the plain loop's ``finish``)."""
-    advance(kp.horizon_ns, kp, a, view, mac_fn, loss_fn, samp_fn, lead_fn)
+    advance(kp.horizon_ns, kp, a, view)
     if a.ist[ERR] != 0:
         return
-    process_until(kp.horizon_ns, kp, a, view, samp_fn)
+    process_until(kp.horizon_ns, kp, a, view)
     n = a.ist[N_PK]
     if kp.triggers and n > 0 and a.ts_t[a.ist[N_TS] - 1] < a.gen_ns[n - 1] * 1e-9:
         _ts(a, a.gen_ns[n - 1] * 1e-9, a.fst[PER_S])  # after the last packet
+
+
+@njit(cache=True)
+def advance_to_tick(kp, a, view):
+    """Advance to the policy's next tick and stop just before it (the plain loop's
+    ``advance_to_tick``): every packet due before it generated, every arrival at or before it
+    processed, the tick not run. Returns its time (ns), or -1 (nothing done) when the policy
+    never ticks or its next tick is not before the horizon."""
+    t = a.ist[NEXT_TICK]
+    if kp.tick_ns <= 0 or t >= kp.horizon_ns:
+        return -1
+    advance(t, kp, a, view)
+    if a.ist[ERR] != 0:
+        return t
+    limit_s = t * 1e-9
+    while a.ist[NPEND] > 0:
+        k = _earliest(a.pend_t, a.pend_j, a.ist[NPEND])
+        if not a.pend_t[k] <= limit_s:
+            break
+        _arrive(kp, a, k)
+    return t
 
 
 @njit(cache=True)
@@ -383,9 +425,9 @@ def has_compiled_form(ep: Episode) -> bool:
 
 
 class SteppedLoop:
-    """One episode in the compiled loop: :attr:`kp`, :attr:`a` and the parts' function
-    pointers (:attr:`fns`: mac, loss, sampling, leadership) to pass to :func:`advance` and
-    :func:`finish`; :meth:`log` reads the packet log, :meth:`check` raises a part's error."""
+    """One episode in the compiled loop: :attr:`kp` and :attr:`a` to pass to :func:`advance`
+    and :func:`finish` (``a.fns``: the parts' cfunc addresses; :attr:`fns` keeps the cfuncs
+    alive); :meth:`log` reads the packet log, :meth:`check` raises a part's error."""
 
     def __init__(self, ep: Episode) -> None:
         if not has_compiled_form(ep):
@@ -438,14 +480,17 @@ class SteppedLoop:
             mac_draws=ep.mac.draws, loss_consts=pack(ep.loss.consts), loss_draws=ep.loss.draws,
             loss_state=ep.loss.state.copy(), samp_consts=pack(ep.sampling.consts),
             lead_consts=lead_c, lead_state=lead_s, args=np.zeros(N_ARGS), out=np.zeros(N_OUT),
+            fns=np.zeros(4, np.int64),
         )  # fmt: skip
         tick_fn, send_fn = type(samp).compiled_closed
+        # the cfuncs, kept alive while their addresses are in use
         self.fns = (
             mac_cfunc(type(ep.mac.impl).compiled, type(ep.mac.consts)),
             loss_cfunc(type(ep.loss.impl).compiled, type(ep.loss.consts)),
             closed_sampling_cfunc(tick_fn, send_fn, type(ep.sampling.consts)),
             lead_fn,
         )
+        self.a.fns[:] = [f.address for f in self.fns]
 
     @property
     def n_packets(self) -> int:
@@ -475,6 +520,41 @@ class SteppedLoop:
             raise SimulationError(
                 f"{ep.leadership.part.label}: it returned a leader out of range ({int(value)!r})"
             )
+
+    @property
+    def sampling_state(self) -> np.ndarray:
+        """The live sampling state ``(S,)`` (writable: a caller may set it before a tick)."""
+        return self.a.samp_state
+
+    @property
+    def next_tick_ns(self) -> int | None:
+        return int(self.a.ist[NEXT_TICK]) if self.kp.tick_ns > 0 else None
+
+    def rows_from(self, start: int) -> list[tuple[int, int, float, float, int]]:
+        """The packet rows ``(gen_ns, sender, tx_s, delay_s, status)`` from ``start`` on."""
+        a, n = self.a, int(self.a.ist[N_PK])
+        cols = (a.gen_ns, a.sender, a.tx_s, a.delay_s, a.status)
+        return list(zip(*(c[start:n].tolist() for c in cols), strict=True))
+
+    def dhat_from(self, start: int) -> tuple[list[float], list[float]]:
+        """The ``D_hat`` series points ``(times, values)`` from ``start`` on."""
+        n = int(self.a.ist[N_DH])
+        return self.a.dh_t[start:n].tolist(), self.a.dh_v[start:n].tolist()
+
+    def set_leader(self, epoch: int, robot: int) -> None:
+        """The plain loop's ``set_leader``: ``robot`` leads rotation epoch ``epoch``."""
+        if self.kp.lead_dynamic:
+            raise ValueError(f"{self.ep.leadership.part.label} decides during the run")
+        leaders, n = self.a.leaders, self.kp.n_robots
+        last = len(leaders) - 1
+        if not 0 <= epoch <= last:
+            raise ValueError(f"epoch={epoch} is out of range: allowed [0, {last}]")
+        if not 0 <= robot < n:
+            raise ValueError(f"robot={robot} is out of range: allowed [0, {n - 1}]")
+        k = int(self.a.ist[N_PK])
+        if k and min(int(self.a.gen_ns[k - 1]) // self.kp.trot_ns, last) >= epoch:
+            raise ValueError(f"epoch {epoch} has begun: its packets already have a leader")
+        leaders[epoch] = robot
 
     def leaders_so_far(self) -> np.ndarray:
         """The leaders, a dynamic policy's undecided frames held by its current leader."""

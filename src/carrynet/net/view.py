@@ -1,7 +1,8 @@
 """The plant as a plant-reading policy sees it, as one float64 array for compiled code.
 
 The co-simulation hands a policy that reads the plant a view of the plant at the start of the
-window that holds the tick (:class:`carrynet.cosim.PlantView`, all SI, world frame). Compiled
+window that holds the tick (:class:`PlantView`, all SI, world frame; also
+``carrynet.cosim.PlantView``). Compiled
 parts receive the same numbers as one flat array ``(7 + 6N,)``:
 
 ``[time_s, payload x, y, yaw, payload vx, vy, wz, robot positions (N, 2) row-major,
@@ -13,8 +14,29 @@ closed loop and the plain one use.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from numba import njit
+
+
+@dataclass(frozen=True)
+class PlantView:
+    """What a plant-reading policy sees: the plant at ``time_s`` (all SI, world frame).
+
+    payload_pose: (3,) x m, y m, yaw rad; payload_vel: (3,); robot_pos_m, robot_vel_m_s:
+    (N, 2); formation_error_m: (N,) ``|x_i - x_i^des|``; command_age_s: (N,) age of the
+    command each robot applies (0 for the leader, inf before its first packet).
+    """
+
+    time_s: float
+    payload_pose: np.ndarray
+    payload_vel: np.ndarray
+    robot_pos_m: np.ndarray
+    robot_vel_m_s: np.ndarray
+    formation_error_m: np.ndarray
+    command_age_s: np.ndarray
+
 
 #: Entries before the per-robot blocks.
 HEAD = 7
