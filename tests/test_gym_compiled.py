@@ -6,12 +6,13 @@ from __future__ import annotations
 
 import math
 
+import gymnasium
 import numpy as np
 import pytest
 
 from carrynet.closedloop import CompiledClosedLoop
 from carrynet.cosim import Plants
-from carrynet.gym import LeadershipEnv, SamplingPeriodEnv
+from carrynet.gym import LeadershipEnv, ParallelVecEnv, SamplingPeriodEnv
 
 
 @pytest.fixture(scope="module")
@@ -77,3 +78,42 @@ def test_leadership_env_compiled_equals_plain(plants):
     b = _run(LeadershipEnv(**kw, reference=True), lambda k: (3 * k + 1) % 4, 2)
     _assert_same_episodes(a, b)
     assert len(a) == 5  # the reset and 4 epochs of 10 s
+
+
+# ---- the batched form with the plant: one process per core ------------------------------------
+def _same_steps(a, b):
+    for x, y in zip(a, b, strict=True):
+        assert _same(x, y) if not isinstance(x, dict) else (
+            x.keys() == y.keys() and all(_same(x[k], y[k]) for k in x))  # fmt: skip
+
+
+@pytest.mark.parametrize(("env_id", "kw", "n"), [
+    ("carrynet/SamplingPeriod-v0", {"comm_only": False, "horizon_s": 10.0}, 3),
+    ("carrynet/SamplingPeriod-v0", {"overrides": {"leadership.policy": "airtime_deficit"},
+                                    "horizon_s": 10.0}, 2),
+    ("carrynet/Leadership-v0", {"comm_only": False, "horizon_s": 20.0}, 3),
+])  # fmt: skip
+def test_parallel_equals_sync_vector_env_step_for_step(env_id, kw, n):
+    sync = gymnasium.vector.SyncVectorEnv([lambda: gymnasium.make(env_id, **kw).unwrapped] * n)
+    par = gymnasium.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point",
+                             workers=2, **kw)  # fmt: skip
+    assert isinstance(par, ParallelVecEnv)
+    try:
+        _same_steps(sync.reset(seed=11), par.reset(seed=11))
+        sync.action_space.seed(2)
+        steps = 120 if env_id.endswith("SamplingPeriod-v0") else 7  # through an autoreset
+        for _ in range(steps):
+            a = sync.action_space.sample()
+            _same_steps(sync.step(a), par.step(a))
+    finally:
+        par.close()
+
+
+def test_parallel_reports_a_worker_error():
+    par = ParallelVecEnv(lambda: SamplingPeriodEnv(horizon_s=10.0), 2, workers=2)
+    try:
+        par.reset(seed=0)
+        with pytest.raises(RuntimeError, match="ValueError: action"):
+            par.step(np.array([[0.05], [np.nan]]))
+    finally:
+        par.close()

@@ -5,9 +5,10 @@ Importing this package registers:
 - ``carrynet/SamplingPeriod-v0`` (:class:`SamplingPeriodEnv`): the action is the next
   sampling period, one step per controller update; ``gymnasium.make_vec(...,
   vectorization_mode="vector_entry_point")`` gives :class:`SamplingPeriodVecEnv`, a batched
-  compiled form for the communication-only mode;
+  compiled form for the communication-only mode, and :class:`ParallelVecEnv` (one process per
+  core) with the plant or a dynamic leadership policy;
 - ``carrynet/Leadership-v0`` (:class:`LeadershipEnv`): the action is the leader of the next
-  rotation epoch.
+  rotation epoch (batched: :class:`ParallelVecEnv`).
 
 Needs the optional extra: ``pip install -e ".[gym]"``.
 """
@@ -18,6 +19,7 @@ from carrynet.gym.baselines import FfpiPolicy
 from carrynet.gym.batched import SamplingPeriodVecEnv
 from carrynet.gym.leadership_env import LeadershipEnv
 from carrynet.gym.options import SAMPLING_WEIGHTS, sampling_options
+from carrynet.gym.parallel import ParallelVecEnv
 from carrynet.gym.sampling_env import SamplingPeriodEnv, observation_names
 
 SAMPLING_ID = "carrynet/SamplingPeriod-v0"
@@ -27,10 +29,14 @@ if SAMPLING_ID not in registry:
     register(
         id=SAMPLING_ID,
         entry_point="carrynet.gym.sampling_env:SamplingPeriodEnv",
-        vector_entry_point="carrynet.gym.batched:SamplingPeriodVecEnv",
+        vector_entry_point="carrynet.gym.parallel:sampling_vec",
     )
 if LEADERSHIP_ID not in registry:
-    register(id=LEADERSHIP_ID, entry_point="carrynet.gym.leadership_env:LeadershipEnv")
+    register(
+        id=LEADERSHIP_ID,
+        entry_point="carrynet.gym.leadership_env:LeadershipEnv",
+        vector_entry_point="carrynet.gym.parallel:leadership_vec",
+    )
 
 __all__ = [
     "LEADERSHIP_ID",
@@ -38,6 +44,7 @@ __all__ = [
     "SAMPLING_WEIGHTS",
     "FfpiPolicy",
     "LeadershipEnv",
+    "ParallelVecEnv",
     "SamplingPeriodEnv",
     "SamplingPeriodVecEnv",
     "observation_names",

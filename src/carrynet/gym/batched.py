@@ -90,7 +90,7 @@ class SamplingPeriodVecEnv(VectorEnv):
             raise ValueError(f"num_envs={num_envs!r} is out of range: allowed [1, inf)")
         if options.get("comm_only", True) is not True:
             raise ValueError("comm_only=False: the batched form is communication only; use "
-                             "gymnasium.vector.SyncVectorEnv of SamplingPeriodEnv")  # fmt: skip
+                             "carrynet.gym.ParallelVecEnv (what make_vec gives)")  # fmt: skip
         if options.pop("render_mode", None) is not None:
             raise ValueError("render_mode: the batched form does not render (allowed: None)")
         self.opts = opts = sampling_options(scenario, **options)
