@@ -7,14 +7,25 @@ nominal, N=4, 200 s episodes with their resets), in every form:
 - the batched compiled form (:class:`carrynet.gym.SamplingPeriodVecEnv`, ``make_vec(...,
   vectorization_mode="vector_entry_point")``) at several batch sizes.
 
-    python bench/gym.py [--seconds 3]
+and with the MuJoCo plant (``comm_only=False``, S1, N=4, 200 s episodes):
 
-Target: at least 20,000 steps/s on a 2-core machine.
+- the single environment in the plain closed loop (``reference=True``: the environment as it
+  was before the compiled closed loop) and in the compiled one (the default);
+- ``SyncVectorEnv`` and ``AsyncVectorEnv`` (one process per core) of it;
+- the batched form with the plant (:class:`carrynet.gym.ParallelVecEnv`, what ``make_vec``
+  gives: one process per core, each stepping its share of the environments per message).
+
+    python bench/gym.py [--seconds 3] [--only comm|plant]
+
+Targets: at least 20,000 steps/s on a 2-core machine (communication only); with the plant,
+the single environment at least 5x its plain form and the batched form at least 2x the single
+environment (each measured in the same run).
 """
 
 from __future__ import annotations
 
 import argparse
+import inspect
 import os
 import time
 
@@ -22,9 +33,11 @@ import gymnasium
 import numpy as np
 
 import carrynet.gym  # noqa: F401  (registers the environments)
+from carrynet.cosim import Plants
 from carrynet.gym import SAMPLING_ID, SamplingPeriodEnv
 
 TARGET = 20_000
+PLANT_SINGLE, PLANT_BATCHED = 5.0, 2.0  # targets with the plant (ratios)
 
 
 def _actions(n: int | None) -> np.ndarray:
@@ -64,11 +77,7 @@ def vector_rate(envs, seconds: float) -> float:
     return rate
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seconds", type=float, default=3.0, help="per measurement")
-    a = ap.parse_args()
-    sec, cores = a.seconds, os.cpu_count() or 1
+def comm_rows(sec: float, cores: int) -> None:
     make_one = lambda: SamplingPeriodEnv("S1")  # noqa: E731
     rows = {
         "single env (bare)": single_rate(make_one(), sec),
@@ -87,11 +96,62 @@ def main() -> None:
         envs = gymnasium.make_vec(SAMPLING_ID, num_envs=n, vectorization_mode="vector_entry_point",
                                   scenario="S1")  # fmt: skip
         rows[f"batched (compiled), {n} envs"] = vector_rate(envs, sec)
+    print("communication only (S1, N=4):")
     for name, rate in rows.items():
-        print(f"{name:52s} {rate:12,.0f} steps/s")
+        print(f"  {name:52s} {rate:12,.0f} steps/s")
     best = max(rows.values())
     verdict = "met" if best >= TARGET else "NOT met"
-    print(f"target >= {TARGET:,} steps/s: best {best:,.0f} ({verdict})")
+    print(f"  target >= {TARGET:,} steps/s: best {best:,.0f} ({verdict})")
+
+
+def plant_rows(sec: float, cores: int) -> None:
+    plants = Plants()
+    has_ref = "reference" in inspect.signature(SamplingPeriodEnv).parameters
+
+    def make(reference: bool = False):
+        kw = {"reference": True} if reference and has_ref else {}
+        return SamplingPeriodEnv("S1", comm_only=False, plants=plants, **kw)
+
+    rows: dict[str, float | None] = {
+        "single env, plain closed loop": single_rate(make(True), sec),
+        "single env, compiled closed loop": single_rate(make(), sec) if has_ref else None,
+        "SyncVectorEnv, 4 envs": vector_rate(gymnasium.vector.SyncVectorEnv([make] * 4), sec),
+        f"AsyncVectorEnv, {cores} envs ({cores} processes)": vector_rate(
+            gymnasium.vector.AsyncVectorEnv([make] * cores), sec
+        ),
+    }
+    for n in (cores, 4 * cores, 16 * cores):
+        try:
+            envs = gymnasium.make_vec(SAMPLING_ID, num_envs=n, comm_only=False,
+                                      vectorization_mode="vector_entry_point")  # fmt: skip
+        except ValueError:  # before the batched form with the plant existed
+            rows[f"batched with the plant, {n} envs"] = None
+            continue
+        rows[f"batched with the plant, {n} envs ({cores} processes)"] = vector_rate(envs, sec)
+    print("with the plant (S1, N=4):")
+    for name, rate in rows.items():
+        shown = "n/a" if rate is None else f"{rate:12,.0f}"
+        print(f"  {name:52s} {shown:>12s} steps/s")
+    plain, single = rows["single env, plain closed loop"], rows["single env, compiled closed loop"]
+    batched = [r for k, r in rows.items() if k.startswith("batched") and r is not None]
+    if single is not None:
+        ok = "met" if single >= PLANT_SINGLE * plain else "NOT met"
+        print(f"  target single >= {PLANT_SINGLE:g}x plain: {single / plain:.1f}x ({ok})")
+    if batched and single is not None:
+        ok = "met" if max(batched) >= PLANT_BATCHED * single else "NOT met"
+        print(f"  target batched >= {PLANT_BATCHED:g}x single: {max(batched) / single:.2f}x ({ok})")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=3.0, help="per measurement")
+    ap.add_argument("--only", choices=("comm", "plant"), default=None)
+    a = ap.parse_args()
+    sec, cores = a.seconds, os.cpu_count() or 1
+    if a.only != "plant":
+        comm_rows(sec, cores)
+    if a.only != "comm":
+        plant_rows(sec, cores)
 
 
 if __name__ == "__main__":
