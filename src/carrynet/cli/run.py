@@ -14,7 +14,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from carrynet.api import run_config
+from carrynet.api import late_warning, run_config
 from carrynet.cli.common import (
     CommOnlyOpt,
     ConfigOpt,
@@ -27,6 +27,7 @@ from carrynet.cli.common import (
     check_output_file,
     err,
     parse_sets,
+    say,
     use_plugins,
 )
 from carrynet.config import RunConfig
@@ -120,9 +121,6 @@ def run(
     spinner = err.status(f"running {scenario}", spinner="dots")
     with spinner if err.is_terminal else contextlib.nullcontext():
         res = run_config(cfg, comm_only=comm_only)
-    from carrynet.api import late_warning  # beside its one use
-    from carrynet.cli.common import say
-
     warning = late_warning(res.config, res.summary)
     if warning:  # a valid configuration whose every packet is late (docs/experiments.md)
         say(warning)
