@@ -51,6 +51,9 @@ def single_rate(env, seconds: float) -> float:
     """Steps/s of one environment, resetting at the end of each episode."""
     acts = _actions(None)
     env.reset(seed=0)
+    for k in range(5):  # warm up (loads the compiled code)
+        env.step(acts[k])
+    env.reset(seed=0)
     steps, t0 = 0, time.perf_counter()
     while time.perf_counter() - t0 < seconds:
         for k in range(200):
