@@ -12,6 +12,7 @@ from carrynet.errors import SimulationError
 from carrynet.net.episode import prepare
 from carrynet.net.event import EventTriggered, event_send_now_nb
 from carrynet.net.sampling import register_sampling
+from carrynet.net.stepped import closed_form_of
 from carrynet.physics.plant import PlantDiverged
 from carrynet.scenarios import scenario_config
 
@@ -88,6 +89,19 @@ class _EventPlain(EventTriggered):
 
 
 register_sampling("test_event_plain", _EventPlain())
+
+
+class _EventOwnRule(EventTriggered):
+    """A subclass with its own Python rule and no compiled pair of its own: the inherited
+    pair would not be its rule, so it runs in the plain loop."""
+
+    def send_now(self, t_s, last_sent_s, state, consts, plant=None) -> bool:
+        return super().send_now(t_s, last_sent_s, state, consts, plant) or t_s % 1.0 < 1e-9
+
+
+def test_an_inherited_compiled_pair_is_not_used():
+    assert closed_form_of(EventTriggered()) and not closed_form_of(_EventOwnRule())
+    assert not closed_form_of(_EventPlain())
 
 
 def test_a_diverging_plant_fails_alike(plants):

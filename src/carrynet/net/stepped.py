@@ -413,14 +413,29 @@ def first_generated_from(t_ns, start, a):
 
 
 # ---- the loop of one episode, from Python ----------------------------------------------------
+def _owner(obj: object, name: str) -> type:
+    """The class in ``obj``'s MRO that defines ``name``."""
+    return next(c for c in type(obj).__mro__ if name in c.__dict__)
+
+
+def closed_form_of(impl: object) -> bool:
+    """True when the sampling policy ``impl`` has a ``compiled_closed`` pair that is its own:
+    defined in the class that defines its ``tick`` and ``send_now`` or below it (a subclass
+    that overrides ``tick`` or ``send_now`` without its own pair runs in the plain loop)."""
+    if getattr(impl, "compiled_closed", None) is None:
+        return False
+    owner = _owner(impl, "compiled_closed")
+    return all(issubclass(owner, _owner(impl, m)) for m in ("tick", "send_now"))
+
+
 def has_compiled_form(ep: Episode) -> bool:
     """True when every part of ``ep`` can run here: compiled MAC, loss model and (dynamic)
-    leadership policy, and a sampling policy with a ``compiled_closed`` pair."""
+    leadership policy, and a sampling policy with its own ``compiled_closed`` pair."""
     return (
         ep.mac.part.compiled
         and ep.loss.part.compiled
         and (ep.leadership is None or ep.leadership.part.compiled)
-        and getattr(ep.sampling.impl, "compiled_closed", None) is not None
+        and closed_form_of(ep.sampling.impl)
     )
 
 
