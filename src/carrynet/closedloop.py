@@ -12,9 +12,10 @@ sample (``sim.trace_dt_s``):
 3. each robot's command and its age at every step of the window, from the packets generated
    from ``k0 dt - D_max`` on and the newest one available to it before (as
    :func:`carrynet.cosim.robot_commands`);
-4. ``mj_step`` once per step and ``mj_forward`` (the guard sees the final state) under the
-   compiled coupling callback (:mod:`carrynet.physics.callback`), called by address
-   (:mod:`carrynet.physics.native`).
+4. ``mj_step`` once per step under the compiled coupling callback
+   (:mod:`carrynet.physics.callback`), called by address (:mod:`carrynet.physics.native`),
+   and the callback's check of the final state (what the plain loop's ``mj_forward`` after
+   the window runs of it; the rest of that call changes no state).
 
 It needs every network part in compiled form (:func:`carrynet.net.stepped.has_compiled_form`)
 and ``plant.coupling = "callback"``; anything else runs in the plain closed loop.
@@ -36,7 +37,7 @@ from carrynet.net.mac.tdma import to_ns
 from carrynet.net.packets import DELIVERED, DROPPED, PacketLog
 from carrynet.net.view import PlantView, view_size
 from carrynet.physics import callback, native
-from carrynet.physics.callback import C_BAD_K, C_COUNT, C_K0, _f64_at
+from carrynet.physics.callback import C_BAD_K, C_COUNT, C_K0, _couple, _f64_at
 from carrynet.physics.episode import PlantDiverged, PlantTrace
 from carrynet.physics.plant import Plant
 
@@ -142,11 +143,12 @@ def run_windows(t_stop_ns, at_tick, tick_ns, wp, kp, a, cursor, ages, newest, u,
     that tick (where the previous call stopped, :meth:`CompiledClosedLoop.pass_tick`).
     ``cursor = [first step of the open or next window, first packet of the tail, 1 if that
     window is open, tick]``;
-    ``hw = [mjModel, mjData, mj_step, mj_forward]`` addresses. A window whose plant fails its
+    ``hw = [mjModel, mjData, mj_step]`` addresses. A window whose plant fails its
     guard or clock stays the current one, closed (:data:`PLANT_FAILED`; the caller raises)."""
     n, stride, dt = wp.n_steps, wp.stride, wp.dt
-    m_addr, d_addr, step, fwd = hw[0], hw[1], hw[2], hw[3]
+    m_addr, d_addr, step = hw[0], hw[1], hw[2]
     clock = carray(_f64_at(d_addr), (wp.d_time_word + 1,))
+    scratch = np.zeros(qpos.shape[0])
     if tick_ns >= 0:  # first the tick the last call stopped before (in the open window)
         stepped.advance(tick_ns + 1, kp, a, view)
         if a.ist[stepped.ERR] != 0:
@@ -177,8 +179,12 @@ def run_windows(t_stop_ns, at_tick, tick_ns, wp, kp, a, cursor, ages, newest, u,
         ctx[C_COUNT] = k1 - k0
         for _ in range(k1 - k0):
             native.call_model_data(step, m_addr, d_addr)
-        native.call_model_data(fwd, m_addr, d_addr)  # the guard sees the final state too
         ctx[C_COUNT] = 0
+        # the guard sees the final state too: what the callback does in the plain loop's
+        # mj_forward here (the trace row of k1 without propulsion, rewritten by the next
+        # step; the guard), without the rest of mj_forward, which changes no state
+        scratch[:] = 0.0
+        _couple(ctx, qpos, qvel, scratch, clock[wp.d_time_word])
         if ctx[C_BAD_K] >= 0.0:
             return PLANT_FAILED
         if abs(clock[wp.d_time_word] - k1 * dt) > 1e-6 * dt + 1e-9 * k1 * dt:
@@ -286,8 +292,8 @@ class CompiledClosedLoop:
 
         def drive(ctx: callback.Context, data) -> int:
             ctx.set_commands(self.u, 0)
-            hw = np.array([self.plant.model._address, data._address, self._fns.mj_step,
-                           self._fns.mj_forward], dtype=np.int64)  # fmt: skip
+            hw = np.array([self.plant.model._address, data._address, self._fns.mj_step],
+                          dtype=np.int64)  # fmt: skip
             net = self.net
             code[0] = run_windows(
                 t_stop_ns, at_tick, tick_ns, self.wp, net.kp, net.a, self.cursor, self.ages,
