@@ -12,7 +12,7 @@ from carrynet.errors import SimulationError
 from carrynet.net.episode import prepare
 from carrynet.net.event import EventTriggered, event_send_now_nb
 from carrynet.net.sampling import register_sampling
-from carrynet.net.stepped import closed_form_of
+from carrynet.net.stepped_run import closed_form_of
 from carrynet.physics.plant import PlantDiverged
 from carrynet.scenarios import scenario_config
 

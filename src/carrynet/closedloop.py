@@ -17,7 +17,7 @@ sample (``sim.trace_dt_s``):
    and the callback's check of the final state (what the plain loop's ``mj_forward`` after
    the window runs of it; the rest of that call changes no state).
 
-It needs every network part in compiled form (:func:`carrynet.net.stepped.has_compiled_form`)
+It needs every network part in compiled form (:func:`carrynet.net.stepped_run.has_compiled_form`)
 and ``plant.coupling = "callback"``; anything else runs in the plain closed loop.
 """
 
@@ -31,7 +31,7 @@ from numba import carray, njit
 from carrynet import mission
 from carrynet.config import RunConfig
 from carrynet.metrics import force_imbalance, lyapunov
-from carrynet.net import stepped
+from carrynet.net import stepped, stepped_run
 from carrynet.net.episode import Episode
 from carrynet.net.mac.tdma import to_ns
 from carrynet.net.packets import DELIVERED, DROPPED, PacketLog
@@ -60,7 +60,7 @@ class WindowParams(NamedTuple):
 
 def supported(ep: Episode, plant: Plant) -> bool:
     """True when the episode can run in the compiled closed loop."""
-    return plant.coupling == "callback" and stepped.has_compiled_form(ep)
+    return plant.coupling == "callback" and stepped_run.has_compiled_form(ep)
 
 
 @njit(cache=True)
@@ -205,7 +205,7 @@ class CompiledClosedLoop:
 
     def __init__(self, cfg: RunConfig, plant: Plant, ep: Episode) -> None:
         self.cfg, self.plant = cfg, plant
-        self.net = stepped.SteppedLoop(ep)
+        self.net = stepped_run.SteppedLoop(ep)
         self.run = plant.start(cfg.sim.trace_dt_s)
         nr, geo = cfg.n_robots, plant.geometry
         self.dt = plant.timestep_s
@@ -229,7 +229,7 @@ class CompiledClosedLoop:
 
     # ---- state --------------------------------------------------------------------------------
     @property
-    def loop(self) -> stepped.SteppedLoop:
+    def loop(self) -> stepped_run.SteppedLoop:
         """The network (the plain closed loop's ``loop``)."""
         return self.net
 
