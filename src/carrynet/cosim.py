@@ -28,11 +28,12 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from carrynet import mission
+from carrynet import closedloop, mission
 from carrynet.config import RunConfig
 from carrynet.metrics import (
     comm_metrics,
     control_metrics,
+    every_packet_late,
     force_imbalance,
     lyapunov,
     reading_comm_metrics,
@@ -46,6 +47,7 @@ from carrynet.net.network import run_open_loop, simulate_network
 from carrynet.net.ns3.loop import Ns3Loop
 from carrynet.net.packets import DELIVERED, DROPPED, PacketLog
 from carrynet.net.reference import ReferenceLoop
+from carrynet.net.view import PlantView
 from carrynet.physics.model import geometry
 from carrynet.physics.plant import (
     Plant,
@@ -143,24 +145,6 @@ def _fill_commands(t_s, avail, newest, offsets, before, leaders, t_rot_s, segmen
             age[k, i] = 0.0 if lead == i else t - gen
 
 
-@dataclass(frozen=True)
-class PlantView:
-    """What a plant-reading policy sees: the plant at ``time_s`` (all SI, world frame).
-
-    payload_pose: (3,) x m, y m, yaw rad; payload_vel: (3,); robot_pos_m, robot_vel_m_s:
-    (N, 2); formation_error_m: (N,) ``|x_i - x_i^des|``; command_age_s: (N,) age of the
-    command each robot applies (0 for the leader, inf before its first packet).
-    """
-
-    time_s: float
-    payload_pose: np.ndarray
-    payload_vel: np.ndarray
-    robot_pos_m: np.ndarray
-    robot_vel_m_s: np.ndarray
-    formation_error_m: np.ndarray
-    command_age_s: np.ndarray
-
-
 class Plants:
     """Compiled plants kept for reuse across runs, keyed by what the model depends on (plant
     parameters, team size, mission). The caller holds it (for example one per worker)."""
@@ -189,10 +173,12 @@ class CoSimResult:
     age_steps: np.ndarray | None = None
 
 
-def cosimulate(cfg: RunConfig, *, comm_only: bool = False, plants: Plants | None = None
-               ) -> CoSimResult:  # fmt: skip
+def cosimulate(cfg: RunConfig, *, comm_only: bool = False, plants: Plants | None = None,
+               reference: bool = False) -> CoSimResult:  # fmt: skip
     """Run ``cfg``: the network alone (``comm_only``), or network and plant, open-loop when
-    no part reads the plant and closed-loop otherwise. Over ns-3 (``network.simulator``),
+    no part reads the plant and closed-loop otherwise: compiled
+    (:mod:`carrynet.closedloop`) when every part has a compiled form, else (or with
+    ``reference``) the plain closed loop, the reference. Over ns-3 (``network.simulator``),
     always closed-loop: the plant moves the radios."""
     if cfg.network.simulator == "ns3":
         return _ns3_cosim(cfg, comm_only, plants)
@@ -201,6 +187,9 @@ def cosimulate(cfg: RunConfig, *, comm_only: bool = False, plants: Plants | None
     plant = (plants or Plants(1)).get(cfg)
     ep = prepare(cfg)
     if ep.reads_plant:
+        if not reference and closedloop.supported(ep, plant):
+            log, trace, ages = closedloop.CompiledClosedLoop(cfg, plant, ep).finish()
+            return CoSimResult(log, plant, trace, ages)
         return _closed_loop(cfg, plant, ReferenceLoop(ep))
     log = run_open_loop(ep)  # the episode prepared above: its draws are made once
     t_steps = np.arange(plant.n_steps) * plant.timestep_s
@@ -381,11 +370,13 @@ def _view(plant: Plant, run: Any, t_s: float, age_s: np.ndarray) -> PlantView:
 
 # ---- metrics and trace ----------------------------------------------------------------------
 def summarize(cfg: RunConfig, res: CoSimResult) -> dict[str, Any]:
-    """The run's summary metrics: the network's (:func:`carrynet.metrics.comm_metrics`) and,
+    """The run's summary metrics: the network's (:func:`carrynet.metrics.comm_metrics`, and
+    the flag :func:`carrynet.metrics.every_packet_late`) and,
     with the plant, the control metrics (:func:`carrynet.metrics.control_metrics`) and the
     mean time from a direction switch until every robot applies the new command
     (``switch_lag_s``, :func:`carrynet.metrics.switch_lags_s`)."""
     out = comm_metrics(res.log, cfg)
+    out["every_packet_late"] = every_packet_late(out)
     if res.trace is not None:
         pt = res.trace
         out.update(control_metrics(pt.time_s, pt.force_n, pt.pos_err_m, pt.vel_err_m_s, cfg))

@@ -24,7 +24,9 @@ from collections.abc import Callable
 from typing import Any, NamedTuple, get_type_hints
 
 import numpy as np
+from llvmlite import ir
 from numba import carray, cfunc, float64, int64, njit, types
+from numba.extending import intrinsic
 
 from carrynet.net.packets import TxContext
 
@@ -124,6 +126,30 @@ def sampling_cfunc(fn: Callable, consts_type: type) -> Any:
 
 
 @functools.cache
+def closed_sampling_cfunc(tick_fn: Callable, send_fn: Callable, consts_type: type) -> Any:
+    """Wrap a plant-reading policy's ``compiled_closed`` pair for the compiled closed loop:
+    ``tick_fn(t_s, dhat_s, state: (S,), c, view: (V,)) -> period_s`` and ``send_fn(t_s,
+    last_sent_s, state, c, view) -> bool`` (``view``: :mod:`carrynet.net.view`). The loop
+    passes ``args = [t_s, dhat_s or last_sent_s, S, mode, V]`` (mode 0: tick, ``out[0] =
+    period_s``; mode 1: send now?, returned as 1 or 0) and the view in the ``draws`` slot."""
+    unpack, nc = unpacker(consts_type), _n_consts(consts_type)
+
+    @cfunc(SIGNATURE)
+    def wrapper(args, consts, view, state, out):  # pragma: no cover - compiled
+        a = carray(args, N_ARGS)
+        st = carray(state, int64(a[2]))
+        v = carray(view, int64(a[4]))
+        c = unpack(carray(consts, nc))
+        if a[3] == 0.0:
+            o = carray(out, N_OUT)
+            o[0] = tick_fn(a[0], a[1], st, c, v)
+            return 0
+        return int64(1) if send_fn(a[0], a[1], st, c, v) else int64(0)
+
+    return wrapper
+
+
+@functools.cache
 def loss_cfunc(fn: Callable, consts_type: type) -> Any:
     """Wrap ``fn(j, erase_u, p_phase, state: (S,), c: consts_type, draws: (K,)) -> bool``
     (True: erased). The kernel passes ``args = [j, erase_u, p_phase, S, K]`` and the
@@ -163,3 +189,20 @@ def python_form(fn: Callable) -> Callable:
     """The plain-Python function behind an ``@njit`` function (itself if it is not one): what
     the reference loop calls, so that it checks the compiled path against plain code."""
     return getattr(fn, "py_func", fn)
+
+
+@intrinsic
+def call_part(typingctx, fn, a, b, c, d, e):
+    """``((int64 (*)(double*, double*, double*, double*, double*)) fn)(a, b, c, d, e)``: a
+    part's cfunc (:data:`SIGNATURE`) called by its address, every argument an integer
+    address (``arr.ctypes.data``). Code that calls parts this way takes their addresses as
+    plain int64 (cached on disk, cheap to pass at every call)."""
+    sig = types.int64(fn, a, b, c, d, e)
+
+    def codegen(context, builder, signature, args):
+        dp = ir.DoubleType().as_pointer()
+        fnty = ir.FunctionType(ir.IntType(64), [dp] * 5)
+        f = builder.inttoptr(args[0], fnty.as_pointer())
+        return builder.call(f, [builder.inttoptr(v, dp) for v in args[1:]])
+
+    return sig, codegen
