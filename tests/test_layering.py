@@ -1,6 +1,7 @@
 """The layers: the import-linter contracts of ``pyproject.toml`` hold (``lint-imports``, also
 run by CI), and no module imports carrynet inside a function except the two that have a reason
-(MUJOCO_GL must be set before mujoco loads), so that no lazy import hides a cycle."""
+(MUJOCO_GL must be set before mujoco loads) and the command line (the top layer), so that no
+lazy import hides a cycle."""
 
 from __future__ import annotations
 
@@ -71,5 +72,13 @@ def test_import_contracts_hold():
 
 
 def test_no_imports_inside_functions():
-    lazy = {(m, imp) for m in MODULES for imp, inner in _imports(m) if inner}
+    # the command line (the top layer, which no module imports, so no cycle can pass through
+    # it) imports what a command runs inside that command, so that ``--help`` and the light
+    # commands start at once; lint-imports checks those imports against the layers too
+    lazy = {
+        (m, imp)
+        for m in MODULES
+        for imp, inner in _imports(m)
+        if inner and not _under(m, "carrynet.cli")
+    }
     assert lazy <= LAZY_OK, sorted(lazy - LAZY_OK)

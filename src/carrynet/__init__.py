@@ -2,14 +2,52 @@
 
 >>> import carrynet
 >>> res = carrynet.run("S2", profile="harsh", seed=1, comm_only=True)  # doctest: +SKIP
+
+The names below are loaded on first use (PEP 562): ``import carrynet`` itself imports no
+numerical library, so that a command imports only what it runs (docs/experiments.md,
+"Startup").
 """
 
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
 from carrynet._version import __version__
-from carrynet.api import RunResult, run, run_config
-from carrynet.config import RunConfig
-from carrynet.cosim import Plants
-from carrynet.experiments.study import reproduce, sweep
-from carrynet.scenarios import scenario_config
+
+if TYPE_CHECKING:
+    from carrynet.api import RunResult, run, run_config
+    from carrynet.config import RunConfig
+    from carrynet.cosim import Plants
+    from carrynet.experiments.study import reproduce, sweep
+    from carrynet.scenarios import scenario_config
+
+#: public name -> the module that defines it
+_LAZY = {
+    "Plants": "carrynet.cosim",
+    "RunConfig": "carrynet.config",
+    "RunResult": "carrynet.api",
+    "reproduce": "carrynet.experiments.study",
+    "run": "carrynet.api",
+    "run_config": "carrynet.api",
+    "scenario_config": "carrynet.scenarios",
+    "sweep": "carrynet.experiments.study",
+}
+
+
+def __getattr__(name: str) -> Any:
+    """A public name, imported from its module on first use (then cached in the package)."""
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'carrynet' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_LAZY})
+
 
 __all__ = [
     "Plants",

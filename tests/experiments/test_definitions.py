@@ -75,3 +75,33 @@ def test_grid_is_cartesian_with_first_cell_as_reference():
     assert {c.ref_cell for c in exp.cells} == {exp.cells[0].name}
     cfg = exp.cells[-1].config(0)
     assert (cfg.sampling.params.kp, cfg.channel.p_loss) == (1.8, 0.1)
+
+
+def _slow_plan(experiments, seeds, comm_only, overrides):
+    """The plan as it was first written: every (cell, seed) resolved from scratch."""
+    from carrynet.store.layout import run_key
+
+    out = []
+    for exp in experiments:
+        for cell in exp.cells:
+            for seed in range(seeds):
+                cfg = cell.config(seed, overrides).to_dict()
+                out.append((exp.name, cell.name, seed, run_key(cfg, comm_only), cfg))
+    return out
+
+
+def test_a_cell_resolved_once_plans_what_every_seed_resolved_alone_would():
+    from carrynet.experiments.definitions import grid_experiment, paper_experiments
+    from carrynet.experiments.studies import STUDIES, get_study
+    from carrynet.experiments.study import plan
+
+    exps = list(paper_experiments().values())
+    exps += [e for name in STUDIES for e in get_study(name).experiments()]
+    # a grid over the seed itself: every seed's cell runs that seed
+    exps.append(grid_experiment("S0", {"seed": [7, 8]}, name="seeded"))
+    horizon = {"mission.n_segments": 2}
+    fast = plan(exps, 2, comm_only=False, overrides=horizon)
+    slow = _slow_plan(exps, 2, False, horizon)
+    assert [(r.experiment, r.cell.name, r.seed, r.run_id, r.config) for r in fast] == slow
+    seeded = [r for r in fast if r.experiment == "seeded"]
+    assert [r.config["seed"] for r in seeded] == [7, 7, 8, 8]

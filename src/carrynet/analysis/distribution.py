@@ -15,7 +15,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq
 
 #: Size limit of the CSMA backoff distribution (backoff slots) the closed form enumerates.
 MAX_BACKOFF_SLOTS = 1 << 22
@@ -113,6 +112,8 @@ def mixture_quantile(laws: Sequence[DelayLaw], weights: Sequence[float], q: floa
 def _root(fn: Callable[[float], float], lo: float, hi: float) -> float:
     if fn(lo) >= 0.0:
         return lo
+    from scipy.optimize import brentq  # here, not at the top: scipy costs a second to import
+
     return float(brentq(fn, lo, hi, xtol=1e-12, rtol=1e-12, maxiter=200))
 
 

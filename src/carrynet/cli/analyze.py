@@ -4,13 +4,10 @@ phase and for the whole mission, with no Monte Carlo (:func:`carrynet.analysis.a
 from __future__ import annotations
 
 import math
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
-from rich.console import Console
-from rich.table import Table
 
-from carrynet.analysis import Analysis, Result, analyze
 from carrynet.cli.common import (
     ConfigOpt,
     JsonOpt,
@@ -22,6 +19,9 @@ from carrynet.cli.common import (
     use_plugins,
 )
 from carrynet.cli.run import resolve, write_json
+
+if TYPE_CHECKING:
+    from carrynet.analysis import Analysis, Result
 
 #: Width of the table (characters) when stdout is not a terminal (a terminal's own otherwise).
 TABLE_WIDTH = 150
@@ -66,6 +66,9 @@ def _row(r: Result) -> list[str]:
 
 def print_analysis(res: Analysis) -> None:
     """The per-phase table, the mission row and the notes, on stdout."""
+    from rich.console import Console
+    from rich.table import Table
+
     out = Console(highlight=False)
     if not out.is_terminal:
         out = Console(highlight=False, width=TABLE_WIDTH)
@@ -111,6 +114,8 @@ def analyze_cmd(
     use_plugins(plugins)
     cfg = resolve(scenario, profile, robots, None, sets, config)
     check_output_file(json_out, "--json", dash_ok=True)
+    from carrynet.analysis import analyze
+
     res = analyze(cfg)
     if json_out is not None:
         write_json(_clean(res.to_dict()), json_out)

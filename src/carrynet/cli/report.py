@@ -8,7 +8,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated
 
-import pyarrow.parquet as pq
 import typer
 
 from carrynet.cli.common import (
@@ -20,8 +19,6 @@ from carrynet.cli.common import (
     say,
 )
 from carrynet.errors import ConfigError
-from carrynet.report.build import build_report
-from carrynet.store.reader import StoreReader
 
 
 def check_store(directory: Path) -> None:
@@ -29,6 +26,10 @@ def check_store(directory: Path) -> None:
     not a store, or a ``runs.parquet`` / ``summary.parquet`` that is damaged or half-written
     (read in full here); and a store whose report files could not be written. Each is a
     one-line :class:`ConfigError` naming the file."""
+    import pyarrow.parquet as pq
+
+    from carrynet.store.reader import StoreReader
+
     store = StoreReader(directory)  # no runs.parquet: ConfigError
     for path in (store.runs_path, store.summary_path):
         if not path.is_file():
@@ -57,6 +58,8 @@ def report(
     Example: carrynet report results
     """
     check_store(directory)
+    from carrynet.report.build import build_report
+
     path = build_report(directory, progress=None if quiet else say)
     typer.echo(str(path))
 

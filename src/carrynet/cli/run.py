@@ -8,13 +8,11 @@ import json
 import math
 import sys
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 from rich.console import Console
-from rich.table import Table
 
-from carrynet.api import run_config
 from carrynet.cli.common import (
     CommOnlyOpt,
     ConfigOpt,
@@ -29,9 +27,9 @@ from carrynet.cli.common import (
     parse_sets,
     use_plugins,
 )
-from carrynet.config import RunConfig
-from carrynet.net.episode import check_comm_only
-from carrynet.scenarios import scenario_config
+
+if TYPE_CHECKING:
+    from carrynet.config import RunConfig
 
 out = Console(highlight=False)
 config_app = typer.Typer(
@@ -47,7 +45,11 @@ def resolve(
     sets: list[str] | None,
     config: Path | None,
 ) -> RunConfig:
-    """The resolved :class:`RunConfig` of the common command-line options."""
+    """The resolved :class:`RunConfig` of the common command-line options (the built-in
+    parts registered first: :mod:`carrynet.net`)."""
+    import carrynet.net  # noqa: F401  (registers the built-in parts)
+    from carrynet.scenarios import scenario_config
+
     return scenario_config(
         scenario,
         n_robots=robots,
@@ -112,6 +114,9 @@ def run(
     """
     use_plugins(plugins)
     cfg = resolve(scenario, profile, robots, seed, sets, config)
+    from carrynet.api import run_config
+    from carrynet.net.episode import check_comm_only
+
     check_comm_only(cfg, comm_only)
     # every output is checked before the run, so that a bad path does not cost the run
     check_output_file(json_out, "--json", dash_ok=True)
@@ -127,6 +132,8 @@ def run(
     if json_out is not None:
         write_json(res.summary, json_out)
     if json_out != "-":
+        from rich.table import Table
+
         table = Table(
             title=f"carrynet {res.config.scenario} · {res.config.channel.profile} · "
             f"N={res.config.n_robots} · seed {res.config.seed}"

@@ -12,18 +12,10 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 from rich.console import Console
-from rich.progress import (
-    BarColumn,
-    MofNCompleteColumn,
-    Progress,
-    TextColumn,
-    TimeElapsedColumn,
-    TimeRemainingColumn,
-)
 
 from carrynet.cli.common import (
     CommOnlyOpt,
@@ -39,13 +31,12 @@ from carrynet.cli.common import (
     use_plugins,
 )
 from carrynet.errors import ConfigError
-from carrynet.experiments.definitions import EXPERIMENT_NAMES
+from carrynet.experiments.definitions import DEFAULT_SEEDS, EXPERIMENT_NAMES
 from carrynet.experiments.studies import STUDIES, get_study
-from carrynet.experiments.study import DEFAULT_SEEDS, StudyResult, run_named_study
-from carrynet.experiments.study import reproduce as run_reproduce
-from carrynet.experiments.study import sweep as run_sweep
-from carrynet.report.build import build_report
 from carrynet.userinput import parse_value
+
+if TYPE_CHECKING:
+    from carrynet.experiments.study import StudyResult
 
 SeedsOpt = Annotated[
     int,
@@ -100,6 +91,15 @@ class RichProgress:
     """A rich progress bar on stderr: runs done / total, failed, elapsed, ETA."""
 
     def __init__(self, console: Console):
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
+
         self.console = console
         self.failed = 0
         self.bar = Progress(
@@ -152,6 +152,8 @@ def _finish(res: StudyResult, wall0: float) -> None:
 def _report(out_dir: Path) -> None:
     """Build the report of the store in ``out_dir``; a failure is one line and exit 1 (the
     study's results are written by then)."""
+    from carrynet.report.build import build_report
+
     try:
         build_report(out_dir)
     except Exception as exc:  # noqa: BLE001 - the results are written; say so in one line
@@ -280,6 +282,8 @@ def reproduce(
       carrynet reproduce --only main --seeds 2 --horizon-s 20 --comm-only
       carrynet reproduce --executor dask://127.0.0.1:8786
     """
+    from carrynet.experiments.study import reproduce as run_reproduce
+
     _run(ctx, run_reproduce, out, out=out, only=only, with_readings=readings,
          with_report=not no_report)  # fmt: skip
 
@@ -319,6 +323,8 @@ def sweep(
       carrynet sweep --grid sampling.params.kp=0.6,1.2,1.8 --grid channel.p_loss=0.02,0.1
       carrynet sweep --scenario S1 --profile harsh --grid sampling.params.ki=0.1,0.2 -R 5
     """
+    from carrynet.experiments.study import sweep as run_sweep
+
     _run(
         ctx,
         run_sweep,
@@ -373,6 +379,8 @@ def study(
     """
     get_study(name)  # an unknown name is refused before anything is written
     target = out if out is not None else Path(f"study_{name}")
+    from carrynet.experiments.study import run_named_study
+
     _run(ctx, run_named_study, name, out, out=target, with_report=not no_report)
 
 

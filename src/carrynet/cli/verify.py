@@ -13,8 +13,6 @@ from typing import Annotated
 
 import typer
 
-from carrynet.store.verify import verify_store
-
 
 def verify(
     directory: Annotated[Path, typer.Argument(help="The result store (a --out directory).")],
@@ -36,6 +34,8 @@ def verify(
       carrynet verify results
       carrynet verify results --quarantine
     """
+    from carrynet.store.verify import verify_store
+
     rep = verify_store(directory, quarantine=quarantine)
     for line in rep.lines():
         typer.echo(line)

@@ -28,6 +28,9 @@ from carrynet.config import RunConfig
 from carrynet.errors import ConfigError
 from carrynet.scenarios import scenario_config
 
+#: Seeds per cell when a study is not told (``--seeds``).
+DEFAULT_SEEDS = 10
+
 
 @dataclass(frozen=True)
 class Cell:

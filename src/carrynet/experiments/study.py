@@ -26,9 +26,10 @@ from typing import Any, Protocol
 
 import pandas as pd
 
-from carrynet.config import MissionConfig
+from carrynet.config import MissionConfig, RunConfig
 from carrynet.errors import ConfigError
 from carrynet.experiments.definitions import (
+    DEFAULT_SEEDS,
     Cell,
     Experiment,
     grid_experiment,
@@ -53,8 +54,6 @@ from carrynet.store.layout import Layout, run_key
 from carrynet.store.readings import Reading
 from carrynet.store.tables import build_runs_table, build_summary_table
 from carrynet.store.writer import StoreWriter
-
-DEFAULT_SEEDS = 10
 
 
 class Progress(Protocol):
@@ -121,23 +120,52 @@ def plan(
     overrides: dict[str, Any] | None = None,
 ) -> list[PlannedRun]:
     """Every (experiment, cell, seed) with its resolved configuration; seeds ``0..R-1`` are
-    shared by all cells (common random numbers). A configuration error raises ConfigError."""
+    shared by all cells (common random numbers). A configuration error raises ConfigError.
+
+    Each configuration (a cell and ``overrides``) is resolved once, for seed 0; a seed's
+    configuration is that one with its ``seed`` (:func:`seed_configs`), and a configuration
+    shared by several experiments is resolved once for all."""
     if seeds < 1:
         raise ConfigError(f"--seeds must be at least 1, got {seeds}")
     rows = []
+    resolved: dict[str, tuple[list[dict[str, Any]], list[str], str, int]] = {}
     for exp in experiments:
         for cell in exp.cells:
-            for seed in range(seeds):
+            key = repr((cell.scenario, cell.profile, cell.n_robots, cell.overrides, overrides))
+            if key not in resolved:
                 try:
-                    resolved = cell.config(seed, overrides)
-                    check_comm_only(resolved, comm_only)
+                    resolved[key] = _resolve_cell(cell, seeds, comm_only, overrides)
                 except ConfigError as exc:
                     raise ConfigError(f"{exp.name} {cell.name}: {exc}") from None
-                cfg = resolved.to_dict()
-                rid = run_key(cfg, comm_only)
-                profile, n = resolved.channel.profile, resolved.n_robots
-                rows.append(PlannedRun(exp.name, cell, seed, rid, profile, n, cfg))
+            cfgs, rids, profile, n = resolved[key]
+            rows += [
+                PlannedRun(exp.name, cell, seed, rids[seed], profile, n, cfgs[seed])
+                for seed in range(seeds)
+            ]
     return rows
+
+
+def seed_configs(
+    cell: Cell, seeds: int, overrides: dict[str, Any] | None, first: RunConfig | None = None
+) -> list[dict[str, Any]]:
+    """The configuration dicts (:meth:`RunConfig.to_dict`) of ``cell`` for seeds
+    ``0..seeds-1``: resolved once, each seed's a shallow copy with its ``seed`` (the sections
+    are shared, and never changed). A cell or ``overrides`` that sets the seed itself is
+    resolved for every seed. ``first``: the cell's configuration for seed 0, if known."""
+    if any(k == "seed" for k, _ in cell.overrides) or "seed" in (overrides or {}):
+        return [cell.config(seed, overrides).to_dict() for seed in range(seeds)]
+    base = (first or cell.config(0, overrides)).to_dict()
+    return [{**base, "seed": seed} for seed in range(seeds)]
+
+
+def _resolve_cell(
+    cell: Cell, seeds: int, comm_only: bool, overrides: dict[str, Any] | None
+) -> tuple[list[dict[str, Any]], list[str], str, int]:
+    """``(configs by seed, run ids by seed, profile, team size)`` of one cell."""
+    first = cell.config(0, overrides)
+    check_comm_only(first, comm_only)
+    cfgs = seed_configs(cell, seeds, overrides, first)
+    return cfgs, [run_key(c, comm_only) for c in cfgs], first.channel.profile, first.n_robots
 
 
 TRACE_POLICIES = ("all", "first", "none")

@@ -8,12 +8,14 @@ the kernel, the reference loop, the metrics and the co-simulation can all import
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
-import pandas as pd
 
 from carrynet.rng import stream
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 #: Packet status codes (``PacketLog.status``), in the order of :data:`STATUS_NAMES`.
 DELIVERED, ERASED, LATE, DROPPED = 0, 1, 2, 3
@@ -102,6 +104,8 @@ class PacketLog:
 
     def to_frame(self) -> pd.DataFrame:
         """One row per packet, units in the column names."""
+        import pandas as pd
+
         return pd.DataFrame(
             {
                 "packet": np.arange(self.n_packets),

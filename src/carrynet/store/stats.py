@@ -11,16 +11,22 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.stats import t as student_t
 
 LEVEL = 0.95
 BOOTSTRAP_RESAMPLES = 4000
 BOOTSTRAP_SEED = 20240601
 
 
+def _student_t():
+    """:data:`scipy.stats.t`, imported on first use (scipy.stats costs a second to import)."""
+    from scipy.stats import t
+
+    return t
+
+
 def t_quantile(p: float, df: float) -> float:
     """Student-t quantile ``t_{p, df}`` (``p`` in (0, 1), ``df > 0``)."""
-    return float(student_t.ppf(p, df))
+    return float(_student_t().ppf(p, df))
 
 
 @dataclass(frozen=True)
@@ -71,7 +77,7 @@ def prediction_interval(
     sample ``std``: ``mean +- t_{(1+level)/2, n-1} * std * sqrt(1 + 1/n)``; nan for n < 2."""
     if n < 2 or not math.isfinite(std):
         return math.nan, math.nan
-    half = float(student_t.ppf(0.5 + level / 2.0, n - 1)) * std * math.sqrt(1.0 + 1.0 / n)
+    half = float(_student_t().ppf(0.5 + level / 2.0, n - 1)) * std * math.sqrt(1.0 + 1.0 / n)
     return mean - half, mean + half
 
 
@@ -87,7 +93,7 @@ def t_band(values: np.ndarray, level: float = LEVEL) -> tuple[np.ndarray, np.nda
         mean = np.where(n > 0, x.sum(axis=0) / n, np.nan)
         dev = np.where(finite, v - mean, 0.0)
         sd = np.sqrt((dev**2).sum(axis=0) / np.maximum(n - 1, 1))
-        tq = np.where(n > 1, student_t.ppf(0.5 + level / 2.0, np.maximum(n - 1, 1)), 0.0)
+        tq = np.where(n > 1, _student_t().ppf(0.5 + level / 2.0, np.maximum(n - 1, 1)), 0.0)
         half = np.nan_to_num(tq * sd / np.sqrt(np.maximum(n, 1)))
     return mean, mean - half, mean + half
 
