@@ -23,7 +23,7 @@ from carrynet.store.files import json_clean, read_json
 from carrynet.store.layout import Layout
 
 if TYPE_CHECKING:
-    from carrynet.experiments.study import PlannedRun
+    from carrynet.experiments.planning import PlannedRun
 
 
 def environment(command: list[str] | dict[str, Any] | None) -> dict[str, Any]:

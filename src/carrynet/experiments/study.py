@@ -16,7 +16,6 @@ version or other options is refused unless ``allow_mixed``.
 
 from __future__ import annotations
 
-import math
 import os
 import time
 from collections.abc import Callable
@@ -26,11 +25,9 @@ from typing import Any, Protocol
 
 import pandas as pd
 
-from carrynet.config import MissionConfig, RunConfig
 from carrynet.errors import ConfigError
 from carrynet.experiments.definitions import (
     DEFAULT_SEEDS,
-    Cell,
     Experiment,
     grid_experiment,
     select_experiments,
@@ -46,14 +43,19 @@ from carrynet.experiments.manifest import (
     resume_check,
     session,
 )
+from carrynet.experiments.planning import (  # noqa: F401  (re-exported: imported from here)
+    PlannedRun,
+    horizon_overrides,
+    plan,
+    seed_configs,
+)
 from carrynet.experiments.readings import plans as reading_plans
 from carrynet.experiments.studies import get_study
-from carrynet.net.episode import check_comm_only
-from carrynet.store.integrity import Quarantine
-from carrynet.store.layout import Layout, run_key
+from carrynet.store.integrity import Quarantine, sha256_file
+from carrynet.store.layout import RUNS_TABLE, SUMMARY_TABLE, Layout
 from carrynet.store.readings import Reading
 from carrynet.store.tables import build_runs_table, build_summary_table
-from carrynet.store.writer import StoreWriter
+from carrynet.store.writer import StoreWriter, satisfies
 
 
 class Progress(Protocol):
@@ -64,21 +66,6 @@ class Progress(Protocol):
     def advance(self, ok: bool) -> None: ...
 
     def stop(self) -> None: ...
-
-
-@dataclass(frozen=True)
-class PlannedRun:
-    """One (experiment, cell, seed) of a study with its resolved configuration (as
-    :meth:`RunConfig.to_dict`) and run id; ``profile`` and ``n_robots`` as resolved (an
-    override may change the cell's)."""
-
-    experiment: str
-    cell: Cell
-    seed: int
-    run_id: str
-    profile: str
-    n_robots: int
-    config: dict[str, Any] = field(repr=False)
 
 
 @dataclass
@@ -96,76 +83,6 @@ class StudyResult:
     def n_failed(self) -> int:
         """Rows with status failed (of this study; each reading's are its own)."""
         return int((self.runs["status"] != "ok").sum()) if len(self.runs) else 0
-
-
-def horizon_overrides(horizon_s: float | None) -> dict[str, Any]:
-    """``--horizon-s T`` -> ``{"mission.n_segments": T / segment_s}`` (T a positive multiple
-    of the 10 s segment)."""
-    if horizon_s is None:
-        return {}
-    seg_s = MissionConfig().segment_s
-    n = horizon_s / seg_s
-    if not (horizon_s > 0 and math.isfinite(n) and abs(n - round(n)) < 1e-9 and round(n) >= 1):
-        raise ConfigError(
-            f"--horizon-s must be a positive multiple of {seg_s:g} s, got {horizon_s:g}"
-        )
-    return {"mission.n_segments": int(round(n))}
-
-
-def plan(
-    experiments: list[Experiment],
-    seeds: int,
-    *,
-    comm_only: bool,
-    overrides: dict[str, Any] | None = None,
-) -> list[PlannedRun]:
-    """Every (experiment, cell, seed) with its resolved configuration; seeds ``0..R-1`` are
-    shared by all cells (common random numbers). A configuration error raises ConfigError.
-
-    Each configuration (a cell and ``overrides``) is resolved once, for seed 0; a seed's
-    configuration is that one with its ``seed`` (:func:`seed_configs`), and a configuration
-    shared by several experiments is resolved once for all."""
-    if seeds < 1:
-        raise ConfigError(f"--seeds must be at least 1, got {seeds}")
-    rows = []
-    resolved: dict[str, tuple[list[dict[str, Any]], list[str], str, int]] = {}
-    for exp in experiments:
-        for cell in exp.cells:
-            key = repr((cell.scenario, cell.profile, cell.n_robots, cell.overrides, overrides))
-            if key not in resolved:
-                try:
-                    resolved[key] = _resolve_cell(cell, seeds, comm_only, overrides)
-                except ConfigError as exc:
-                    raise ConfigError(f"{exp.name} {cell.name}: {exc}") from None
-            cfgs, rids, profile, n = resolved[key]
-            rows += [
-                PlannedRun(exp.name, cell, seed, rids[seed], profile, n, cfgs[seed])
-                for seed in range(seeds)
-            ]
-    return rows
-
-
-def seed_configs(
-    cell: Cell, seeds: int, overrides: dict[str, Any] | None, first: RunConfig | None = None
-) -> list[dict[str, Any]]:
-    """The configuration dicts (:meth:`RunConfig.to_dict`) of ``cell`` for seeds
-    ``0..seeds-1``: resolved once, each seed's a shallow copy with its ``seed`` (the sections
-    are shared, and never changed). A cell or ``overrides`` that sets the seed itself is
-    resolved for every seed. ``first``: the cell's configuration for seed 0, if known."""
-    if any(k == "seed" for k, _ in cell.overrides) or "seed" in (overrides or {}):
-        return [cell.config(seed, overrides).to_dict() for seed in range(seeds)]
-    base = (first or cell.config(0, overrides)).to_dict()
-    return [{**base, "seed": seed} for seed in range(seeds)]
-
-
-def _resolve_cell(
-    cell: Cell, seeds: int, comm_only: bool, overrides: dict[str, Any] | None
-) -> tuple[list[dict[str, Any]], list[str], str, int]:
-    """``(configs by seed, run ids by seed, profile, team size)`` of one cell."""
-    first = cell.config(0, overrides)
-    check_comm_only(first, comm_only)
-    cfgs = seed_configs(cell, seeds, overrides, first)
-    return cfgs, [run_key(c, comm_only) for c in cfgs], first.channel.profile, first.n_robots
 
 
 TRACE_POLICIES = ("all", "first", "none")
@@ -236,22 +153,20 @@ def run_study(
     unique: dict[str, dict[str, Any]] = {}
     for r in rows:
         unique.setdefault(r.run_id, r.config)
+    n_reused = 0
     if adopt_from is not None:
-        for rid in unique:
-            store.adopt_run(adopt_from, rid)
+        n_reused = sum(store.adopt_run(adopt_from, rid) for rid in unique)
     keep = {rid: keeps_trace(traces, cfg) for rid, cfg in unique.items()}
     quarantine = Quarantine(store)
-    todo = [
-        rid
-        for rid in unique
-        if not store.is_done(
-            rid,
-            retry_failed=retry_failed,
-            need_trace=keep[rid],
-            quarantine=quarantine,
-            notify=notify,
-        )  # fmt: skip
-    ]
+    # each record is checked once, here (its files hashed); the tables take them as they are
+    records: dict[str, dict[str, Any]] = {}
+    todo = []
+    for rid in unique:
+        rec = store.verified(rid, quarantine=quarantine, notify=notify)
+        if rec is not None:
+            records[rid] = rec
+        if rec is None or not satisfies(rec, retry_failed=retry_failed, need_trace=keep[rid]):
+            todo.append(rid)
     jobs_n = jobs or os.cpu_count() or 1
     manifest = {
         **environment(command),
@@ -266,6 +181,7 @@ def run_study(
         "plugins": list(plugins),
         "traces": traces,
         **_counts(experiments, rows, len(unique), len(todo)),
+        "n_reused": n_reused,
         **(manifest_extra or {}),
         "binding": bound,
         "sessions": [*old.get("sessions", []), session(bound, mixed)],
@@ -282,9 +198,15 @@ def run_study(
     }
     lost = _execute(tasks, executor, jobs, progress, len(unique))
     store.clean_temp()  # a worker killed while writing (Dask reran its task) left one
-    runs = build_runs_table(store, rows, lost)
-    summary = build_summary_table(runs, experiments)
-    tables_sha256 = store.write_tables(runs, summary)
+    for rid in todo:
+        records.pop(rid, None)  # rerun: its new record is read (and checked) by the table
+    tables = None if todo or quarantine.moved else unchanged_tables(store, old)
+    if tables is None:
+        runs = build_runs_table(store, rows, lost, records)
+        summary = build_summary_table(runs, experiments)
+        tables_sha256 = store.write_tables(runs, summary)
+    else:  # nothing ran and nothing changed: the tables written last time stand
+        runs, summary, tables_sha256 = tables
     manifest.update(
         finished=now(),
         status="complete",
@@ -294,6 +216,24 @@ def run_study(
     )
     store.write_manifest(manifest)
     return StudyResult(store.root, runs, summary, manifest)
+
+
+def unchanged_tables(
+    store: StoreWriter, old: dict[str, Any]
+) -> tuple[pd.DataFrame, pd.DataFrame, dict[str, str]] | None:
+    """The tables of the store's last complete session, when they are still what it wrote
+    (their sha256 as its manifest records them), as ``(runs, summary, sha256 by file)``;
+    None otherwise. For a resume that runs nothing, with the same plan (the binding)."""
+    want = old.get("tables")
+    if old.get("status") != "complete" or not isinstance(want, dict):
+        return None
+    paths = {RUNS_TABLE: store.runs_path, SUMMARY_TABLE: store.summary_path}
+    if set(want) != set(paths):
+        return None
+    for name, path in paths.items():
+        if not path.is_file() or sha256_file(path) != want[name]:
+            return None
+    return pd.read_parquet(store.runs_path), pd.read_parquet(store.summary_path), dict(want)
 
 
 def _counts(experiments: list[Experiment], rows: list, n_unique: int, n_todo: int) -> dict:

@@ -62,9 +62,16 @@ def _fsync_dir(path: Path) -> None:
             os.close(fd)
 
 
-def atomic_write(path: str | Path, write: Callable[[IO[bytes]], Any]) -> None:
+def atomic_write(
+    path: str | Path, write: Callable[[IO[bytes]], Any], *, durable: bool = True
+) -> None:
     """Write ``path`` atomically: ``write(binary file object)`` fills a temporary file in the
-    same directory, which is fsynced and then moved over ``path`` with :func:`os.replace`."""
+    same directory, which is fsynced and then moved over ``path`` with :func:`os.replace`.
+
+    ``durable=False`` skips the two fsyncs (file and directory): the move stays atomic (a
+    killed writer leaves the old file or the new one, never half of one), but after a power
+    loss the file may be missing or torn. For a run's own files, whose record carries their
+    sizes and checksums (:mod:`carrynet.store.integrity`), that is found and the run redone."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=TMP_SUFFIX, dir=path.parent)
@@ -73,24 +80,28 @@ def atomic_write(path: str | Path, write: Callable[[IO[bytes]], Any]) -> None:
         with os.fdopen(fd, "wb") as fh:
             write(fh)
             fh.flush()
-            os.fsync(fh.fileno())
+            if durable:
+                os.fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
-    _fsync_dir(path.parent)
+    if durable:
+        _fsync_dir(path.parent)
 
 
-def atomic_write_text(path: str | Path, text: str) -> None:
+def atomic_write_text(path: str | Path, text: str, *, durable: bool = True) -> None:
     """:func:`atomic_write` of UTF-8 ``text``."""
-    atomic_write(path, lambda fh: fh.write(text.encode()))
+    atomic_write(path, lambda fh: fh.write(text.encode()), durable=durable)
 
 
-def atomic_write_json(path: str | Path, obj: Any) -> None:
+def atomic_write_json(path: str | Path, obj: Any, *, durable: bool = True) -> None:
     """:func:`atomic_write` of ``obj`` as indented JSON (:func:`json_clean` first: NaN -> null)."""
     atomic_write_text(
-        path, json.dumps(json_clean(obj), indent=1, sort_keys=False, allow_nan=False) + "\n"
+        path,
+        json.dumps(json_clean(obj), indent=1, sort_keys=False, allow_nan=False) + "\n",
+        durable=durable,
     )
 
 
@@ -108,9 +119,9 @@ def parquet_bytes(df: pd.DataFrame, *, floats_split: bool = False) -> bytes:
     return buf.getvalue()
 
 
-def atomic_write_bytes(path: str | Path, data: bytes) -> None:
+def atomic_write_bytes(path: str | Path, data: bytes, *, durable: bool = True) -> None:
     """:func:`atomic_write` of ``data``."""
-    atomic_write(path, lambda fh: fh.write(data))
+    atomic_write(path, lambda fh: fh.write(data), durable=durable)
 
 
 def atomic_write_parquet(path: str | Path, df: pd.DataFrame, *, floats_split: bool = False) -> str:

@@ -128,18 +128,22 @@ def _row(r: PlannedRunLike, rec: dict[str, Any] | None, lost_error: str | None) 
 
 
 def build_runs_table(
-    layout: Layout, rows: Iterable[PlannedRunLike], lost: dict[str, str] | None = None
+    layout: Layout,
+    rows: Iterable[PlannedRunLike],
+    lost: dict[str, str] | None = None,
+    records: dict[str, dict[str, Any]] | None = None,
 ) -> pd.DataFrame:
     """``runs.parquet``: one row per planned run, from the complete records under ``layout``
     whose checksum and file sizes verify (:func:`carrynet.store.integrity.check_run`; a run
     without one is ``failed`` with ``lost[run_id]``, the problem found, or "run not executed"
-    as error).
+    as error). ``records``: records already verified (by run id), taken as they are, so that
+    each record is checked once.
 
     Columns: the id columns, every scalar summary metric, ``airtime_s_r{i}``, ``comm_only``,
     ``carrynet_version`` and the flattened configuration ``cfg.<section>.<field>``.
     """
     lost = dict(lost or {})
-    cache: dict[str, dict[str, Any] | None] = {}
+    cache: dict[str, dict[str, Any] | None] = dict(records or {})
     out = []
     for r in rows:
         if r.run_id not in cache:

@@ -86,6 +86,19 @@ class StoreWriter(Layout):
         """True if the run has a verified record (:meth:`check`) that :func:`satisfies` the
         options. With ``quarantine``, a run whose record or files do not verify is moved there
         (one line per bad file to ``notify``, default stderr): it is not done."""
+        rec = self.verified(run_id, quarantine=quarantine, notify=notify)
+        return rec is not None and satisfies(rec, retry_failed=retry_failed, need_trace=need_trace)
+
+    def verified(
+        self,
+        run_id: str,
+        *,
+        quarantine: Quarantine | None = None,
+        notify: Callable[[str], None] | None = None,
+    ) -> dict[str, Any] | None:
+        """The run's record when it and its files verify (:meth:`check`, files hashed), else
+        None; with ``quarantine``, a run that does not verify is moved there, as
+        :meth:`is_done` says."""
         chk = self.check(run_id)
         if chk.problems and quarantine is not None:
             quarantine.put_run(chk)
@@ -94,7 +107,7 @@ class StoreWriter(Layout):
                 (notify or _stderr)(
                     f"carrynet: {p.path}: {p.reason}; set aside in {rel}/, the run is redone"
                 )
-        return chk.ok and satisfies(chk.record, retry_failed=retry_failed, need_trace=need_trace)
+        return chk.record if chk.ok else None
 
     def write_run(
         self,
@@ -114,7 +127,7 @@ class StoreWriter(Layout):
             if df is not None:
                 frame = compact_trace(df) if kind == "trace" else df
                 data = parquet_bytes(frame, floats_split=True)
-                atomic_write_bytes(self.file_path(kind, run_id), data)
+                atomic_write_bytes(self.file_path(kind, run_id), data, durable=False)
                 files.append(kind)
                 sha[kind], size[kind] = hashlib.sha256(data).hexdigest(), len(data)
         rec = seal(
@@ -126,7 +139,9 @@ class StoreWriter(Layout):
                 **{FILE_SHA256: sha, FILE_BYTES: size},
             )  # fmt: skip
         )
-        atomic_write_json(self.record_path(run_id), rec)
+        # not fsynced: a record or file that a power loss tore does not verify, and the run
+        # is redone (the fsyncs were most of a short run's cost)
+        atomic_write_json(self.record_path(run_id), rec, durable=False)
         return rec
 
     def adopt_run(self, source: Layout, run_id: str) -> bool:
