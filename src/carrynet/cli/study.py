@@ -115,14 +115,23 @@ class RichProgress:
         )
         self.task = None
 
-    def start(self, total: int, already_done: int) -> None:
+    def start(self, total: int, already_done: int, *, label: str = "runs", reused: int = 0
+              ) -> None:  # fmt: skip
+        """A bar named ``label`` (the study, or ``reading <name>``); one line first when some
+        runs are done: ``reused`` of them taken from the main store, the rest resumed."""
+        self.failed = 0
+        resumed = already_done - reused
         if already_done:
+            parts = [f"{resumed} already in the store"] if resumed else []
+            parts += [f"{reused} reused from the main store"] if reused else []
             self.console.print(
-                f"carrynet: {already_done} of {total} runs already in the store (resumed)",
+                f"carrynet: {label}: {already_done} of {total} runs done ({', '.join(parts)})",
                 markup=False,
             )
+        if self.task is not None:  # the last stage's bar was printed when it stopped
+            self.bar.remove_task(self.task)
         self.bar.start()
-        self.task = self.bar.add_task("runs", total=total, completed=already_done, failed=0)
+        self.task = self.bar.add_task(label, total=total, completed=already_done, failed=0)
 
     def advance(self, ok: bool) -> None:
         self.failed += 0 if ok else 1
@@ -132,30 +141,70 @@ class RichProgress:
         self.bar.stop()
 
 
-def _finish(res: StudyResult, wall0: float) -> None:
-    n_unique = res.manifest["n_unique_runs"]
-    say(
-        f"carrynet: {len(res.runs)} rows ({n_unique} distinct runs, "
-        f"{res.manifest['n_resumed']} resumed), {res.n_failed} failed, "
-        f"{time.perf_counter() - wall0:.1f} s -> {res.out_dir}"
-    )
-    if res.n_failed:
-        failed = res.runs[res.runs["status"] != "ok"]
+def _stage_counts(res: StudyResult) -> dict[str, int]:
+    """One stage's distinct runs: run now, already in the store, reused from the main store
+    (a reading's cells that the main study has), failed."""
+    m = res.manifest
+    reused = int(m.get("n_reused", 0))
+    return {
+        "runs": int(m["n_unique_runs"]),
+        "ran": int(m["n_executed"]),
+        "kept": int(m["n_resumed"]) - reused,
+        "reused": reused,
+        "failed": res.n_failed,
+    }
+
+
+def _counts_text(c: dict[str, int]) -> str:
+    parts = [f"{c['ran']} run now"]
+    if c["kept"]:
+        parts.append(f"{c['kept']} already in the store")
+    if c["reused"]:
+        parts.append(f"{c['reused']} reused from the main store")
+    return f"{c['runs']} runs ({', '.join(parts)}), {c['failed']} failed"
+
+
+def closing_lines(res: StudyResult, wall_s: float, report: Path | None) -> list[str]:
+    """What a study command says last: per stage (the study, then each reading) its runs
+    done now, already in the store, reused and failed; the totals when there are readings;
+    then the wall time and the path of report.html (of the store without a report)."""
+    name = str(res.manifest.get("study", "study")).replace(":", " ")
+    stages = [(name, res), *((f"reading {n}", r) for n, r in res.readings.items())]
+    lines, total = [], dict.fromkeys(("runs", "ran", "kept", "reused", "failed"), 0)
+    for label, r in stages:
+        c = _stage_counts(r)
+        total = {k: total[k] + c[k] for k in total}
+        lines.append(f"carrynet: {label}: {_counts_text(c)}")
+    if len(stages) > 1:
+        lines.append(f"carrynet: in all: {_counts_text(total)}")
+    where = f"report {report}" if report is not None else f"results in {res.out_dir}"
+    lines.append(f"carrynet: done in {wall_s:.1f} s; {where}")
+    return lines
+
+
+def _finish(res: StudyResult, wall0: float, report: Path | None = None) -> None:
+    for line in closing_lines(res, time.perf_counter() - wall0, report):
+        say(line)
+    if report is not None:
+        typer.echo(str(report))  # stdout: the one thing to open next
+    bad = [r for r in (res, *res.readings.values()) if r.n_failed]
+    if bad:
+        failed = bad[0].runs[bad[0].runs["status"] != "ok"]
         first = failed.iloc[0]
         fail(
             f"carrynet: run failed: {first['experiment']} {first['cell']} seed "
-            f"{first['seed']}: {first['error']} (see runs.parquet for all "
+            f"{first['seed']}: {first['error']} (see {bad[0].out_dir}/runs.parquet for all "
             f"{len(failed)})"
         )
 
 
-def _report(out_dir: Path) -> None:
-    """Build the report of the store in ``out_dir``; a failure is one line and exit 1 (the
-    study's results are written by then)."""
+def _report(out_dir: Path) -> Path:
+    """Build the report of the store in ``out_dir`` and return the path of its report.html;
+    a failure is one line and exit 1 (the study's results are written by then)."""
     from carrynet.report.build import build_report
 
     try:
-        build_report(out_dir)
+        return Path(build_report(out_dir))
     except Exception as exc:  # noqa: BLE001 - the results are written; say so in one line
         fail(f"carrynet: report failed: {type(exc).__name__}: {exc}")
 
@@ -195,9 +244,8 @@ def _run(
     res = study(
         *args, **options, **kwargs, progress=RichProgress(err), command=_command(ctx), notify=say
     )
-    if with_report:
-        _report(res.out_dir)
-    _finish(res, wall0)
+    report = _report(res.out_dir) if with_report else None
+    _finish(res, wall0, report)
 
 
 NoReportOpt = Annotated[

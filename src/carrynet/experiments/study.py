@@ -61,7 +61,8 @@ from carrynet.store.writer import StoreWriter, satisfies
 class Progress(Protocol):
     """What a study reports while it runs (the CLI draws a rich progress bar)."""
 
-    def start(self, total: int, already_done: int) -> None: ...
+    def start(self, total: int, already_done: int, *, label: str = "runs", reused: int = 0
+              ) -> None: ...  # fmt: skip
 
     def advance(self, ok: bool) -> None: ...
 
@@ -196,7 +197,8 @@ def run_study(
     tasks = {
         rid: (unique[rid], comm_only, str(store.root), tuple(plugins), keep[rid]) for rid in todo
     }
-    lost = _execute(tasks, executor, jobs, progress, len(unique))
+    label = str((manifest_extra or {}).get("study", "runs")).replace(":", " ")
+    lost = _execute(tasks, executor, jobs, progress, len(unique), label, n_reused)
     store.clean_temp()  # a worker killed while writing (Dask reran its task) left one
     for rid in todo:
         records.pop(rid, None)  # rerun: its new record is read (and checked) by the table
@@ -243,7 +245,7 @@ def _counts(experiments: list[Experiment], rows: list, n_unique: int, n_todo: in
         "scenarios": describe_scenarios(experiments),
         "n_rows": len(rows),
         "n_unique_runs": n_unique,
-        "n_resumed": n_unique - n_todo,
+        "n_resumed": n_unique - n_todo,  # already in the store, or reused (n_reused of them)
         "n_executed": n_todo,
     }
 
@@ -254,13 +256,15 @@ def _execute(
     jobs: int | None,
     progress: Progress | None,
     n_unique: int,
+    label: str = "runs",
+    reused: int = 0,
 ) -> dict[str, str]:
     """Run ``tasks`` (run id -> :func:`execute_run` arguments) on the executor; returns the
     error of each run that left no record (its worker died or the store failed), by run id."""
     lost: dict[str, str] = {}
     run_ids = list(tasks)
     if progress is not None:
-        progress.start(n_unique, n_unique - len(tasks))
+        progress.start(n_unique, n_unique - len(tasks), label=label, reused=reused)
     try:
         if tasks:
             with make_executor(executor, jobs) as ex:
