@@ -313,3 +313,38 @@ def test_full_run_with_plant(tmp_path):
     assert not runs["comm_only"].any()
     trace = pd.read_parquet(tmp_path / "traces" / f"{runs['run_id'].iloc[0]}.parquet")
     assert "V" in trace.columns
+
+
+def test_one_executor_serves_every_stage_and_a_finished_store_is_left_as_it_is(
+    tmp_path, monkeypatch
+):
+    import carrynet.experiments.executors as executors
+    from carrynet.experiments.study import reproduce
+    from carrynet.store.readings import Reading
+
+    made = []
+    real = executors.make_executor
+
+    def counting(spec, jobs=None):
+        made.append(spec)
+        return real(spec, jobs)
+
+    monkeypatch.setattr(executors, "make_executor", counting)
+    rr = Reading(name="rr_exec", summary="-", sentence="-", where="-",
+                 overrides=(("leadership.policy", "round_robin"),), experiments=("main",),
+                 scenarios=("S2",))  # fmt: skip
+    kw = {"seeds": 1, "only": ["main"], "horizon_s": 10, "comm_only": True, "jobs": 1,
+          "reading_list": (rr,)}  # fmt: skip
+    res = reproduce(tmp_path / "r", **kw)
+    assert made == ["local"]  # the main study and its reading: one executor
+    sub = res.readings["rr_exec"]
+    # main: 8 cells x 1 seed; the reading reruns S2's 2 cells and reuses the other 6
+    assert (sub.manifest["n_executed"], sub.manifest["n_reused"]) == (2, 6)
+    tables = [res.out_dir / "runs.parquet", res.out_dir / "summary.parquet"]
+    stamps = [p.stat().st_mtime_ns for p in tables]
+    again = reproduce(tmp_path / "r", **kw)
+    assert made == ["local"]  # nothing to run: no executor started
+    assert again.manifest["n_executed"] == 0 and again.manifest["tables"] == res.manifest["tables"]
+    assert [p.stat().st_mtime_ns for p in tables] == stamps  # kept, not rebuilt
+    pd.testing.assert_frame_equal(again.runs, res.runs)
+    pd.testing.assert_frame_equal(again.summary, res.summary)

@@ -234,3 +234,24 @@ def make_executor(spec: str, jobs: int | None = None) -> Executor:
     raise ConfigError(
         f"unknown executor {spec!r}; use local, dask, dask://HOST:PORT or tcp://HOST:PORT"
     )
+
+
+class SharedExecutor(Executor):
+    """One executor for every stage of a command (a study and its readings): made by
+    :func:`make_executor` at the first :meth:`run` that has tasks (a command that finds
+    everything done starts no workers, no Dask cluster), kept until :meth:`close`."""
+
+    def __init__(self, spec: str, jobs: int | None = None):
+        self.spec, self.jobs = spec, jobs
+        self.inner: Executor | None = None
+        self.name = spec
+
+    def run(self, fn, tasks):
+        if self.inner is None:
+            self.inner = make_executor(self.spec, self.jobs)
+        return self.inner.run(fn, tasks)
+
+    def close(self) -> None:
+        if self.inner is not None:
+            self.inner.close()
+            self.inner = None

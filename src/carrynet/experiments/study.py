@@ -32,7 +32,13 @@ from carrynet.experiments.definitions import (
     grid_experiment,
     select_experiments,
 )
-from carrynet.experiments.executors import describe_executor, execute_run, make_executor
+from carrynet.experiments.executors import (
+    Executor,
+    SharedExecutor,
+    describe_executor,
+    execute_run,
+    make_executor,
+)
 from carrynet.experiments.manifest import (
     binding,
     describe_experiments,
@@ -114,6 +120,7 @@ def run_study(
     allow_mixed: bool = False,
     notify: Callable[[str], None] | None = None,
     adopt_from: Layout | None = None,
+    pool: Executor | None = None,
 ) -> StudyResult:
     """Run ``experiments`` x seeds into the store at ``out_dir`` and write its tables.
 
@@ -133,6 +140,8 @@ def run_study(
     worker before its runs; load them in this process first, so that the configurations
     resolve. ``adopt_from``: another store whose verified runs of this plan are taken (hard
     links, :meth:`StoreWriter.adopt_run`) instead of run again, once the store is checked.
+    ``pool``: an executor to run on and leave open (one for every stage of a command,
+    :class:`~carrynet.experiments.executors.SharedExecutor`); else one made for this study.
     """
     keeps_trace(traces, {})  # an unknown policy is refused before anything is written
     rows = plan(experiments, seeds, comm_only=comm_only, overrides=overrides)
@@ -198,7 +207,7 @@ def run_study(
         rid: (unique[rid], comm_only, str(store.root), tuple(plugins), keep[rid]) for rid in todo
     }
     label = str((manifest_extra or {}).get("study", "runs")).replace(":", " ")
-    lost = _execute(tasks, executor, jobs, progress, len(unique), label, n_reused)
+    lost = _execute(tasks, pool or executor, jobs, progress, len(unique), label, n_reused)
     store.clean_temp()  # a worker killed while writing (Dask reran its task) left one
     for rid in todo:
         records.pop(rid, None)  # rerun: its new record is read (and checked) by the table
@@ -252,22 +261,25 @@ def _counts(experiments: list[Experiment], rows: list, n_unique: int, n_todo: in
 
 def _execute(
     tasks: dict[str, tuple[dict[str, Any], bool, str, tuple[str, ...], bool]],
-    executor: str,
+    executor: str | Executor,
     jobs: int | None,
     progress: Progress | None,
     n_unique: int,
     label: str = "runs",
     reused: int = 0,
 ) -> dict[str, str]:
-    """Run ``tasks`` (run id -> :func:`execute_run` arguments) on the executor; returns the
-    error of each run that left no record (its worker died or the store failed), by run id."""
+    """Run ``tasks`` (run id -> :func:`execute_run` arguments) on the executor (an open one,
+    left open, or the spec of one made and closed here); returns the error of each run that
+    left no record (its worker died or the store failed), by run id."""
     lost: dict[str, str] = {}
     run_ids = list(tasks)
     if progress is not None:
         progress.start(n_unique, n_unique - len(tasks), label=label, reused=reused)
     try:
         if tasks:
-            with make_executor(executor, jobs) as ex:
+            own = isinstance(executor, str)
+            ex = make_executor(executor, jobs) if own else executor
+            try:
                 for i, res in ex.run(execute_run, list(tasks.values())):
                     if isinstance(res, BaseException):
                         # no record: a rerun retries it
@@ -277,6 +289,9 @@ def _execute(
                         ok = res["status"] == "ok"
                     if progress is not None:
                         progress.advance(ok)
+            finally:
+                if own:
+                    ex.close()
     finally:
         if progress is not None:
             progress.stop()
@@ -337,11 +352,16 @@ def reproduce(
         "retry_failed": retry_failed, "progress": progress, "command": command,
         "plugins": plugins, "traces": traces, "allow_mixed": allow_mixed, "notify": notify,
     }  # fmt: skip
-    res = _named_study("reproduce", experiments, horizon_s=horizon_s, out_dir=out_dir, **options)
-    if with_readings:
-        res.readings = run_readings(
-            res.out_dir, experiments, horizon_s=horizon_s, reading_list=reading_list, **options
+    # one executor (one Dask cluster) for the study and its readings, started when needed
+    with SharedExecutor(executor, jobs) as pool:
+        res = _named_study(
+            "reproduce", experiments, horizon_s=horizon_s, out_dir=out_dir, pool=pool, **options
         )
+        if with_readings:
+            res.readings = run_readings(
+                res.out_dir, experiments, horizon_s=horizon_s, reading_list=reading_list,
+                pool=pool, **options,
+            )  # fmt: skip
     return res
 
 
