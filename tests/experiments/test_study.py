@@ -348,3 +348,26 @@ def test_one_executor_serves_every_stage_and_a_finished_store_is_left_as_it_is(
     assert [p.stat().st_mtime_ns for p in tables] == stamps  # kept, not rebuilt
     pd.testing.assert_frame_equal(again.runs, res.runs)
     pd.testing.assert_frame_equal(again.summary, res.summary)
+
+
+def test_dry_run_prints_the_plan_and_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "dry"
+    args = ["sweep", "--scenario", "S0", "--comm-only", "--horizon-s", "10", "--seeds", "2",
+            "--grid", "channel.p_loss=0.02,0.1", "--jobs", "1", "--out", str(out)]  # fmt: skip
+    assert main([*args, "--dry-run"]) == 0
+    assert not out.exists()  # nothing written, not even the directory
+    line = capsys.readouterr().out.strip()
+    # 2 cells x 2 seeds, none done; the model: 3 ms + 0.2 ms x 10 s = 5.0 ms a run
+    assert line.startswith(
+        "sweep: 2 cells, 4 rows, 4 distinct runs (0 already in the store, 4 to run)"
+    )
+    assert "(5.0 ms a run, modelled)" in line
+    assert main(args) == 0
+    records = sorted((out / "runs").glob("*.json"))
+    records[0].unlink()  # one run lost
+    before = sorted(p.relative_to(out) for p in out.rglob("*"))
+    capsys.readouterr()
+    assert main([*args, "--dry-run"]) == 0
+    line = capsys.readouterr().out.strip()
+    assert "4 distinct runs (3 already in the store, 1 to run)" in line and "measured" in line
+    assert sorted(p.relative_to(out) for p in out.rglob("*")) == before

@@ -219,7 +219,7 @@ def _command(ctx: typer.Context) -> dict[str, Any]:
 # them from ctx.params, so the commands declare them but do not pass them on
 _STUDY_OPTIONS = (
     "seeds", "executor", "jobs", "comm_only", "horizon_s", "retry_failed", "traces",
-    "allow_mixed",
+    "allow_mixed", "dry_run",
 )  # fmt: skip
 
 
@@ -241,6 +241,11 @@ def _run(
     options["plugins"] = use_plugins(ctx.params.get("plugins"))
     check_executor(options["executor"], options["jobs"])
     check_output_dir(out, "--out")
+    if options["dry_run"]:
+        res = study(*args, **options, **kwargs, command=_command(ctx), notify=say)
+        for r in (res, *res.readings.values()):
+            typer.echo(r.manifest["plan"].line())
+        return
     res = study(
         *args, **options, **kwargs, progress=RichProgress(err), command=_command(ctx), notify=say
     )
@@ -248,6 +253,14 @@ def _run(
     _finish(res, wall0, report)
 
 
+DryRunOpt = Annotated[
+    bool,
+    typer.Option(
+        "--dry-run",
+        help="Print the plan (cells, runs, those already done, an estimate of the time) "
+        "and stop: nothing is run or written.",
+    ),
+]
 NoReportOpt = Annotated[
     bool, typer.Option("--no-report", help="Do not build the report at the end.")
 ]
@@ -308,6 +321,7 @@ def reproduce(
     no_report: NoReportOpt = False,
     traces: TracesOpt = "first",
     plugins: PluginOpt = None,
+    dry_run: DryRunOpt = False,
     readings: Annotated[
         bool,
         typer.Option(
@@ -361,6 +375,7 @@ def sweep(
     allow_mixed: MixedOpt = False,
     traces: TracesOpt = "first",
     plugins: PluginOpt = None,
+    dry_run: DryRunOpt = False,
 ) -> None:
     """Run a cartesian grid over one scenario (experiment "sweep"), resumable.
 
@@ -408,6 +423,7 @@ def study(
     no_report: NoReportOpt = False,
     traces: TracesOpt = "first",
     plugins: PluginOpt = None,
+    dry_run: DryRunOpt = False,
 ) -> None:
     """Run a study beyond the paper into a result store (resumable), then its report.
 

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -11,7 +12,9 @@ from carrynet.config import MissionConfig, RunConfig
 from carrynet.errors import ConfigError
 from carrynet.experiments.definitions import Cell, Experiment
 from carrynet.net.episode import check_comm_only
-from carrynet.store.layout import run_key
+from carrynet.store.integrity import check_run
+from carrynet.store.layout import Layout, run_key
+from carrynet.store.writer import satisfies
 
 
 @dataclass(frozen=True)
@@ -97,3 +100,130 @@ def _resolve_cell(
     check_comm_only(first, comm_only)
     cfgs = seed_configs(cell, seeds, overrides, first)
     return cfgs, [run_key(c, comm_only) for c in cfgs], first.channel.profile, first.n_robots
+
+
+TRACE_POLICIES = ("all", "first", "none")
+
+
+def keeps_trace(policy: str, config: dict[str, Any]) -> bool:
+    """Whether a run keeps its full trace under ``policy`` (see :func:`run_study`)."""
+    if policy not in TRACE_POLICIES:
+        raise ConfigError(f"--traces={policy!r} is not one of {', '.join(TRACE_POLICIES)}")
+    return policy == "all" or (policy == "first" and config.get("seed") == 0)
+
+
+# ---- the dry run: what a study would do, without doing it ------------------------------------
+#: Rough cost of one run when the store holds no measured one, fitted to 2-core runs:
+#: communication-only about 0.2 ms per simulated second plus 3 ms of bookkeeping; with the
+#: plant about (0.43 s + 52 ms per robot) per 200 s.
+COMM_S_PER_SIM_S = 2e-4
+COMM_BOOK_S = 3e-3
+PLANT_S_PER_SIM_S = 0.43 / 200.0
+PLANT_S_PER_ROBOT_SIM_S = 0.052 / 200.0
+
+
+def modelled_run_s(config: dict[str, Any], comm_only: bool) -> float:
+    """The rough wall time (s) of one run of ``config`` on one core (the constants above)."""
+    mission = config.get("mission", {})
+    horizon_s = float(mission.get("n_segments", 20)) * float(mission.get("segment_s", 10.0))
+    if comm_only:
+        return COMM_BOOK_S + COMM_S_PER_SIM_S * horizon_s
+    n = int(config.get("n_robots", 4))
+    return COMM_BOOK_S + horizon_s * (PLANT_S_PER_SIM_S + PLANT_S_PER_ROBOT_SIM_S * n)
+
+
+@dataclass(frozen=True)
+class PlanSummary:
+    """What a study would do: its cells, rows (cell x seed), distinct runs, those already
+    done (in the store, or in the main store for a reading), and an estimate of the time
+    the rest would take on ``jobs`` workers (``per_run_s`` measured from the store's own
+    records when it has some, else :func:`modelled_run_s`)."""
+
+    name: str
+    out_dir: str
+    cells: int
+    rows: int
+    distinct: int
+    done: int
+    reused: int
+    jobs: int
+    per_run_s: float
+    measured: bool
+
+    @property
+    def todo(self) -> int:
+        return self.distinct - self.done - self.reused
+
+    @property
+    def estimate_s(self) -> float:
+        return self.todo * self.per_run_s / max(self.jobs, 1)
+
+    def line(self) -> str:
+        """One line: ``<name>: C cells, R rows, U runs: D done, K reused, T to run, ~E s``."""
+        how = "measured" if self.measured else "modelled"
+        parts = [f"{self.done} already in the store"]
+        if self.reused:
+            parts.append(f"{self.reused} reused from the main store")
+        return (
+            f"{self.name}: {self.cells} cells, {self.rows} rows, {self.distinct} distinct runs "
+            f"({', '.join(parts)}, {self.todo} to run); about {_duration(self.estimate_s)} "
+            f"on {self.jobs} workers ({self.per_run_s * 1e3:.1f} ms a run, {how}) -> "
+            f"{self.out_dir}"
+        )
+
+
+def _duration(s: float) -> str:
+    if s < 120:
+        return f"{s:.0f} s"
+    if s < 7200:
+        return f"{s / 60:.0f} min"
+    return f"{s / 3600:.1f} h"
+
+
+def dry_run_summary(
+    store: Layout,
+    experiments: list[Experiment],
+    rows: list[PlannedRun],
+    comm_only: bool,
+    retry_failed: bool,
+    traces: str,
+    jobs: int | None,
+    adopt_from: Layout | None,
+    manifest_extra: dict[str, Any] | None,
+    will_adopt: frozenset[str] = frozenset(),
+) -> PlanSummary:
+    """What :func:`~carrynet.experiments.study.run_study` would do: the records checked
+    (their files by size, not hashed); a run of ``adopt_from`` (the main store) or among
+    ``will_adopt`` (the main study's plan, run first) counts as reused."""
+    unique: dict[str, dict[str, Any]] = {}
+    for r in rows:
+        unique.setdefault(r.run_id, r.config)
+    done = reused = 0
+    walls: list[float] = []
+    for rid, cfg in unique.items():
+        need = keeps_trace(traces, cfg)
+        if rid in will_adopt and not store.record_path(rid).exists():
+            reused += 1
+            continue
+        for source in (store, adopt_from):
+            chk = check_run(source, rid, hash_files=False) if source is not None else None
+            if chk is not None and chk.ok:
+                if satisfies(chk.record, retry_failed=retry_failed, need_trace=need):
+                    done, reused = (done + 1, reused) if source is store else (done, reused + 1)
+                    walls.append(float(chk.record.get("wall_s") or 0.0))
+                break
+    todo_cfgs = list(unique.values())[:200]  # the model's mean over a sample
+    modelled = sum(modelled_run_s(c, comm_only) for c in todo_cfgs) / max(len(todo_cfgs), 1)
+    name = str((manifest_extra or {}).get("study", "study")).replace(":", " ")
+    return PlanSummary(
+        name=name,
+        out_dir=str(store.root),
+        cells=sum(len(e.cells) for e in experiments),
+        rows=len(rows),
+        distinct=len(unique),
+        done=done,
+        reused=reused,
+        jobs=jobs or os.cpu_count() or 1,
+        per_run_s=(sum(walls) / len(walls) + COMM_BOOK_S) if walls else modelled,
+        measured=bool(walls),
+    )

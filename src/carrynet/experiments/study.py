@@ -25,7 +25,6 @@ from typing import Any, Protocol
 
 import pandas as pd
 
-from carrynet.errors import ConfigError
 from carrynet.experiments.definitions import (
     DEFAULT_SEEDS,
     Experiment,
@@ -50,8 +49,12 @@ from carrynet.experiments.manifest import (
     session,
 )
 from carrynet.experiments.planning import (  # noqa: F401  (re-exported: imported from here)
+    TRACE_POLICIES,
     PlannedRun,
+    PlanSummary,
+    dry_run_summary,
     horizon_overrides,
+    keeps_trace,
     plan,
     seed_configs,
 )
@@ -92,16 +95,6 @@ class StudyResult:
         return int((self.runs["status"] != "ok").sum()) if len(self.runs) else 0
 
 
-TRACE_POLICIES = ("all", "first", "none")
-
-
-def keeps_trace(policy: str, config: dict[str, Any]) -> bool:
-    """Whether a run keeps its full trace under ``policy`` (see :func:`run_study`)."""
-    if policy not in TRACE_POLICIES:
-        raise ConfigError(f"--traces={policy!r} is not one of {', '.join(TRACE_POLICIES)}")
-    return policy == "all" or (policy == "first" and config.get("seed") == 0)
-
-
 def run_study(
     experiments: list[Experiment],
     *,
@@ -121,6 +114,8 @@ def run_study(
     notify: Callable[[str], None] | None = None,
     adopt_from: Layout | None = None,
     pool: Executor | None = None,
+    dry_run: bool = False,
+    will_adopt: frozenset[str] = frozenset(),
 ) -> StudyResult:
     """Run ``experiments`` x seeds into the store at ``out_dir`` and write its tables.
 
@@ -142,6 +137,9 @@ def run_study(
     links, :meth:`StoreWriter.adopt_run`) instead of run again, once the store is checked.
     ``pool``: an executor to run on and leave open (one for every stage of a command,
     :class:`~carrynet.experiments.executors.SharedExecutor`); else one made for this study.
+    ``dry_run``: plan and look in the store only (nothing is written or run); the result's
+    manifest holds ``plan``, a :class:`~carrynet.experiments.planning.PlanSummary`, and
+    ``run_ids``; ``will_adopt``: the run ids a dry run counts as reused (the main study's).
     """
     keeps_trace(traces, {})  # an unknown policy is refused before anything is written
     rows = plan(experiments, seeds, comm_only=comm_only, overrides=overrides)
@@ -158,6 +156,12 @@ def run_study(
         plan_sha256(rows),
     )
     old, mixed = resume_check(store, bound, allow_mixed)
+    if dry_run:
+        summary = dry_run_summary(store, experiments, rows, comm_only, retry_failed, traces,
+                                  jobs, adopt_from, manifest_extra, will_adopt)  # fmt: skip
+        ids = frozenset(r.run_id for r in rows)
+        return StudyResult(store.root, pd.DataFrame(), pd.DataFrame(),
+                           {"plan": summary, "run_ids": ids})  # fmt: skip
     store.create()
     store.clean_temp()
     unique: dict[str, dict[str, Any]] = {}
@@ -334,6 +338,7 @@ def reproduce(
     notify: Callable[[str], None] | None = None,
     with_readings: bool = True,
     reading_list: tuple[Reading, ...] | None = None,
+    dry_run: bool = False,
 ) -> StudyResult:
     """Run the paper's experiments (all, or those in ``only``) for seeds ``0..seeds-1``, then
     the override readings (``with_readings``; :func:`run_readings`).
@@ -344,13 +349,15 @@ def reproduce(
     ``horizon_s`` shortens the mission (``mission.n_segments = horizon_s / 10``).
     ``reading_list``: the readings to consider (default: the registered ones,
     :func:`carrynet.store.readings.readings`). The report is built separately, from the
-    store: ``carrynet.report.build.build_report(res.out_dir)``.
+    store: ``carrynet.report.build.build_report(res.out_dir)``. ``dry_run``: the plan of
+    the study and of each reading, nothing run (:func:`run_study`).
     """
     experiments = select_experiments(only)
     options: dict[str, Any] = {
         "seeds": seeds, "executor": executor, "jobs": jobs, "comm_only": comm_only,
         "retry_failed": retry_failed, "progress": progress, "command": command,
         "plugins": plugins, "traces": traces, "allow_mixed": allow_mixed, "notify": notify,
+        "dry_run": dry_run,
     }  # fmt: skip
     # one executor (one Dask cluster) for the study and its readings, started when needed
     with SharedExecutor(executor, jobs) as pool:
@@ -358,9 +365,10 @@ def reproduce(
             "reproduce", experiments, horizon_s=horizon_s, out_dir=out_dir, pool=pool, **options
         )
         if with_readings:
+            main_ids = res.manifest.get("run_ids", frozenset()) if dry_run else frozenset()
             res.readings = run_readings(
                 res.out_dir, experiments, horizon_s=horizon_s, reading_list=reading_list,
-                pool=pool, **options,
+                pool=pool, will_adopt=main_ids, **options,
             )  # fmt: skip
     return res
 
@@ -414,6 +422,7 @@ def sweep(
     traces: str = "first",
     allow_mixed: bool = False,
     notify: Callable[[str], None] | None = None,
+    dry_run: bool = False,
 ) -> StudyResult:
     """Full cartesian ``grid`` (dotted key -> values) over ``scenario``, experiment "sweep";
     ``overrides`` apply to every cell, under the grid values.
@@ -447,6 +456,7 @@ def sweep(
         traces=traces,
         allow_mixed=allow_mixed,
         notify=notify,
+        dry_run=dry_run,
     )
 
 
@@ -466,6 +476,7 @@ def run_named_study(
     traces: str = "first",
     allow_mixed: bool = False,
     notify: Callable[[str], None] | None = None,
+    dry_run: bool = False,
 ) -> StudyResult:
     """Run the study ``name`` of :mod:`carrynet.experiments.studies` (``carrynet study``) into
     ``out_dir`` (default ``study_<name>``). ``comm_only`` defaults to the study's own choice
@@ -487,4 +498,5 @@ def run_named_study(
         traces=traces,
         allow_mixed=allow_mixed,
         notify=notify,
+        dry_run=dry_run,
     )
