@@ -96,13 +96,38 @@ def atomic_write_text(path: str | Path, text: str, *, durable: bool = True) -> N
     atomic_write(path, lambda fh: fh.write(text.encode()), durable=durable)
 
 
-def atomic_write_json(path: str | Path, obj: Any, *, durable: bool = True) -> None:
-    """:func:`atomic_write` of ``obj`` as indented JSON (:func:`json_clean` first: NaN -> null)."""
+def atomic_write_json(
+    path: str | Path, obj: Any, *, durable: bool = True, clean: bool = True
+) -> None:
+    """:func:`atomic_write` of ``obj`` as indented JSON (:func:`json_clean` first: NaN -> null;
+    ``clean=False``: ``obj`` is clean already)."""
     atomic_write_text(
         path,
-        json.dumps(json_clean(obj), indent=1, sort_keys=False, allow_nan=False) + "\n",
+        json.dumps(json_clean(obj) if clean else obj, indent=1, sort_keys=False, allow_nan=False)
+        + "\n",
         durable=durable,
     )
+
+
+def _arrow_table(df: pd.DataFrame) -> Any:
+    """``df`` (numeric and categorical columns, a plain index) as a pyarrow Table, column by
+    column: what ``Table.from_pandas`` gives without its per-column inspection (most of a
+    small frame's write), and without the pandas metadata (the frame reads back the same:
+    categorical columns are dictionary columns, the index is not stored). None when a column
+    is of another kind."""
+    import pyarrow as pa
+
+    cols = {}
+    for c in df.columns:
+        s = df[c]
+        if isinstance(s.dtype, pd.CategoricalDtype):
+            cats = pa.array([str(x) for x in s.cat.categories], type=pa.string())
+            cols[str(c)] = pa.DictionaryArray.from_arrays(pa.array(s.cat.codes.to_numpy()), cats)
+        elif s.dtype.kind in "fiub":
+            cols[str(c)] = pa.array(s.to_numpy())
+        else:
+            return None
+    return pa.table(cols)
 
 
 def parquet_bytes(df: pd.DataFrame, *, floats_split: bool = False) -> bytes:
@@ -115,7 +140,13 @@ def parquet_bytes(df: pd.DataFrame, *, floats_split: bool = False) -> bytes:
         kw = {"use_dictionary": [str(c) for c in df.columns if c not in floats],
               "use_byte_stream_split": floats or False}  # fmt: skip
     buf = io.BytesIO()
-    df.to_parquet(buf, index=False, compression="zstd", **kw)
+    table = _arrow_table(df) if floats_split else None
+    if table is None:
+        df.to_parquet(buf, index=False, compression="zstd", **kw)
+    else:
+        import pyarrow.parquet as pq
+
+        pq.write_table(table, buf, compression="zstd", **kw)
     return buf.getvalue()
 
 

@@ -38,17 +38,18 @@ def sha256_file(path: str | Path) -> str:
     return h.hexdigest()
 
 
-def record_checksum(record: dict[str, Any]) -> str:
+def record_checksum(record: dict[str, Any], *, clean: bool = True) -> str:
     """sha256 (hex) of the canonical JSON (sorted keys, no spaces, :func:`json_clean` values:
-    what the JSON file holds) of ``record`` without its ``checksum`` key."""
+    what the JSON file holds) of ``record`` without its ``checksum`` key (``clean=False``:
+    ``record`` is already :func:`json_clean`)."""
     body = {k: v for k, v in record.items() if k != CHECKSUM}
-    return hashlib.sha256(canonical_json(json_clean(body)).encode()).hexdigest()
+    return hashlib.sha256(canonical_json(json_clean(body) if clean else body).encode()).hexdigest()
 
 
 def seal(record: dict[str, Any]) -> dict[str, Any]:
     """``record`` as stored (:func:`json_clean`) with its ``checksum``."""
     rec = json_clean({k: v for k, v in record.items() if k != CHECKSUM})
-    rec[CHECKSUM] = record_checksum(rec)
+    rec[CHECKSUM] = record_checksum(rec, clean=False)
     return rec
 
 
