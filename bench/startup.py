@@ -7,7 +7,9 @@ script runs). *cold*: the first process after emptying the compile cache (a priv
 ``NUMBA_CACHE_DIR`` made for this run, so the numba part wrappers compile); *warm*: the best
 of ``--repeat`` processes after it (the cache filled). The floor is ``python -c "import
 numpy"``, best of ``--repeat``, measured in the same run; every time is also given as a ratio
-to it, which is what to compare between machines.
+to it, which is what to compare between machines. Each process's CPU time (user + system,
+its threads included) is given beside its wall time: on a loaded machine it is the better
+estimate of the wall time the command takes on a quiet one.
 
 Targets on a quiet machine: ``--help`` <= 0.4 s, ``run S0 --comm-only`` <= 1.5 s,
 ``run S2`` (plant, N = 4) <= 2.5 s (warm).
@@ -17,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -34,14 +37,25 @@ COMMANDS: dict[str, list[str]] = {
 FLOOR = ["-c", "import numpy"]
 
 
-def once(args: list[str], env: dict[str, str]) -> float:
-    """Wall seconds of one fresh ``python args`` (its output discarded; a failure exits)."""
-    t0 = time.perf_counter()
+def _cpu_children() -> float:
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
+
+
+def once(args: list[str], env: dict[str, str]) -> tuple[float, float]:
+    """(wall s, CPU s) of one fresh ``python args`` (its output discarded; a failure exits)."""
+    cpu0, t0 = _cpu_children(), time.perf_counter()
     p = subprocess.run([sys.executable, *args], env=env, capture_output=True, text=True)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, _cpu_children() - cpu0
     if p.returncode != 0:
         sys.exit(f"{' '.join(args)} failed ({p.returncode}): {p.stderr.strip()[-300:]}")
-    return wall
+    return wall, cpu
+
+
+def best(args: list[str], env: dict[str, str], n: int) -> tuple[float, float]:
+    """The best wall and the best CPU time of ``n`` fresh processes."""
+    times = [once(args, env) for _ in range(n)]
+    return min(t[0] for t in times), min(t[1] for t in times)
 
 
 def main() -> int:
@@ -52,14 +66,21 @@ def main() -> int:
     names = list(COMMANDS) if a.only is None else [n.strip() for n in a.only.split(",")]
     with tempfile.TemporaryDirectory(prefix="carrynet-startup-") as cache:
         env = {**os.environ, "NUMBA_CACHE_DIR": cache}
-        floor = min(once(FLOOR, env) for _ in range(a.repeat))
-        print(f"floor: python -c 'import numpy', best of {a.repeat}: {floor:.3f} s")
-        print(f"{'command':<22} {'cold s':>8} {'warm s':>8} {'cold/floor':>11} {'warm/floor':>11}")
+        floor, floor_cpu = best(FLOOR, env, a.repeat)
+        print(
+            f"floor: python -c 'import numpy', best of {a.repeat}: {floor:.3f} s wall, "
+            f"{floor_cpu:.3f} s CPU"
+        )
+        print(
+            f"{'command':<20} {'cold s':>7} {'cold CPU':>8} {'warm s':>7} {'warm CPU':>8} "
+            f"{'warm/floor':>10} {'CPU/floor':>9}"
+        )
         for name in names:
-            cold = once(COMMANDS[name], env)
-            warm = min(once(COMMANDS[name], env) for _ in range(a.repeat))
+            cold, cold_cpu = once(COMMANDS[name], env)
+            warm, warm_cpu = best(COMMANDS[name], env, a.repeat)
             print(
-                f"{name:<22} {cold:8.3f} {warm:8.3f} {cold / floor:11.1f} {warm / floor:11.1f}",
+                f"{name:<20} {cold:7.3f} {cold_cpu:8.3f} {warm:7.3f} {warm_cpu:8.3f} "
+                f"{warm / floor:10.1f} {warm_cpu / floor_cpu:9.1f}",
                 flush=True,
             )
     return 0

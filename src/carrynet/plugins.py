@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import hashlib
 import importlib
-import importlib.metadata
 import importlib.util
 import sys
 from collections.abc import Iterable
@@ -67,6 +66,8 @@ def load_plugins(specs: Iterable[str]) -> list[ModuleType]:
 def load_entry_points() -> list[str]:
     """Load every ``carrynet.plugins`` entry point of the installed packages (calling it if
     it names a function); returns their names."""
+    import importlib.metadata  # here, not at the top: it costs a tenth of a second
+
     names = []
     for ep in importlib.metadata.entry_points(group=ENTRY_POINT_GROUP):
         try:

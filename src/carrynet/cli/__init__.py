@@ -11,7 +11,6 @@ machine-readable output.
 from __future__ import annotations
 
 import functools
-import importlib.metadata
 import os
 import platform
 import sys
@@ -46,6 +45,8 @@ app = typer.Typer(
 
 def _version(value: bool) -> None:
     if value:
+        import importlib.metadata  # here: it costs a tenth of a second to import
+
         mujoco = importlib.metadata.version("mujoco")
         typer.echo(f"carrynet {__version__} (mujoco {mujoco})")
         raise typer.Exit()
@@ -167,7 +168,8 @@ def main(argv: list[str] | None = None) -> int:
     is written to a log file named in the line), 130 on interrupt. Never a traceback."""
     args = list(sys.argv[1:] if argv is None else argv)
     try:
-        load_entry_points()
+        if not {"--help", "--version"} & set(args) and args:  # help needs no plugin
+            load_entry_points()
         rc = _command()(args=args, prog_name="carrynet", standalone_mode=False)
     except typer.Exit as exc:
         return exc.exit_code

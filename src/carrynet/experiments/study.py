@@ -63,7 +63,7 @@ from carrynet.experiments.studies import get_study
 from carrynet.store.integrity import Quarantine, sha256_file
 from carrynet.store.layout import RUNS_TABLE, SUMMARY_TABLE, Layout
 from carrynet.store.readings import Reading
-from carrynet.store.tables import build_runs_table, build_summary_table
+from carrynet.store.tables import build_runs_table, build_summary_table, row_record
 from carrynet.store.writer import StoreWriter, satisfies
 
 
@@ -177,10 +177,10 @@ def run_study(
     todo = []
     for rid in unique:
         rec = store.verified(rid, quarantine=quarantine, notify=notify)
-        if rec is not None:
-            records[rid] = rec
         if rec is None or not satisfies(rec, retry_failed=retry_failed, need_trace=keep[rid]):
             todo.append(rid)
+        else:
+            records[rid] = row_record(rec)  # what its row needs, not the whole record
     jobs_n = jobs or os.cpu_count() or 1
     manifest = {
         **environment(command),
@@ -213,9 +213,7 @@ def run_study(
     label = str((manifest_extra or {}).get("study", "runs")).replace(":", " ")
     lost = _execute(tasks, pool or executor, jobs, progress, len(unique), label, n_reused)
     store.clean_temp()  # a worker killed while writing (Dask reran its task) left one
-    for rid in todo:
-        records.pop(rid, None)  # rerun: its new record is read (and checked) by the table
-    tables = None if todo or quarantine.moved else unchanged_tables(store, old)
+    tables = None if todo or quarantine.moved or n_reused else unchanged_tables(store, old)
     if tables is None:
         runs = build_runs_table(store, rows, lost, records)
         summary = build_summary_table(runs, experiments)

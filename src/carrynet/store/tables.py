@@ -103,6 +103,16 @@ def _metrics(summary: dict[str, Any]) -> dict[str, Any]:
     return {**metrics, **airtime}
 
 
+#: What a runs-table row takes from a record (its configuration comes from the plan).
+ROW_KEYS = ("status", "error", "summary", "comm_only", "carrynet_version")
+
+
+def row_record(record: dict[str, Any]) -> dict[str, Any]:
+    """The part of a verified record that its row needs (:data:`ROW_KEYS`): what a study
+    keeps in memory per run, not the whole record (its configuration, files, traceback)."""
+    return {k: record[k] for k in ROW_KEYS if k in record}
+
+
 def _row(r: PlannedRunLike, rec: dict[str, Any] | None, lost_error: str | None) -> dict[str, Any]:
     c = r.cell
     row: dict[str, Any] = {
@@ -143,12 +153,12 @@ def build_runs_table(
     ``carrynet_version`` and the flattened configuration ``cfg.<section>.<field>``.
     """
     lost = dict(lost or {})
-    cache: dict[str, dict[str, Any] | None] = dict(records or {})
+    cache: dict[str, dict[str, Any] | None] = {k: row_record(v) for k, v in (records or {}).items()}
     out = []
     for r in rows:
         if r.run_id not in cache:
             chk = check_run(layout, r.run_id, hash_files=False)
-            cache[r.run_id] = chk.record if chk.ok else None
+            cache[r.run_id] = row_record(chk.record) if chk.ok else None
             if chk.problems:
                 lost.setdefault(r.run_id, chk.problems[0].line(layout.root))
         out.append(_row(r, cache[r.run_id], lost.get(r.run_id)))
