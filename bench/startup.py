@@ -3,9 +3,10 @@
 Usage: python bench/startup.py [--repeat 5] [--only help,version,...]
 
 Each command runs in a fresh ``python`` process (``-m carrynet.cli``, what the ``carrynet``
-script runs). *cold*: the first process after emptying the compile cache (a private
-``NUMBA_CACHE_DIR`` made for this run, so the numba part wrappers compile); *warm*: the best
-of ``--repeat`` processes after it (the cache filled). The floor is ``python -c "import
+script runs). *cold*: each command's first process; the compile caches (a private
+``NUMBA_CACHE_DIR`` and ``CARRYNET_CACHE_DIR`` made for this run) start empty for the whole
+table, so the first command that compiles pays the kernel and the part wrappers; *warm*: the
+best of ``--repeat`` processes after it (the caches filled). The floor is ``python -c "import
 numpy"``, best of ``--repeat``, measured in the same run; every time is also given as a ratio
 to it, which is what to compare between machines. Each process's CPU time (user + system,
 its threads included) is given beside its wall time: on a loaded machine it is the better
@@ -65,7 +66,7 @@ def main() -> int:
     a = ap.parse_args()
     names = list(COMMANDS) if a.only is None else [n.strip() for n in a.only.split(",")]
     with tempfile.TemporaryDirectory(prefix="carrynet-startup-") as cache:
-        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache, "CARRYNET_CACHE_DIR": cache}
         floor, floor_cpu = best(FLOOR, env, a.repeat)
         print(
             f"floor: python -c 'import numpy', best of {a.repeat}: {floor:.3f} s wall, "
