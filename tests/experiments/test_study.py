@@ -313,3 +313,61 @@ def test_full_run_with_plant(tmp_path):
     assert not runs["comm_only"].any()
     trace = pd.read_parquet(tmp_path / "traces" / f"{runs['run_id'].iloc[0]}.parquet")
     assert "V" in trace.columns
+
+
+def test_one_executor_serves_every_stage_and_a_finished_store_is_left_as_it_is(
+    tmp_path, monkeypatch
+):
+    import carrynet.experiments.executors as executors
+    from carrynet.experiments.study import reproduce
+    from carrynet.store.readings import Reading
+
+    made = []
+    real = executors.make_executor
+
+    def counting(spec, jobs=None):
+        made.append(spec)
+        return real(spec, jobs)
+
+    monkeypatch.setattr(executors, "make_executor", counting)
+    rr = Reading(name="rr_exec", summary="-", sentence="-", where="-",
+                 overrides=(("leadership.policy", "round_robin"),), experiments=("main",),
+                 scenarios=("S2",))  # fmt: skip
+    kw = {"seeds": 1, "only": ["main"], "horizon_s": 10, "comm_only": True, "jobs": 1,
+          "reading_list": (rr,)}  # fmt: skip
+    res = reproduce(tmp_path / "r", **kw)
+    assert made == ["local"]  # the main study and its reading: one executor
+    sub = res.readings["rr_exec"]
+    # main: 8 cells x 1 seed; the reading reruns S2's 2 cells and reuses the other 6
+    assert (sub.manifest["n_executed"], sub.manifest["n_reused"]) == (2, 6)
+    tables = [res.out_dir / "runs.parquet", res.out_dir / "summary.parquet"]
+    stamps = [p.stat().st_mtime_ns for p in tables]
+    again = reproduce(tmp_path / "r", **kw)
+    assert made == ["local"]  # nothing to run: no executor started
+    assert again.manifest["n_executed"] == 0 and again.manifest["tables"] == res.manifest["tables"]
+    assert [p.stat().st_mtime_ns for p in tables] == stamps  # kept, not rebuilt
+    pd.testing.assert_frame_equal(again.runs, res.runs)
+    pd.testing.assert_frame_equal(again.summary, res.summary)
+
+
+def test_dry_run_prints_the_plan_and_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "dry"
+    args = ["sweep", "--scenario", "S0", "--comm-only", "--horizon-s", "10", "--seeds", "2",
+            "--grid", "channel.p_loss=0.02,0.1", "--jobs", "1", "--out", str(out)]  # fmt: skip
+    assert main([*args, "--dry-run"]) == 0
+    assert not out.exists()  # nothing written, not even the directory
+    line = capsys.readouterr().out.strip()
+    # 2 cells x 2 seeds, none done; the model: 3 ms + 0.2 ms x 10 s = 5.0 ms a run
+    assert line.startswith(
+        "sweep: 2 cells, 4 rows, 4 distinct runs (0 already in the store, 4 to run)"
+    )
+    assert "(5.0 ms a run, modelled)" in line
+    assert main(args) == 0
+    records = sorted((out / "runs").glob("*.json"))
+    records[0].unlink()  # one run lost
+    before = sorted(p.relative_to(out) for p in out.rglob("*"))
+    capsys.readouterr()
+    assert main([*args, "--dry-run"]) == 0
+    line = capsys.readouterr().out.strip()
+    assert "4 distinct runs (3 already in the store, 1 to run)" in line and "measured" in line
+    assert sorted(p.relative_to(out) for p in out.rglob("*")) == before

@@ -12,18 +12,10 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 from rich.console import Console
-from rich.progress import (
-    BarColumn,
-    MofNCompleteColumn,
-    Progress,
-    TextColumn,
-    TimeElapsedColumn,
-    TimeRemainingColumn,
-)
 
 from carrynet.cli.common import (
     CommOnlyOpt,
@@ -39,13 +31,12 @@ from carrynet.cli.common import (
     use_plugins,
 )
 from carrynet.errors import ConfigError
-from carrynet.experiments.definitions import EXPERIMENT_NAMES
+from carrynet.experiments.definitions import DEFAULT_SEEDS, EXPERIMENT_NAMES
 from carrynet.experiments.studies import STUDIES, get_study
-from carrynet.experiments.study import DEFAULT_SEEDS, StudyResult, run_named_study
-from carrynet.experiments.study import reproduce as run_reproduce
-from carrynet.experiments.study import sweep as run_sweep
-from carrynet.report.build import build_report
 from carrynet.userinput import parse_value
+
+if TYPE_CHECKING:
+    from carrynet.experiments.study import StudyResult
 
 SeedsOpt = Annotated[
     int,
@@ -100,6 +91,15 @@ class RichProgress:
     """A rich progress bar on stderr: runs done / total, failed, elapsed, ETA."""
 
     def __init__(self, console: Console):
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
+
         self.console = console
         self.failed = 0
         self.bar = Progress(
@@ -115,14 +115,23 @@ class RichProgress:
         )
         self.task = None
 
-    def start(self, total: int, already_done: int) -> None:
+    def start(self, total: int, already_done: int, *, label: str = "runs", reused: int = 0
+              ) -> None:  # fmt: skip
+        """A bar named ``label`` (the study, or ``reading <name>``); one line first when some
+        runs are done: ``reused`` of them taken from the main store, the rest resumed."""
+        self.failed = 0
+        resumed = already_done - reused
         if already_done:
+            parts = [f"{resumed} already in the store"] if resumed else []
+            parts += [f"{reused} reused from the main store"] if reused else []
             self.console.print(
-                f"carrynet: {already_done} of {total} runs already in the store (resumed)",
+                f"carrynet: {label}: {already_done} of {total} runs done ({', '.join(parts)})",
                 markup=False,
             )
+        if self.task is not None:  # the last stage's bar was printed when it stopped
+            self.bar.remove_task(self.task)
         self.bar.start()
-        self.task = self.bar.add_task("runs", total=total, completed=already_done, failed=0)
+        self.task = self.bar.add_task(label, total=total, completed=already_done, failed=0)
 
     def advance(self, ok: bool) -> None:
         self.failed += 0 if ok else 1
@@ -132,28 +141,70 @@ class RichProgress:
         self.bar.stop()
 
 
-def _finish(res: StudyResult, wall0: float) -> None:
-    n_unique = res.manifest["n_unique_runs"]
-    say(
-        f"carrynet: {len(res.runs)} rows ({n_unique} distinct runs, "
-        f"{res.manifest['n_resumed']} resumed), {res.n_failed} failed, "
-        f"{time.perf_counter() - wall0:.1f} s -> {res.out_dir}"
-    )
-    if res.n_failed:
-        failed = res.runs[res.runs["status"] != "ok"]
+def _stage_counts(res: StudyResult) -> dict[str, int]:
+    """One stage's distinct runs: run now, already in the store, reused from the main store
+    (a reading's cells that the main study has), failed."""
+    m = res.manifest
+    reused = int(m.get("n_reused", 0))
+    return {
+        "runs": int(m["n_unique_runs"]),
+        "ran": int(m["n_executed"]),
+        "kept": int(m["n_resumed"]) - reused,
+        "reused": reused,
+        "failed": res.n_failed,
+    }
+
+
+def _counts_text(c: dict[str, int]) -> str:
+    parts = [f"{c['ran']} run now"]
+    if c["kept"]:
+        parts.append(f"{c['kept']} already in the store")
+    if c["reused"]:
+        parts.append(f"{c['reused']} reused from the main store")
+    return f"{c['runs']} runs ({', '.join(parts)}), {c['failed']} failed"
+
+
+def closing_lines(res: StudyResult, wall_s: float, report: Path | None) -> list[str]:
+    """What a study command says last: per stage (the study, then each reading) its runs
+    done now, already in the store, reused and failed; the totals when there are readings;
+    then the wall time and the path of report.html (of the store without a report)."""
+    name = str(res.manifest.get("study", "study")).replace(":", " ")
+    stages = [(name, res), *((f"reading {n}", r) for n, r in res.readings.items())]
+    lines, total = [], dict.fromkeys(("runs", "ran", "kept", "reused", "failed"), 0)
+    for label, r in stages:
+        c = _stage_counts(r)
+        total = {k: total[k] + c[k] for k in total}
+        lines.append(f"carrynet: {label}: {_counts_text(c)}")
+    if len(stages) > 1:
+        lines.append(f"carrynet: in all: {_counts_text(total)}")
+    where = f"report {report}" if report is not None else f"results in {res.out_dir}"
+    lines.append(f"carrynet: done in {wall_s:.1f} s; {where}")
+    return lines
+
+
+def _finish(res: StudyResult, wall0: float, report: Path | None = None) -> None:
+    for line in closing_lines(res, time.perf_counter() - wall0, report):
+        say(line)
+    if report is not None:
+        typer.echo(str(report))  # stdout: the one thing to open next
+    bad = [r for r in (res, *res.readings.values()) if r.n_failed]
+    if bad:
+        failed = bad[0].runs[bad[0].runs["status"] != "ok"]
         first = failed.iloc[0]
         fail(
             f"carrynet: run failed: {first['experiment']} {first['cell']} seed "
-            f"{first['seed']}: {first['error']} (see runs.parquet for all "
+            f"{first['seed']}: {first['error']} (see {bad[0].out_dir}/runs.parquet for all "
             f"{len(failed)})"
         )
 
 
-def _report(out_dir: Path) -> None:
-    """Build the report of the store in ``out_dir``; a failure is one line and exit 1 (the
-    study's results are written by then)."""
+def _report(out_dir: Path) -> Path:
+    """Build the report of the store in ``out_dir`` and return the path of its report.html;
+    a failure is one line and exit 1 (the study's results are written by then)."""
+    from carrynet.report.build import build_report
+
     try:
-        build_report(out_dir)
+        return Path(build_report(out_dir))
     except Exception as exc:  # noqa: BLE001 - the results are written; say so in one line
         fail(f"carrynet: report failed: {type(exc).__name__}: {exc}")
 
@@ -168,7 +219,7 @@ def _command(ctx: typer.Context) -> dict[str, Any]:
 # them from ctx.params, so the commands declare them but do not pass them on
 _STUDY_OPTIONS = (
     "seeds", "executor", "jobs", "comm_only", "horizon_s", "retry_failed", "traces",
-    "allow_mixed",
+    "allow_mixed", "dry_run",
 )  # fmt: skip
 
 
@@ -190,14 +241,26 @@ def _run(
     options["plugins"] = use_plugins(ctx.params.get("plugins"))
     check_executor(options["executor"], options["jobs"])
     check_output_dir(out, "--out")
+    if options["dry_run"]:
+        res = study(*args, **options, **kwargs, command=_command(ctx), notify=say)
+        for r in (res, *res.readings.values()):
+            typer.echo(r.manifest["plan"].line())
+        return
     res = study(
         *args, **options, **kwargs, progress=RichProgress(err), command=_command(ctx), notify=say
     )
-    if with_report:
-        _report(res.out_dir)
-    _finish(res, wall0)
+    report = _report(res.out_dir) if with_report else None
+    _finish(res, wall0, report)
 
 
+DryRunOpt = Annotated[
+    bool,
+    typer.Option(
+        "--dry-run",
+        help="Print the plan (cells, runs, those already done, an estimate of the time) "
+        "and stop: nothing is run or written.",
+    ),
+]
 NoReportOpt = Annotated[
     bool, typer.Option("--no-report", help="Do not build the report at the end.")
 ]
@@ -258,6 +321,7 @@ def reproduce(
     no_report: NoReportOpt = False,
     traces: TracesOpt = "first",
     plugins: PluginOpt = None,
+    dry_run: DryRunOpt = False,
     readings: Annotated[
         bool,
         typer.Option(
@@ -280,6 +344,8 @@ def reproduce(
       carrynet reproduce --only main --seeds 2 --horizon-s 20 --comm-only
       carrynet reproduce --executor dask://127.0.0.1:8786
     """
+    from carrynet.experiments.study import reproduce as run_reproduce
+
     _run(ctx, run_reproduce, out, out=out, only=only, with_readings=readings,
          with_report=not no_report)  # fmt: skip
 
@@ -309,6 +375,7 @@ def sweep(
     allow_mixed: MixedOpt = False,
     traces: TracesOpt = "first",
     plugins: PluginOpt = None,
+    dry_run: DryRunOpt = False,
 ) -> None:
     """Run a cartesian grid over one scenario (experiment "sweep"), resumable.
 
@@ -319,6 +386,8 @@ def sweep(
       carrynet sweep --grid sampling.params.kp=0.6,1.2,1.8 --grid channel.p_loss=0.02,0.1
       carrynet sweep --scenario S1 --profile harsh --grid sampling.params.ki=0.1,0.2 -R 5
     """
+    from carrynet.experiments.study import sweep as run_sweep
+
     _run(
         ctx,
         run_sweep,
@@ -354,6 +423,7 @@ def study(
     no_report: NoReportOpt = False,
     traces: TracesOpt = "first",
     plugins: PluginOpt = None,
+    dry_run: DryRunOpt = False,
 ) -> None:
     """Run a study beyond the paper into a result store (resumable), then its report.
 
@@ -373,6 +443,8 @@ def study(
     """
     get_study(name)  # an unknown name is refused before anything is written
     target = out if out is not None else Path(f"study_{name}")
+    from carrynet.experiments.study import run_named_study
+
     _run(ctx, run_named_study, name, out, out=target, with_report=not no_report)
 
 

@@ -16,7 +16,6 @@ version or other options is refused unless ``allow_mixed``.
 
 from __future__ import annotations
 
-import math
 import os
 import time
 from collections.abc import Callable
@@ -26,15 +25,19 @@ from typing import Any, Protocol
 
 import pandas as pd
 
-from carrynet.config import MissionConfig
-from carrynet.errors import ConfigError
 from carrynet.experiments.definitions import (
-    Cell,
+    DEFAULT_SEEDS,
     Experiment,
     grid_experiment,
     select_experiments,
 )
-from carrynet.experiments.executors import describe_executor, execute_run, make_executor
+from carrynet.experiments.executors import (
+    Executor,
+    SharedExecutor,
+    describe_executor,
+    execute_run,
+    make_executor,
+)
 from carrynet.experiments.manifest import (
     binding,
     describe_experiments,
@@ -45,41 +48,34 @@ from carrynet.experiments.manifest import (
     resume_check,
     session,
 )
+from carrynet.experiments.planning import (  # noqa: F401  (re-exported: imported from here)
+    TRACE_POLICIES,
+    PlannedRun,
+    PlanSummary,
+    dry_run_summary,
+    horizon_overrides,
+    keeps_trace,
+    plan,
+    seed_configs,
+)
 from carrynet.experiments.readings import plans as reading_plans
 from carrynet.experiments.studies import get_study
-from carrynet.net.episode import check_comm_only
-from carrynet.store.integrity import Quarantine
-from carrynet.store.layout import Layout, run_key
+from carrynet.store.integrity import Quarantine, sha256_file
+from carrynet.store.layout import RUNS_TABLE, SUMMARY_TABLE, Layout
 from carrynet.store.readings import Reading
-from carrynet.store.tables import build_runs_table, build_summary_table
-from carrynet.store.writer import StoreWriter
-
-DEFAULT_SEEDS = 10
+from carrynet.store.tables import build_runs_table, build_summary_table, row_record
+from carrynet.store.writer import StoreWriter, satisfies
 
 
 class Progress(Protocol):
     """What a study reports while it runs (the CLI draws a rich progress bar)."""
 
-    def start(self, total: int, already_done: int) -> None: ...
+    def start(self, total: int, already_done: int, *, label: str = "runs", reused: int = 0
+              ) -> None: ...  # fmt: skip
 
     def advance(self, ok: bool) -> None: ...
 
     def stop(self) -> None: ...
-
-
-@dataclass(frozen=True)
-class PlannedRun:
-    """One (experiment, cell, seed) of a study with its resolved configuration (as
-    :meth:`RunConfig.to_dict`) and run id; ``profile`` and ``n_robots`` as resolved (an
-    override may change the cell's)."""
-
-    experiment: str
-    cell: Cell
-    seed: int
-    run_id: str
-    profile: str
-    n_robots: int
-    config: dict[str, Any] = field(repr=False)
 
 
 @dataclass
@@ -97,57 +93,6 @@ class StudyResult:
     def n_failed(self) -> int:
         """Rows with status failed (of this study; each reading's are its own)."""
         return int((self.runs["status"] != "ok").sum()) if len(self.runs) else 0
-
-
-def horizon_overrides(horizon_s: float | None) -> dict[str, Any]:
-    """``--horizon-s T`` -> ``{"mission.n_segments": T / segment_s}`` (T a positive multiple
-    of the 10 s segment)."""
-    if horizon_s is None:
-        return {}
-    seg_s = MissionConfig().segment_s
-    n = horizon_s / seg_s
-    if not (horizon_s > 0 and math.isfinite(n) and abs(n - round(n)) < 1e-9 and round(n) >= 1):
-        raise ConfigError(
-            f"--horizon-s must be a positive multiple of {seg_s:g} s, got {horizon_s:g}"
-        )
-    return {"mission.n_segments": int(round(n))}
-
-
-def plan(
-    experiments: list[Experiment],
-    seeds: int,
-    *,
-    comm_only: bool,
-    overrides: dict[str, Any] | None = None,
-) -> list[PlannedRun]:
-    """Every (experiment, cell, seed) with its resolved configuration; seeds ``0..R-1`` are
-    shared by all cells (common random numbers). A configuration error raises ConfigError."""
-    if seeds < 1:
-        raise ConfigError(f"--seeds must be at least 1, got {seeds}")
-    rows = []
-    for exp in experiments:
-        for cell in exp.cells:
-            for seed in range(seeds):
-                try:
-                    resolved = cell.config(seed, overrides)
-                    check_comm_only(resolved, comm_only)
-                except ConfigError as exc:
-                    raise ConfigError(f"{exp.name} {cell.name}: {exc}") from None
-                cfg = resolved.to_dict()
-                rid = run_key(cfg, comm_only)
-                profile, n = resolved.channel.profile, resolved.n_robots
-                rows.append(PlannedRun(exp.name, cell, seed, rid, profile, n, cfg))
-    return rows
-
-
-TRACE_POLICIES = ("all", "first", "none")
-
-
-def keeps_trace(policy: str, config: dict[str, Any]) -> bool:
-    """Whether a run keeps its full trace under ``policy`` (see :func:`run_study`)."""
-    if policy not in TRACE_POLICIES:
-        raise ConfigError(f"--traces={policy!r} is not one of {', '.join(TRACE_POLICIES)}")
-    return policy == "all" or (policy == "first" and config.get("seed") == 0)
 
 
 def run_study(
@@ -168,6 +113,9 @@ def run_study(
     allow_mixed: bool = False,
     notify: Callable[[str], None] | None = None,
     adopt_from: Layout | None = None,
+    pool: Executor | None = None,
+    dry_run: bool = False,
+    will_adopt: frozenset[str] = frozenset(),
 ) -> StudyResult:
     """Run ``experiments`` x seeds into the store at ``out_dir`` and write its tables.
 
@@ -187,6 +135,11 @@ def run_study(
     worker before its runs; load them in this process first, so that the configurations
     resolve. ``adopt_from``: another store whose verified runs of this plan are taken (hard
     links, :meth:`StoreWriter.adopt_run`) instead of run again, once the store is checked.
+    ``pool``: an executor to run on and leave open (one for every stage of a command,
+    :class:`~carrynet.experiments.executors.SharedExecutor`); else one made for this study.
+    ``dry_run``: plan and look in the store only (nothing is written or run); the result's
+    manifest holds ``plan``, a :class:`~carrynet.experiments.planning.PlanSummary`, and
+    ``run_ids``; ``will_adopt``: the run ids a dry run counts as reused (the main study's).
     """
     keeps_trace(traces, {})  # an unknown policy is refused before anything is written
     rows = plan(experiments, seeds, comm_only=comm_only, overrides=overrides)
@@ -203,27 +156,31 @@ def run_study(
         plan_sha256(rows),
     )
     old, mixed = resume_check(store, bound, allow_mixed)
+    if dry_run:
+        summary = dry_run_summary(store, experiments, rows, comm_only, retry_failed, traces,
+                                  jobs, adopt_from, manifest_extra, will_adopt)  # fmt: skip
+        ids = frozenset(r.run_id for r in rows)
+        return StudyResult(store.root, pd.DataFrame(), pd.DataFrame(),
+                           {"plan": summary, "run_ids": ids})  # fmt: skip
     store.create()
     store.clean_temp()
     unique: dict[str, dict[str, Any]] = {}
     for r in rows:
         unique.setdefault(r.run_id, r.config)
+    n_reused = 0
     if adopt_from is not None:
-        for rid in unique:
-            store.adopt_run(adopt_from, rid)
+        n_reused = sum(store.adopt_run(adopt_from, rid) for rid in unique)
     keep = {rid: keeps_trace(traces, cfg) for rid, cfg in unique.items()}
     quarantine = Quarantine(store)
-    todo = [
-        rid
-        for rid in unique
-        if not store.is_done(
-            rid,
-            retry_failed=retry_failed,
-            need_trace=keep[rid],
-            quarantine=quarantine,
-            notify=notify,
-        )  # fmt: skip
-    ]
+    # each record is checked once, here (its files hashed); the tables take them as they are
+    records: dict[str, dict[str, Any]] = {}
+    todo = []
+    for rid in unique:
+        rec = store.verified(rid, quarantine=quarantine, notify=notify)
+        if rec is None or not satisfies(rec, retry_failed=retry_failed, need_trace=keep[rid]):
+            todo.append(rid)
+        else:
+            records[rid] = row_record(rec)  # what its row needs, not the whole record
     jobs_n = jobs or os.cpu_count() or 1
     manifest = {
         **environment(command),
@@ -238,6 +195,7 @@ def run_study(
         "plugins": list(plugins),
         "traces": traces,
         **_counts(experiments, rows, len(unique), len(todo)),
+        "n_reused": n_reused,
         **(manifest_extra or {}),
         "binding": bound,
         "sessions": [*old.get("sessions", []), session(bound, mixed)],
@@ -252,11 +210,16 @@ def run_study(
     tasks = {
         rid: (unique[rid], comm_only, str(store.root), tuple(plugins), keep[rid]) for rid in todo
     }
-    lost = _execute(tasks, executor, jobs, progress, len(unique))
+    label = str((manifest_extra or {}).get("study", "runs")).replace(":", " ")
+    lost = _execute(tasks, pool or executor, jobs, progress, len(unique), label, n_reused)
     store.clean_temp()  # a worker killed while writing (Dask reran its task) left one
-    runs = build_runs_table(store, rows, lost)
-    summary = build_summary_table(runs, experiments)
-    tables_sha256 = store.write_tables(runs, summary)
+    tables = None if todo or quarantine.moved or n_reused else unchanged_tables(store, old)
+    if tables is None:
+        runs = build_runs_table(store, rows, lost, records)
+        summary = build_summary_table(runs, experiments)
+        tables_sha256 = store.write_tables(runs, summary)
+    else:  # nothing ran and nothing changed: the tables written last time stand
+        runs, summary, tables_sha256 = tables
     manifest.update(
         finished=now(),
         status="complete",
@@ -268,6 +231,24 @@ def run_study(
     return StudyResult(store.root, runs, summary, manifest)
 
 
+def unchanged_tables(
+    store: StoreWriter, old: dict[str, Any]
+) -> tuple[pd.DataFrame, pd.DataFrame, dict[str, str]] | None:
+    """The tables of the store's last complete session, when they are still what it wrote
+    (their sha256 as its manifest records them), as ``(runs, summary, sha256 by file)``;
+    None otherwise. For a resume that runs nothing, with the same plan (the binding)."""
+    want = old.get("tables")
+    if old.get("status") != "complete" or not isinstance(want, dict):
+        return None
+    paths = {RUNS_TABLE: store.runs_path, SUMMARY_TABLE: store.summary_path}
+    if set(want) != set(paths):
+        return None
+    for name, path in paths.items():
+        if not path.is_file() or sha256_file(path) != want[name]:
+            return None
+    return pd.read_parquet(store.runs_path), pd.read_parquet(store.summary_path), dict(want)
+
+
 def _counts(experiments: list[Experiment], rows: list, n_unique: int, n_todo: int) -> dict:
     """The manifest's description of the experiments and its run counts."""
     return {
@@ -275,27 +256,32 @@ def _counts(experiments: list[Experiment], rows: list, n_unique: int, n_todo: in
         "scenarios": describe_scenarios(experiments),
         "n_rows": len(rows),
         "n_unique_runs": n_unique,
-        "n_resumed": n_unique - n_todo,
+        "n_resumed": n_unique - n_todo,  # already in the store, or reused (n_reused of them)
         "n_executed": n_todo,
     }
 
 
 def _execute(
     tasks: dict[str, tuple[dict[str, Any], bool, str, tuple[str, ...], bool]],
-    executor: str,
+    executor: str | Executor,
     jobs: int | None,
     progress: Progress | None,
     n_unique: int,
+    label: str = "runs",
+    reused: int = 0,
 ) -> dict[str, str]:
-    """Run ``tasks`` (run id -> :func:`execute_run` arguments) on the executor; returns the
-    error of each run that left no record (its worker died or the store failed), by run id."""
+    """Run ``tasks`` (run id -> :func:`execute_run` arguments) on the executor (an open one,
+    left open, or the spec of one made and closed here); returns the error of each run that
+    left no record (its worker died or the store failed), by run id."""
     lost: dict[str, str] = {}
     run_ids = list(tasks)
     if progress is not None:
-        progress.start(n_unique, n_unique - len(tasks))
+        progress.start(n_unique, n_unique - len(tasks), label=label, reused=reused)
     try:
         if tasks:
-            with make_executor(executor, jobs) as ex:
+            own = isinstance(executor, str)
+            ex = make_executor(executor, jobs) if own else executor
+            try:
                 for i, res in ex.run(execute_run, list(tasks.values())):
                     if isinstance(res, BaseException):
                         # no record: a rerun retries it
@@ -305,6 +291,9 @@ def _execute(
                         ok = res["status"] == "ok"
                     if progress is not None:
                         progress.advance(ok)
+            finally:
+                if own:
+                    ex.close()
     finally:
         if progress is not None:
             progress.stop()
@@ -347,6 +336,7 @@ def reproduce(
     notify: Callable[[str], None] | None = None,
     with_readings: bool = True,
     reading_list: tuple[Reading, ...] | None = None,
+    dry_run: bool = False,
 ) -> StudyResult:
     """Run the paper's experiments (all, or those in ``only``) for seeds ``0..seeds-1``, then
     the override readings (``with_readings``; :func:`run_readings`).
@@ -357,19 +347,27 @@ def reproduce(
     ``horizon_s`` shortens the mission (``mission.n_segments = horizon_s / 10``).
     ``reading_list``: the readings to consider (default: the registered ones,
     :func:`carrynet.store.readings.readings`). The report is built separately, from the
-    store: ``carrynet.report.build.build_report(res.out_dir)``.
+    store: ``carrynet.report.build.build_report(res.out_dir)``. ``dry_run``: the plan of
+    the study and of each reading, nothing run (:func:`run_study`).
     """
     experiments = select_experiments(only)
     options: dict[str, Any] = {
         "seeds": seeds, "executor": executor, "jobs": jobs, "comm_only": comm_only,
         "retry_failed": retry_failed, "progress": progress, "command": command,
         "plugins": plugins, "traces": traces, "allow_mixed": allow_mixed, "notify": notify,
+        "dry_run": dry_run,
     }  # fmt: skip
-    res = _named_study("reproduce", experiments, horizon_s=horizon_s, out_dir=out_dir, **options)
-    if with_readings:
-        res.readings = run_readings(
-            res.out_dir, experiments, horizon_s=horizon_s, reading_list=reading_list, **options
+    # one executor (one Dask cluster) for the study and its readings, started when needed
+    with SharedExecutor(executor, jobs) as pool:
+        res = _named_study(
+            "reproduce", experiments, horizon_s=horizon_s, out_dir=out_dir, pool=pool, **options
         )
+        if with_readings:
+            main_ids = res.manifest.get("run_ids", frozenset()) if dry_run else frozenset()
+            res.readings = run_readings(
+                res.out_dir, experiments, horizon_s=horizon_s, reading_list=reading_list,
+                pool=pool, will_adopt=main_ids, **options,
+            )  # fmt: skip
     return res
 
 
@@ -422,6 +420,7 @@ def sweep(
     traces: str = "first",
     allow_mixed: bool = False,
     notify: Callable[[str], None] | None = None,
+    dry_run: bool = False,
 ) -> StudyResult:
     """Full cartesian ``grid`` (dotted key -> values) over ``scenario``, experiment "sweep";
     ``overrides`` apply to every cell, under the grid values.
@@ -455,6 +454,7 @@ def sweep(
         traces=traces,
         allow_mixed=allow_mixed,
         notify=notify,
+        dry_run=dry_run,
     )
 
 
@@ -474,6 +474,7 @@ def run_named_study(
     traces: str = "first",
     allow_mixed: bool = False,
     notify: Callable[[str], None] | None = None,
+    dry_run: bool = False,
 ) -> StudyResult:
     """Run the study ``name`` of :mod:`carrynet.experiments.studies` (``carrynet study``) into
     ``out_dir`` (default ``study_<name>``). ``comm_only`` defaults to the study's own choice
@@ -495,4 +496,5 @@ def run_named_study(
         traces=traces,
         allow_mixed=allow_mixed,
         notify=notify,
+        dry_run=dry_run,
     )

@@ -8,12 +8,14 @@ the kernel, the reference loop, the metrics and the co-simulation can all import
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
-import pandas as pd
 
 from carrynet.rng import stream
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 #: Packet status codes (``PacketLog.status``), in the order of :data:`STATUS_NAMES`.
 DELIVERED, ERASED, LATE, DROPPED = 0, 1, 2, 3
@@ -138,6 +140,8 @@ class PacketLog:
         """One row per packet, units in the column names; with per-receiver outcomes (or
         ``n_robots`` given) also ``r{i}_status`` and ``r{i}_delay_s`` of each robot ``i``
         (status ``sender`` at the packet's own sender)."""
+        import pandas as pd
+
         frame = pd.DataFrame(
             {
                 "packet": np.arange(self.n_packets),

@@ -62,9 +62,16 @@ def _fsync_dir(path: Path) -> None:
             os.close(fd)
 
 
-def atomic_write(path: str | Path, write: Callable[[IO[bytes]], Any]) -> None:
+def atomic_write(
+    path: str | Path, write: Callable[[IO[bytes]], Any], *, durable: bool = True
+) -> None:
     """Write ``path`` atomically: ``write(binary file object)`` fills a temporary file in the
-    same directory, which is fsynced and then moved over ``path`` with :func:`os.replace`."""
+    same directory, which is fsynced and then moved over ``path`` with :func:`os.replace`.
+
+    ``durable=False`` skips the two fsyncs (file and directory): the move stays atomic (a
+    killed writer leaves the old file or the new one, never half of one), but after a power
+    loss the file may be missing or torn. For a run's own files, whose record carries their
+    sizes and checksums (:mod:`carrynet.store.integrity`), that is found and the run redone."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=TMP_SUFFIX, dir=path.parent)
@@ -73,25 +80,54 @@ def atomic_write(path: str | Path, write: Callable[[IO[bytes]], Any]) -> None:
         with os.fdopen(fd, "wb") as fh:
             write(fh)
             fh.flush()
-            os.fsync(fh.fileno())
+            if durable:
+                os.fsync(fh.fileno())
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
-    _fsync_dir(path.parent)
+    if durable:
+        _fsync_dir(path.parent)
 
 
-def atomic_write_text(path: str | Path, text: str) -> None:
+def atomic_write_text(path: str | Path, text: str, *, durable: bool = True) -> None:
     """:func:`atomic_write` of UTF-8 ``text``."""
-    atomic_write(path, lambda fh: fh.write(text.encode()))
+    atomic_write(path, lambda fh: fh.write(text.encode()), durable=durable)
 
 
-def atomic_write_json(path: str | Path, obj: Any) -> None:
-    """:func:`atomic_write` of ``obj`` as indented JSON (:func:`json_clean` first: NaN -> null)."""
+def atomic_write_json(
+    path: str | Path, obj: Any, *, durable: bool = True, clean: bool = True
+) -> None:
+    """:func:`atomic_write` of ``obj`` as indented JSON (:func:`json_clean` first: NaN -> null;
+    ``clean=False``: ``obj`` is clean already)."""
     atomic_write_text(
-        path, json.dumps(json_clean(obj), indent=1, sort_keys=False, allow_nan=False) + "\n"
+        path,
+        json.dumps(json_clean(obj) if clean else obj, indent=1, sort_keys=False, allow_nan=False)
+        + "\n",
+        durable=durable,
     )
+
+
+def _arrow_table(df: pd.DataFrame) -> Any:
+    """``df`` (numeric and categorical columns, a plain index) as a pyarrow Table, column by
+    column: what ``Table.from_pandas`` gives without its per-column inspection (most of a
+    small frame's write), and without the pandas metadata (the frame reads back the same:
+    categorical columns are dictionary columns, the index is not stored). None when a column
+    is of another kind."""
+    import pyarrow as pa
+
+    cols = {}
+    for c in df.columns:
+        s = df[c]
+        if isinstance(s.dtype, pd.CategoricalDtype):
+            cats = pa.array([str(x) for x in s.cat.categories], type=pa.string())
+            cols[str(c)] = pa.DictionaryArray.from_arrays(pa.array(s.cat.codes.to_numpy()), cats)
+        elif s.dtype.kind in "fiub":
+            cols[str(c)] = pa.array(s.to_numpy())
+        else:
+            return None
+    return pa.table(cols)
 
 
 def parquet_bytes(df: pd.DataFrame, *, floats_split: bool = False) -> bytes:
@@ -104,13 +140,19 @@ def parquet_bytes(df: pd.DataFrame, *, floats_split: bool = False) -> bytes:
         kw = {"use_dictionary": [str(c) for c in df.columns if c not in floats],
               "use_byte_stream_split": floats or False}  # fmt: skip
     buf = io.BytesIO()
-    df.to_parquet(buf, index=False, compression="zstd", **kw)
+    table = _arrow_table(df) if floats_split else None
+    if table is None:
+        df.to_parquet(buf, index=False, compression="zstd", **kw)
+    else:
+        import pyarrow.parquet as pq
+
+        pq.write_table(table, buf, compression="zstd", **kw)
     return buf.getvalue()
 
 
-def atomic_write_bytes(path: str | Path, data: bytes) -> None:
+def atomic_write_bytes(path: str | Path, data: bytes, *, durable: bool = True) -> None:
     """:func:`atomic_write` of ``data``."""
-    atomic_write(path, lambda fh: fh.write(data))
+    atomic_write(path, lambda fh: fh.write(data), durable=durable)
 
 
 def atomic_write_parquet(path: str | Path, df: pd.DataFrame, *, floats_split: bool = False) -> str:
