@@ -2,14 +2,49 @@
 
 >>> import carrynet
 >>> res = carrynet.run("S2", profile="harsh", seed=1, comm_only=True)  # doctest: +SKIP
+
+The names below are imported on first use (so that the ``carrynet`` command can handle a
+Ctrl-C before the seconds the simulator's imports take).
 """
 
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
 from carrynet._version import __version__
-from carrynet.api import RunResult, run, run_config
-from carrynet.config import RunConfig
-from carrynet.cosim import Plants
-from carrynet.experiments.study import reproduce, sweep
-from carrynet.scenarios import scenario_config
+
+if TYPE_CHECKING:
+    from carrynet.api import RunResult, run, run_config
+    from carrynet.config import RunConfig
+    from carrynet.cosim import Plants
+    from carrynet.experiments.study import reproduce, sweep
+    from carrynet.scenarios import scenario_config
+
+_LAZY = {
+    "Plants": "carrynet.cosim",
+    "RunConfig": "carrynet.config",
+    "RunResult": "carrynet.api",
+    "reproduce": "carrynet.experiments.study",
+    "run": "carrynet.api",
+    "run_config": "carrynet.api",
+    "scenario_config": "carrynet.scenarios",
+    "sweep": "carrynet.experiments.study",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
+    try:
+        return importlib.import_module(f"{__name__}.{name}")
+    except ModuleNotFoundError as exc:
+        if exc.name != f"{__name__}.{name}":
+            raise
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
+
 
 __all__ = [
     "Plants",

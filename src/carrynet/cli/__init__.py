@@ -23,6 +23,7 @@ from typing import Annotated, Any
 
 import typer
 
+from carrynet import interrupts
 from carrynet._version import __version__
 from carrynet.cli import analyze, report, run, study, verify
 from carrynet.cli.common import say
@@ -170,12 +171,15 @@ def main(argv: list[str] | None = None) -> int:
         load_entry_points()
         rc = _command()(args=args, prog_name="carrynet", standalone_mode=False)
     except typer.Exit as exc:
-        return exc.exit_code
+        rc = exc.exit_code
     except (typer.Abort, KeyboardInterrupt):
-        say("carrynet: interrupted")
-        return 130
+        rc = 130
+    except interrupts.Interrupted as exc:  # SIGINT or SIGTERM (carrynet.interrupts)
+        rc = exc.status
     except Exception as exc:  # noqa: BLE001 - the top-level guard: one line, never a traceback
         return _status(exc, args)
+    if rc in (130, 143):  # typer turns a KeyboardInterrupt into Exit(130): said here
+        interrupts.say_once()
     return rc if isinstance(rc, int) else 0
 
 

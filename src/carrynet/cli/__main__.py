@@ -1,7 +1,5 @@
 """``python -m carrynet.cli``: the same as the ``carrynet`` command."""
 
-import sys
+from carrynet._entry import main
 
-from carrynet.cli import main
-
-sys.exit(main())
+main()

@@ -32,6 +32,7 @@ from carrynet.cli.common import (
 from carrynet.config import RunConfig
 from carrynet.net.episode import check_comm_only
 from carrynet.scenarios import scenario_config
+from carrynet.store.files import atomic_write, atomic_write_text
 
 out = Console(highlight=False)
 config_app = typer.Typer(
@@ -86,7 +87,7 @@ def write_json(obj: dict[str, Any], path: str) -> None:
     if path == "-":
         sys.stdout.write(text + "\n")
     else:
-        Path(path).write_text(text + "\n")
+        atomic_write_text(path, text + "\n")
 
 
 def run(
@@ -121,9 +122,9 @@ def run(
     with spinner if err.is_terminal else contextlib.nullcontext():
         res = run_config(cfg, comm_only=comm_only)
     if trace is not None:
-        res.trace.to_parquet(trace, index=False)
+        atomic_write(trace, lambda fh: res.trace.to_parquet(fh, index=False))
     if packets is not None:
-        res.packets.to_parquet(packets, index=False)
+        atomic_write(packets, lambda fh: res.packets.to_parquet(fh, index=False))
     if json_out is not None:
         write_json(res.summary, json_out)
     if json_out != "-":

@@ -21,6 +21,8 @@ derived from the seed inside the configuration.
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import os
 import signal
 import socket
@@ -30,6 +32,7 @@ import traceback
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
+from carrynet import interrupts
 from carrynet._version import __version__
 from carrynet.api import run_config
 from carrynet.config import from_dict
@@ -103,11 +106,19 @@ class Executor:
     def __enter__(self) -> Executor:
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def __exit__(self, kind: type[BaseException] | None, *exc: object) -> None:
+        if kind is not None and not issubclass(kind, Exception):
+            self.abort()  # Ctrl-C, SIGTERM: stop the workers now, wait for none
+        else:
+            self.close()
 
     def close(self) -> None:
         """Release workers."""
+
+    def abort(self) -> None:
+        """Stop the workers at once (an interrupt): a run cut short leaves no record, so the
+        next study redoes it."""
+        self.close()
 
     def run(
         self, fn: Callable[..., dict[str, Any]], tasks: Iterable[Task]
@@ -131,6 +142,7 @@ class InlineExecutor(Executor):
 def _die_with_parent() -> None:
     """Pool worker initializer: on Linux ask the kernel to SIGKILL this worker when the parent
     dies (a SIGKILLed study leaves no orphan still writing to the store)."""
+    interrupts.worker_signals()
     if not sys.platform.startswith("linux"):
         return
     try:
@@ -167,6 +179,11 @@ class ProcessPoolRunner(Executor):
     def close(self) -> None:
         self.pool.shutdown(wait=True, cancel_futures=True)
 
+    def abort(self) -> None:
+        procs = list(getattr(self.pool, "_processes", None) or {})  # pids (CPython's pool)
+        self.pool.shutdown(wait=False, cancel_futures=True)
+        interrupts.kill_pids(procs)
+
 
 class DaskRunner(Executor):
     """A Dask client: on a new ``LocalCluster`` or connected to ``address``."""
@@ -177,10 +194,12 @@ class DaskRunner(Executor):
         from dask.distributed import Client, LocalCluster
 
         self.cluster = None
+        self.before = interrupts.child_pids()
         if address is None:
-            self.cluster = LocalCluster(
-                n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=None
-            )
+            with interrupts.children_ignore_sigint():  # the parent stops the workers
+                self.cluster = LocalCluster(
+                    n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=None
+                )
             self.client = Client(self.cluster)
         else:
             try:
@@ -198,19 +217,35 @@ class DaskRunner(Executor):
             # pure=False: never let Dask deduplicate or cache; the store does that.
             fut = self.client.submit(fn, *task, pure=False)
             futures[fut] = i
+        interrupted = False
         try:
             for fut in as_completed(futures):
                 if fut.status == "error":
                     yield futures[fut], fut.exception()
                 else:
                     yield futures[fut], fut.result()
+        except (KeyboardInterrupt, interrupts.Interrupted):
+            interrupted = True  # abort() kills the workers: a cancel would make them log
+            raise
         finally:
-            self.client.cancel(list(futures))
+            if not interrupted:
+                self.client.cancel(list(futures))
 
     def close(self) -> None:
         self.client.close()
         if self.cluster is not None:
             self.cluster.close()
+
+    def abort(self) -> None:
+        # the cluster's worker processes (started by this runner) are killed; closing the
+        # client or the cluster would wait for them; Dask's warnings about it are not shown
+        logging.getLogger("distributed").setLevel(logging.CRITICAL)
+        with contextlib.suppress(Exception):  # no nanny restarts the workers killed here
+            from distributed.core import Status
+
+            for nanny in (self.cluster.workers if self.cluster is not None else {}).values():
+                nanny.status = Status.closing
+        interrupts.kill_pids(sorted(interrupts.child_pids() - self.before), timeout_s=0.0)
 
 
 def describe_executor(spec: str, jobs: int) -> str:

@@ -7,8 +7,28 @@ from __future__ import annotations
 import json
 import sys
 
-from carrynet.render.video import render_here
+from carrynet.errors import ConfigError
+from carrynet.render.video import NO_CONTEXT_STATUS, _NoContext, render_here
+
+
+def _main() -> int:
+    """Render; exit 0 with the path on stdout, else one line on stderr and the status:
+    :data:`NO_CONTEXT_STATUS` when there is no offscreen GL context here, 2 for a mistake in
+    the options, 1 for any other failure (its real cause)."""
+    kw = json.loads(sys.argv[1])
+    try:
+        print(render_here(kw.pop("scenario"), **kw))
+    except _NoContext as exc:
+        print(f"carrynet: no offscreen GL context: {exc}", file=sys.stderr)
+        return NO_CONTEXT_STATUS
+    except ConfigError as exc:
+        print(f"carrynet: error: {exc}", file=sys.stderr)
+        return 2
+    except Exception as exc:  # noqa: BLE001 - the parent shows this one line as the cause
+        print(f"carrynet: {type(exc).__name__}: {exc}".splitlines()[0], file=sys.stderr)
+        return 1
+    return 0
+
 
 if __name__ == "__main__":
-    _kw = json.loads(sys.argv[1])
-    print(render_here(_kw.pop("scenario"), **_kw))
+    sys.exit(_main())

@@ -12,9 +12,11 @@ bottom; :mod:`.frame`) over the strip of :class:`carrynet.render.strip.Strip`, w
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
+import signal
 import subprocess
 import sys
 from collections.abc import Callable
@@ -22,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from carrynet import interrupts
 from carrynet.api import run_config
 from carrynet.errors import ConfigError, SimulationError
 from carrynet.render.frame import Frames, key_colours
@@ -56,19 +59,50 @@ def render_video(scenario: str = "S2", **kw) -> Path:
                 env["PYOPENGL_PLATFORM"] = "osmesa"
             else:
                 env.pop("PYOPENGL_PLATFORM", None)
-            proc = subprocess.run(
-                [sys.executable, "-m", "carrynet.render", payload],
-                env=env,
-                capture_output=True,
-                text=True,
-            )
-            if proc.returncode == 0:
-                return Path(proc.stdout.strip().splitlines()[-1])
-            last = (proc.stderr.strip().splitlines() or ["?"])[-1]
+            code, stdout, stderr = _child(payload, env)
+            if code == 0:
+                return Path(stdout.strip().splitlines()[-1])
+            last = (stderr.strip().splitlines() or ["?"])[-1]
+            if code != NO_CONTEXT_STATUS:  # rendered, but failed for another reason: say it
+                raise (ConfigError if code == 2 else SimulationError)(
+                    last.removeprefix("carrynet: ").removeprefix("error: ")
+                ) from None
         raise SimulationError(
             f"offscreen rendering failed (egl and osmesa): {last}; "
             "for osmesa: apt-get install libosmesa6"
         ) from first
+
+
+#: The exit status of ``python -m carrynet.render`` when it has no offscreen GL context (any
+#: other failure is the render's own, and its message is passed on as it is).
+NO_CONTEXT_STATUS = 3
+
+
+def _child(payload: str, env: dict[str, str]) -> tuple[int, str, str]:
+    """Run ``python -m carrynet.render payload`` in its own session (a Ctrl-C reaches it
+    through this process only); on any interruption here it is killed with everything it
+    started (the ffmpeg encoder), so nothing goes on writing. Returns (status, out, err)."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "carrynet.render", payload],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    try:
+        out, err = proc.communicate()
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+        raise
+    return proc.returncode, out, err
+
+
+def n_frames_of(seconds: float, fps: int) -> int:
+    """The frames of a clip of ``seconds`` at ``fps``: ``round(seconds * fps)``."""
+    return int(round(seconds * fps))
 
 
 def strip_height_px(height_px: int) -> int:
@@ -87,15 +121,24 @@ def _check_options(out: Path, fps: int, width: int, height: int) -> None:
         raise ConfigError(f"--out must end in .mp4 or .gif, got {out.name!r}")
 
 
-def _shown_config(cfg, start: float, seconds: float | None):
+def _shown_config(cfg, start: float, seconds: float | None, fps: int = 25):
     """``(cfg simulated only as far as shown, start, seconds shown)``."""
     if not (0 <= start < cfg.horizon_s):
         raise ConfigError(f"--start must be in [0, {cfg.horizon_s:g}) s, got {start}")
-    if seconds is None:
-        return cfg, float(start), cfg.horizon_s - start
+    whole = seconds is None
+    if whole:
+        seconds = cfg.horizon_s - start
     if not (seconds > 0):
         raise ConfigError(f"--seconds must be positive, got {seconds}")
     seconds = min(float(seconds), cfg.horizon_s - start)
+    if n_frames_of(seconds, fps) < 1:
+        raise ConfigError(
+            f"the clip from --start {start:g} s for {seconds:g} s has no frame at {fps} fps "
+            f"(a frame every {1 / fps:g} s): give a longer --seconds or an earlier --start "
+            f"(the mission ends at {cfg.horizon_s:g} s)"
+        )
+    if whole:
+        return cfg, float(start), seconds
     n_seg = max(1, math.ceil((start + seconds) / cfg.mission.segment_s - 1e-9))
     return cfg.with_overrides({"mission.n_segments": n_seg}), float(start), seconds
 
@@ -149,7 +192,10 @@ def render_here(
     out = Path(out)
     _check_options(out, fps, width, height)
     cfg, start, seconds = _shown_config(
-        scenario_config(scenario, n_robots=n_robots, profile=profile, seed=seed), start, seconds
+        scenario_config(scenario, n_robots=n_robots, profile=profile, seed=seed),
+        start,
+        seconds,
+        fps,
     )
     if getattr(mujoco, "GLContext", None) is not None and not str(
         mujoco.GLContext.__module__
@@ -181,16 +227,31 @@ def render_here(
         traj["t"], traj["ts"], traj["dhat"], cfg.channel.phases, (start, start + seconds),
         cfg.channel.d_max_s, width, height - scene_h,
     )  # fmt: skip
-    n_frames = int(round(seconds * fps))
+    n_frames = n_frames_of(seconds, fps)
     frames = Frames(mujoco, model, renderer, cfg, traj, res.log, strip)
-    append, close = writer(out, fps, key_colours(), strip.base)
+    # a temporary file beside ``out`` (same suffix: ffmpeg picks the format by it), renamed
+    # when whole: an interrupt or a failure leaves no truncated video
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp{out.suffix}")
+    interrupts.remove_on_exit(tmp)
     try:
-        for k in range(n_frames):
-            append(frames.at(start + k / fps))
-            if k % max(1, n_frames // 10) == 0:
-                say(f"frame {k + 1}/{n_frames}")
+        append, close = writer(tmp, fps, key_colours(), strip.base)
+        try:
+            for k in range(n_frames):
+                append(frames.at(start + k / fps))
+                if k % max(1, n_frames // 10) == 0:
+                    say(f"frame {k + 1}/{n_frames}")
+        except BaseException:
+            with contextlib.suppress(Exception):
+                close()
+            raise
+        close()
+        if not tmp.is_file() or tmp.stat().st_size == 0:
+            raise SimulationError(f"the video writer wrote nothing to {out}")
+        os.replace(tmp, out)
     finally:
         renderer.close()
-        close()
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        interrupts.forget(tmp)
     say(f"wrote {out} ({n_frames} frames at {fps} fps)")
     return out

@@ -26,6 +26,7 @@ from carrynet.report import figures, tables
 from carrynet.report.claims import CONSISTENT, DIFFERS, MISSING, REPRODUCED, VERDICT_RULE
 from carrynet.report.findings import findings
 from carrynet.report.readings import ReadingResult, readings_report
+from carrynet.store.files import atomic_write_text
 from carrynet.store.reader import StoreReader
 
 #: the figures and tables of the headline, in this order (the rest follow the claims)
@@ -86,9 +87,9 @@ def build_report(out_dir: str | Path, *, progress: Callable[[str], None] | None 
         "findings": findings(store),
         "readings": readings_report(store),
     }
-    (root / "report.md").write_text(_markdown(figs, tabs, claims, meta, root))
+    atomic_write_text(root / "report.md", _markdown(figs, tabs, claims, meta, root))
     out = root / "report.html"
-    out.write_text(_html(figs, tabs, claims, meta))
+    atomic_write_text(out, _html(figs, tabs, claims, meta))
     say(f"report: {out} ({time.perf_counter() - t0:.1f} s)")
     return out
 

@@ -15,6 +15,7 @@ import pandas as pd
 
 from carrynet.report import style
 from carrynet.report.claims import claims_table
+from carrynet.store.files import atomic_write_text
 from carrynet.store.reader import StoreReader, config_get
 from carrynet.store.tables import flatten_config
 
@@ -234,6 +235,6 @@ def write(df: pd.DataFrame, out_dir: Path, name: str) -> tuple[Path, Path]:
     """Write ``name.md`` and ``name.csv``."""
     out_dir.mkdir(parents=True, exist_ok=True)
     md, csv = out_dir / f"{name}.md", out_dir / f"{name}.csv"
-    md.write_text(to_markdown(df))
-    df.to_csv(csv, index=False)
+    atomic_write_text(md, to_markdown(df))
+    atomic_write_text(csv, df.to_csv(index=False))
     return md, csv

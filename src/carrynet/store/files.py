@@ -18,6 +18,8 @@ from typing import IO, Any
 
 import pandas as pd
 
+from carrynet import interrupts
+
 TMP_SUFFIX = ".tmp"
 _UMASK = os.umask(0)
 os.umask(_UMASK)
@@ -68,6 +70,7 @@ def atomic_write(path: str | Path, write: Callable[[IO[bytes]], Any]) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=TMP_SUFFIX, dir=path.parent)
+    interrupts.remove_on_exit(tmp)  # a second Ctrl-C ends the process: no temp file left
     try:
         os.fchmod(fd, 0o666 & ~_UMASK)  # mkstemp makes 0600; results are for sharing
         with os.fdopen(fd, "wb") as fh:
@@ -79,6 +82,8 @@ def atomic_write(path: str | Path, write: Callable[[IO[bytes]], Any]) -> None:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+    finally:
+        interrupts.forget(tmp)
     _fsync_dir(path.parent)
 
 

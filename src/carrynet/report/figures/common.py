@@ -16,6 +16,7 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from carrynet.report import style
+from carrynet.store.files import atomic_write
 from carrynet.store.reader import StoreReader, config_get
 from carrynet.store.stats import t_band
 
@@ -49,9 +50,9 @@ def save(fig: Figure, out_dir: Path, name: str) -> tuple[Path, Path]:
     """Write ``name.png`` and ``name.pdf`` (vector) under ``out_dir``."""
     out_dir.mkdir(parents=True, exist_ok=True)
     png, pdf = out_dir / f"{name}.png", out_dir / f"{name}.pdf"
-    with style.figure_style():
-        fig.savefig(png, dpi=style.DPI)
-        fig.savefig(pdf)
+    with style.figure_style():  # whole files or none (a temporary file, then a rename)
+        atomic_write(png, lambda fh: fig.savefig(fh, format="png", dpi=style.DPI))
+        atomic_write(pdf, lambda fh: fig.savefig(fh, format="pdf"))
     return png, pdf
 
 

@@ -1,0 +1,206 @@
+"""Ctrl-C and SIGTERM for the ``carrynet`` command: one line, ``carrynet: interrupted``, exit
+status 130 (SIGINT) or 143 (SIGTERM), no traceback, no hang, no child process left running.
+
+:func:`install` (the command's entry point calls it before the ~4 s import of the rest of
+carrynet) sets a handler for both signals:
+
+- the first signal raises :class:`Interrupted` in the main thread (a :class:`BaseException`
+  that is not a :class:`KeyboardInterrupt`, so no library turns it into something else); the
+  command unwinds, executors stop their workers, temporary files are removed, and the entry
+  point says the line and exits;
+- a watchdog started with it ends the process after :data:`GRACE_S` seconds whatever the
+  unwinding is doing (:func:`hard_exit`);
+- a second signal ends it at once (:func:`hard_exit`): every child process is killed, the
+  temporary files registered with :func:`remove_on_exit` are removed, the line is said.
+
+Files are written to a temporary name and renamed when whole, so an interrupt at any moment
+leaves each output whole or absent. Nothing here imports more than the standard library (and
+psutil, already a dependency of Dask, when it stops children).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import sys
+import threading
+import time
+from collections.abc import Iterator
+
+#: Seconds the command has to unwind after the first signal before it is ended.
+GRACE_S = 5.0
+#: The one line said on an interrupt.
+MESSAGE = "carrynet: interrupted"
+_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+class Interrupted(BaseException):
+    """Raised in the main thread by the first SIGINT or SIGTERM; ``status`` is the exit status
+    (128 + the signal number: 130 for SIGINT, 143 for SIGTERM)."""
+
+    def __init__(self, signum: int = signal.SIGINT) -> None:
+        super().__init__(f"interrupted by {signal.Signals(signum).name}")
+        self.signum = signum
+        self.status = 128 + signum
+
+
+_state: dict[str, object] = {"count": 0, "said": False, "installed": False}
+_temp_paths: set[str] = set()
+_lock = threading.Lock()
+
+
+def installed() -> bool:
+    """Whether :func:`install` ran in this process (the ``carrynet`` command, not a library
+    caller or a test calling :func:`carrynet.cli.main`)."""
+    return bool(_state["installed"])
+
+
+def install(grace_s: float = GRACE_S) -> None:
+    """Handle SIGINT and SIGTERM as the module says (main thread only)."""
+    _state["grace_s"] = grace_s
+    _state["installed"] = True
+    for sig in _SIGNALS:
+        signal.signal(sig, _handler)
+
+
+def _handler(signum: int, _frame: object) -> None:
+    with _lock:
+        _state["count"] = int(_state["count"]) + 1  # type: ignore[call-overload]
+        first = _state["count"] == 1
+    if not first:
+        hard_exit(128 + signum)
+    _state["status"] = 128 + signum
+    watchdog = threading.Thread(
+        target=_watchdog, args=(float(_state.get("grace_s", GRACE_S)), 128 + signum), daemon=True
+    )  # type: ignore[arg-type]
+    watchdog.start()
+    raise Interrupted(signum)
+
+
+def _watchdog(grace_s: float, status: int) -> None:
+    time.sleep(grace_s)
+    hard_exit(status)
+
+
+def say_once() -> None:
+    """Write :data:`MESSAGE` to stderr, once per process when :func:`installed` (straight to
+    the file descriptor: it must work inside a signal handler and after stderr is gone)."""
+    with _lock:
+        if _state["said"] and installed():
+            return
+        _state["said"] = True
+    if not installed():  # carrynet.cli.main called in-process: its caller's stderr
+        print(MESSAGE, file=sys.stderr, flush=True)
+        return
+    with contextlib.suppress(OSError, ValueError):
+        sys.stderr.flush()
+    with contextlib.suppress(OSError):
+        os.write(2, (MESSAGE + "\n").encode())
+
+
+def hard_exit(status: int) -> None:
+    """End the process now: kill every child process, remove the registered temporary files,
+    say :data:`MESSAGE`, ``os._exit(status)`` (no atexit handler runs: one could wait for a
+    worker that is gone)."""
+    stop_children(timeout_s=0.0)
+    remove_temp_files()
+    say_once()
+    with contextlib.suppress(OSError, ValueError):
+        sys.stdout.flush()
+    os._exit(status)
+
+
+def stop_children(timeout_s: float = 1.0) -> int:
+    """Stop every descendant process of this one: SIGTERM, then SIGKILL those still alive
+    after ``timeout_s`` (at once when 0); returns how many there were."""
+    try:
+        import psutil
+    except ImportError:  # pragma: no cover - psutil comes with dask[distributed]
+        return 0
+    try:
+        kids = psutil.Process().children(recursive=True)
+    except psutil.Error:
+        return 0
+    return kill_processes(kids, timeout_s)
+
+
+def kill_processes(procs: list, timeout_s: float = 1.0) -> int:
+    """SIGTERM the psutil processes ``procs``, then SIGKILL those alive after ``timeout_s``."""
+    import psutil
+
+    for p in procs:
+        with contextlib.suppress(psutil.Error):
+            p.kill() if timeout_s <= 0 else p.terminate()
+    if timeout_s > 0:
+        _gone, alive = psutil.wait_procs(procs, timeout=timeout_s)
+        for p in alive:
+            with contextlib.suppress(psutil.Error):
+                p.kill()
+    return len(procs)
+
+
+def remove_on_exit(path: str | os.PathLike) -> None:
+    """Register a temporary file for :func:`hard_exit` to remove (:func:`forget` it once it
+    is renamed into place or removed)."""
+    _temp_paths.add(os.fspath(path))
+
+
+def forget(path: str | os.PathLike) -> None:
+    """Undo :func:`remove_on_exit`."""
+    _temp_paths.discard(os.fspath(path))
+
+
+def remove_temp_files() -> None:
+    """Remove the files registered with :func:`remove_on_exit` (those still there)."""
+    for p in list(_temp_paths):
+        with contextlib.suppress(OSError):
+            os.unlink(p)
+        _temp_paths.discard(p)
+
+
+def worker_signals() -> None:
+    """In a worker process: ignore SIGINT (a terminal's Ctrl-C reaches the whole process
+    group; the parent stops its workers itself, so none prints a traceback) and take back
+    the default SIGTERM (a forked worker inherits the parent's handler)."""
+    with contextlib.suppress(ValueError, OSError):
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+@contextlib.contextmanager
+def children_ignore_sigint() -> Iterator[None]:
+    """While the block runs, SIGINT is blocked in this thread, so that the threads and
+    processes it starts inherit the block (a Dask worker started then never sees a Ctrl-C,
+    so prints no traceback: the parent stops it); after the block, a SIGINT that arrived
+    meanwhile is delivered, not lost."""
+    before = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, before)
+
+
+def child_pids() -> set[int]:
+    """The pids of this process's descendants now (empty without psutil)."""
+    try:
+        import psutil
+
+        return {p.pid for p in psutil.Process().children(recursive=True)}
+    except (ImportError, Exception):  # noqa: BLE001 - a process that ended meanwhile
+        return set()
+
+
+def kill_pids(pids: list[int] | set[int], timeout_s: float = 1.0) -> int:
+    """:func:`kill_processes` of the processes ``pids`` and their descendants (those still
+    running)."""
+    try:
+        import psutil
+    except ImportError:  # pragma: no cover
+        return 0
+    procs = []
+    for pid in pids:
+        with contextlib.suppress(psutil.Error):
+            p = psutil.Process(pid)
+            procs += [*p.children(recursive=True), p]
+    return kill_processes(procs, timeout_s)
