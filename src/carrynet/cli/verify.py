@@ -13,6 +13,7 @@ from typing import Annotated
 
 import typer
 
+from carrynet.store.lock import StoreLock
 from carrynet.store.verify import verify_store
 
 
@@ -36,7 +37,11 @@ def verify(
       carrynet verify results
       carrynet verify results --quarantine
     """
-    rep = verify_store(directory, quarantine=quarantine)
+    if quarantine and directory.is_dir():  # it moves files: not while a study writes
+        with StoreLock(directory):
+            rep = verify_store(directory, quarantine=quarantine)
+    else:
+        rep = verify_store(directory, quarantine=quarantine)
     for line in rep.lines():
         typer.echo(line)
     if not rep.clean:

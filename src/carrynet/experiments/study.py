@@ -50,6 +50,7 @@ from carrynet.experiments.studies import get_study
 from carrynet.net.episode import check_comm_only
 from carrynet.store.integrity import Quarantine
 from carrynet.store.layout import Layout, run_key
+from carrynet.store.lock import locked_store
 from carrynet.store.readings import Reading
 from carrynet.store.tables import build_runs_table, build_summary_table
 from carrynet.store.writer import StoreWriter
@@ -150,6 +151,7 @@ def keeps_trace(policy: str, config: dict[str, Any]) -> bool:
     return policy == "all" or (policy == "first" and config.get("seed") == 0)
 
 
+@locked_store("out_dir")  # one writer per store (carrynet.store.lock)
 def run_study(
     experiments: list[Experiment],
     *,
@@ -329,6 +331,7 @@ def _named_study(
     )
 
 
+@locked_store("out_dir")  # held over the readings' sub-stores too
 def reproduce(
     out_dir: str | Path = "results",
     *,
