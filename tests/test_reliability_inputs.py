@@ -670,7 +670,7 @@ def test_os_error_during_work_is_one_line_without_errno(tmp_path):
     with mock.patch("carrynet.cli.run.resolve", full):
         o = cli(["run", "S0"])
     assert o.status == 1
-    assert o.stderr == "carrynet: error: /data/x.parquet: No space left on device\n"
+    assert o.stderr == "carrynet: error: /data/x.parquet: no space left on device\n"
 
 
 def test_installed_command_never_shows_a_traceback(tmp_path):

@@ -26,7 +26,8 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from typing import NoReturn
 
 #: Seconds the command has to unwind after the first signal before it is ended.
 GRACE_S = 5.0
@@ -204,3 +205,20 @@ def kill_pids(pids: list[int] | set[int], timeout_s: float = 1.0) -> int:
             p = psutil.Process(pid)
             procs += [*p.children(recursive=True), p]
     return kill_processes(procs, timeout_s)
+
+
+def run_program(load_main: Callable[[], Callable[[], int]]) -> NoReturn:
+    """The ``carrynet`` command: :func:`install`, then ``load_main()`` (the import of the
+    command line, seconds long: an interrupt there is handled too) and its ``main()``; exit
+    with its status. On an interrupt (130, 143) the children are killed (a worker cut short
+    leaves at most a temporary file: the store stays whole), the line is said once and the
+    process ends at once, without atexit handlers (one could wait for a worker that is gone)."""
+    install()
+    try:
+        status = load_main()()
+    except (Interrupted, KeyboardInterrupt) as exc:
+        status = getattr(exc, "status", 130)
+        hard_exit(status)
+    if status in (130, 143):
+        hard_exit(status)
+    sys.exit(status)

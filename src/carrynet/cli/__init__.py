@@ -29,6 +29,7 @@ from carrynet.cli import analyze, report, run, study, verify
 from carrynet.cli.common import say
 from carrynet.errors import CarrynetError, ConfigError, SimulationError
 from carrynet.plugins import load_entry_points
+from carrynet.store.oserrors import describe as describe_os_error
 
 app = typer.Typer(
     name="carrynet",
@@ -89,12 +90,9 @@ def _one_line(text: str, limit: int | None = None) -> str:
 
 
 def _os_error(exc: OSError) -> str:
-    """An OSError as the user reads it: what failed on which path, without ``[Errno N]``."""
-    what = exc.strerror or type(exc).__name__
-    if exc.filename is not None:
-        where = f" -> {exc.filename2}" if exc.filename2 is not None else ""
-        return f"{exc.filename}{where}: {what}"
-    return what if exc.strerror else str(exc) or what
+    """An OSError as the user reads it: what failed on which path, in words, without
+    ``[Errno N]`` (:func:`carrynet.store.oserrors.describe`)."""
+    return describe_os_error(exc)
 
 
 def log_dir() -> Path:

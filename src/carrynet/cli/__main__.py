@@ -1,5 +1,7 @@
-"""``python -m carrynet.cli``: the same as the ``carrynet`` command."""
+"""``python -m carrynet.cli``: the same as the ``carrynet`` command (``python -m carrynet``
+also handles a Ctrl-C during the import)."""
 
-from carrynet._entry import main
+from carrynet import interrupts
+from carrynet.cli import main
 
-main()
+interrupts.run_program(lambda: main)

@@ -135,7 +135,9 @@ class InlineExecutor(Executor):
         for i, task in enumerate(tasks):
             try:
                 yield i, fn(*task)
-            except Exception as exc:  # noqa: BLE001 - e.g. the store's disk is full
+            except OSError:
+                raise  # the store cannot be written (a full disk): the study stops here
+            except Exception as exc:  # noqa: BLE001 - the run's own failure: it is recorded
                 yield i, exc
 
 
@@ -171,6 +173,8 @@ class ProcessPoolRunner(Executor):
         try:
             for fut in as_completed(futures):
                 exc = fut.exception()
+                if isinstance(exc, OSError):
+                    raise exc  # the store cannot be written (a full disk): the study stops
                 yield futures[fut], (exc if exc is not None else fut.result())
         finally:
             for fut in futures:
@@ -221,6 +225,8 @@ class DaskRunner(Executor):
         try:
             for fut in as_completed(futures):
                 if fut.status == "error":
+                    if isinstance(fut.exception(), OSError):
+                        raise fut.exception()  # the store cannot be written: stop
                     yield futures[fut], fut.exception()
                 else:
                     yield futures[fut], fut.result()

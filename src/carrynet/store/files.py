@@ -19,6 +19,7 @@ from typing import IO, Any
 import pandas as pd
 
 from carrynet import interrupts
+from carrynet.store.oserrors import with_path
 
 TMP_SUFFIX = ".tmp"
 _UMASK = os.umask(0)
@@ -78,6 +79,10 @@ def atomic_write(path: str | Path, write: Callable[[IO[bytes]], Any]) -> None:
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
+    except OSError as exc:  # a full disk, a size limit: name the file being written
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise with_path(exc, path) from None
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)

@@ -32,6 +32,7 @@ from typing import Any, TypeVar
 
 from carrynet.errors import ConfigError
 from carrynet.store.files import atomic_write_json
+from carrynet.store.oserrors import store_errors
 from carrynet.store.paths import shown
 
 LOCK_NAME = ".carrynet.lock"
@@ -209,7 +210,8 @@ def _remove_if_only_locks(top: Path, root: Path) -> None:
 def locked_store(arg: str, *, command: str = "command", notify: str = "notify") -> Callable[[F], F]:
     """Decorator: the function runs holding :class:`StoreLock` on its argument ``arg`` (the
     store directory), with the holder's ``command`` and ``notify`` taken from its arguments
-    of those names when it has them."""
+    of those names when it has them; an OS error in it is said in words with the path
+    (:func:`carrynet.store.oserrors.store_errors`)."""
 
     def deco(fn: F) -> F:
         sig = inspect.signature(fn)
@@ -222,7 +224,7 @@ def locked_store(arg: str, *, command: str = "command", notify: str = "notify") 
             root = params.get(arg)
             if root is None:
                 return fn(*args, **kwargs)
-            with StoreLock(root, params.get(command), params.get(notify)):
+            with store_errors(), StoreLock(root, params.get(command), params.get(notify)):
                 return fn(*args, **kwargs)
 
         return wrapper  # type: ignore[return-value]
