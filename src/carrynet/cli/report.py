@@ -21,7 +21,13 @@ from carrynet.cli.common import (
 )
 from carrynet.errors import ConfigError
 from carrynet.report.build import build_report
+from carrynet.store.files import read_json
+from carrynet.store.layout import Layout
+from carrynet.store.manifest_shape import check_manifest
+from carrynet.store.paths import shown
 from carrynet.store.reader import StoreReader
+from carrynet.store.safeio import file_problem
+from carrynet.store.verify import sub_stores
 
 
 def check_store(directory: Path) -> None:
@@ -30,15 +36,24 @@ def check_store(directory: Path) -> None:
     (read in full here); and a store whose report files could not be written. Each is a
     one-line :class:`ConfigError` naming the file."""
     store = StoreReader(directory)  # no runs.parquet: ConfigError
-    for path in (store.runs_path, store.summary_path):
-        if not path.is_file():
+    _ = store.manifest  # of the wrong shape: ConfigError naming the key
+    subs = [Layout(d) for d in sub_stores(store.root)]  # readings/<name>/: read by the report
+    for sub in subs:
+        manifest = read_json(sub.manifest_path)
+        if isinstance(manifest, dict):
+            check_manifest(manifest, sub.manifest_path)
+    for path in [p for s in (store, *subs) for p in (s.runs_path, s.summary_path)]:
+        why = file_problem(path, path.parent)
+        if why == "missing":
             continue  # no summary: build_report says so in one line
+        if why is not None:
+            raise ConfigError(f"{shown(path)} {why}; check the store with carrynet verify")
         try:
             pq.read_table(path)
         except Exception as exc:  # noqa: BLE001 - any reader failure: the file is damaged
             reason = (str(exc).splitlines() or [type(exc).__name__])[0]
             raise ConfigError(
-                f"{path} cannot be read ({reason}); it is damaged or was not written to "
+                f"{shown(path)} cannot be read ({reason}); it is damaged or was not written to "
                 "the end: rerun the study with the same --out to rewrite it"
             ) from None
     check_output_dir(store.root / "report", "report directory")

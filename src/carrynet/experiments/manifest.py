@@ -21,6 +21,7 @@ from carrynet.experiments.definitions import Experiment
 from carrynet.scenarios import SCENARIOS
 from carrynet.store.files import json_clean, read_json
 from carrynet.store.layout import Layout
+from carrynet.store.manifest_shape import check_manifest
 
 if TYPE_CHECKING:
     from carrynet.experiments.study import PlannedRun
@@ -139,6 +140,7 @@ def resume_check(
             return {}, []
         old, diffs = {}, ["runs/ holds records but manifest.json is missing or unreadable"]
     else:
+        check_manifest(old, store.manifest_path)  # the wrong shape: one line, exit 2
         diffs = binding_differences(old.get("binding"), bound)
     if diffs and not allow_mixed:
         raise ConfigError(

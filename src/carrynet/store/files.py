@@ -20,6 +20,7 @@ import pandas as pd
 
 from carrynet import interrupts
 from carrynet.store.oserrors import with_path
+from carrynet.store.safeio import UnsafeFile, read_bytes
 
 TMP_SUFFIX = ".tmp"
 _UMASK = os.umask(0)
@@ -132,8 +133,10 @@ def atomic_write_parquet(path: str | Path, df: pd.DataFrame, *, floats_split: bo
 
 
 def read_json(path: Path) -> Any | None:
-    """The JSON in ``path``, or None when it is missing or does not parse (a torn file)."""
+    """The JSON in ``path``, or None when it is missing, does not parse (a torn file) or is
+    not a regular file of a sane size (a FIFO, a device: never opened to wait or read without
+    end; :mod:`carrynet.store.safeio`)."""
     try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError):
+        return json.loads(read_bytes(path))
+    except (OSError, ValueError, UnsafeFile):
         return None

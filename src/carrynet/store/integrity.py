@@ -19,6 +19,7 @@ from typing import Any
 
 from carrynet.store.files import atomic_write_json, canonical_json, json_clean, read_json
 from carrynet.store.layout import RUN_FILES, Layout
+from carrynet.store.safeio import file_problem, open_regular
 
 #: The record's own checksum (sha256 hex of its canonical JSON without this key).
 CHECKSUM = "checksum"
@@ -32,7 +33,7 @@ _CHUNK_BYTES = 1 << 20
 def sha256_file(path: str | Path) -> str:
     """The sha256 (hex) of the file's bytes, read in 1 MiB chunks."""
     h = hashlib.sha256()
-    with open(path, "rb") as fh:
+    with os.fdopen(open_regular(path), "rb") as fh:  # never a FIFO or a device
         while chunk := fh.read(_CHUNK_BYTES):
             h.update(chunk)
     return h.hexdigest()
@@ -105,8 +106,11 @@ def check_run(layout: Layout, run_id: str, *, hash_files: bool = True) -> RunChe
     checksum, and every file it lists exists with the recorded size and (``hash_files``)
     sha256. A run without a record is not a problem (it has not run): ``record`` is None."""
     path = layout.record_path(run_id)
-    if not path.exists():
+    kind = file_problem(path, layout.root)
+    if kind == "missing":
         return RunCheck(run_id, None)
+    if kind is not None:  # a FIFO, a device, a link out of the store: never opened
+        return RunCheck(run_id, None, [Problem(path, f"record {kind}")])
     rec = read_json(path)
     why = _record_problem(rec, run_id)
     if why is not None:
@@ -116,8 +120,11 @@ def check_run(layout: Layout, run_id: str, *, hash_files: bool = True) -> RunChe
         fp = layout.file_path(kind, run_id)
         want_sha = (rec.get(FILE_SHA256) or {}).get(kind)
         want_bytes = (rec.get(FILE_BYTES) or {}).get(kind)
-        if not fp.is_file():
+        why = file_problem(fp, layout.root)
+        if why == "missing":
             problems.append(Problem(fp, f"{kind} file missing (listed in the record)"))
+        elif why is not None:
+            problems.append(Problem(fp, f"{kind} file {why}"))
         elif want_sha is None:
             problems.append(Problem(fp, f"{kind} file has no checksum in the record"))
         elif want_bytes is not None and fp.stat().st_size != want_bytes:

@@ -22,6 +22,9 @@ import pyarrow.parquet as pq
 from carrynet.errors import CarrynetError, ConfigError
 from carrynet.store.files import read_json
 from carrynet.store.layout import Layout
+from carrynet.store.manifest_shape import check_manifest
+from carrynet.store.paths import shown
+from carrynet.store.safeio import file_problem
 from carrynet.store.tables import flatten_config
 
 
@@ -48,7 +51,14 @@ def config_get(cfg: dict[str, Any], field: str, section: str | None = None) -> A
 
 
 def _read(path: Path, read: Any) -> Any:
-    """``read(path)``; a file that cannot be read is a one-line CarrynetError naming it."""
+    """``read(path)``; a file that cannot be read is a one-line CarrynetError naming it (a
+    FIFO, a device or a link out of the store is not opened: :mod:`carrynet.store.safeio`)."""
+    why = file_problem(path, path.parent.parent)
+    if why is not None and why != "missing":
+        raise CarrynetError(
+            f"cannot read {shown(path)} ({why}); check the store with carrynet verify "
+            f"{shown(path.parent.parent)}"
+        )
     try:
         return read(path)
     except (OSError, ValueError, pa.ArrowException) as exc:
@@ -94,7 +104,7 @@ class StoreReader(Layout):
     def manifest(self) -> dict[str, Any]:
         """``manifest.json`` ({} when absent or torn)."""
         data = read_json(self.manifest_path)
-        return data if isinstance(data, dict) else {}
+        return check_manifest(data, self.manifest_path) if isinstance(data, dict) else {}
 
     @cached_property
     def has_plant(self) -> bool:

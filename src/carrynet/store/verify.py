@@ -9,6 +9,7 @@ With ``quarantine=True`` the runs and tables that fail are moved to ``quarantine
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -18,6 +19,9 @@ from carrynet.errors import ConfigError
 from carrynet.store.files import TMP_SUFFIX, read_json
 from carrynet.store.integrity import Problem, Quarantine, RunCheck, check_run, sha256_file
 from carrynet.store.layout import MANIFEST, RUN_FILES, RUNS_TABLE, SUMMARY_TABLE, Layout
+from carrynet.store.manifest_shape import check_manifest
+from carrynet.store.paths import shown
+from carrynet.store.safeio import file_problem
 
 
 @dataclass
@@ -60,9 +64,13 @@ def _check_tables(layout: Layout, manifest: dict, records: dict[str, RunCheck], 
     complete = manifest.get("status") == "complete"
     for name in (RUNS_TABLE, SUMMARY_TABLE):
         path = layout.root / name
-        if not path.is_file():
+        why = file_problem(path, layout.root)
+        if why == "missing":
             if complete:
                 rep.problems.append(Problem(path, "missing (the manifest says complete)"))
+            continue
+        if why is not None:  # a FIFO, a device, a link out of the store: never opened
+            rep.problems.append(Problem(path, why))
             continue
         try:
             pq.read_metadata(path)
@@ -111,12 +119,19 @@ def verify_store(root: str | Path, *, quarantine: bool = False) -> VerifyReport:
     """Check the store at ``root`` (see the module); ``quarantine``: move what fails to
     ``root/quarantine/<time>/``. A directory that is not a store raises ConfigError."""
     layout = Layout(root)
-    if not layout.runs_dir.is_dir() and not layout.manifest_path.is_file():
-        raise ConfigError(f"{layout.root} is not a carrynet result store (no runs/, no {MANIFEST})")
+    if not layout.root.is_dir() or (
+        not layout.runs_dir.is_dir() and not os.path.lexists(layout.manifest_path)
+    ):
+        raise ConfigError(
+            f"{shown(layout.root)} is not a carrynet result store (no runs/, no {MANIFEST})"
+        )
     rep = VerifyReport(layout.root)
-    manifest = read_json(layout.manifest_path)
-    if not isinstance(manifest, dict):
-        why = "missing" if not layout.manifest_path.exists() else "cannot be read"
+    kind = file_problem(layout.manifest_path, layout.root)
+    manifest = read_json(layout.manifest_path) if kind is None else None
+    if isinstance(manifest, dict):
+        check_manifest(manifest, layout.manifest_path)  # the wrong shape: exit 2
+    else:
+        why = kind or "cannot be read (not JSON: torn or corrupt)"
         rep.problems.append(Problem(layout.manifest_path, why))
         manifest = {}
     records: dict[str, RunCheck] = {}
@@ -135,6 +150,8 @@ def verify_store(root: str | Path, *, quarantine: bool = False) -> VerifyReport:
             rep.n_files_ok += len(chk.record.get("files", []))
     _check_tables(layout, manifest, records, rep)
     _notes(layout, records, rep)
+    for sub in sub_stores(layout.root):  # readings/<name>/ and any store inside this one
+        _merge(rep, verify_store(sub, quarantine=quarantine))
     if quarantine and rep.problems:
         q = Quarantine(layout)
         for chk in records.values():
@@ -145,6 +162,39 @@ def verify_store(root: str | Path, *, quarantine: bool = False) -> VerifyReport:
                 q.put(p.path, p.reason)
         rep.quarantined_to = q.dir
     return rep
+
+
+def sub_stores(root: Path) -> list[Path]:
+    """The stores inside the store ``root`` (``readings/<name>/``, and any a later command
+    adds): directories, two levels down at most and outside the store's own folders, that
+    hold a ``manifest.json`` or a ``runs/``; symbolic links are not followed."""
+    own = {"runs", "traces", "series", "packets", "quarantine", "report"}
+    found = []
+    for first in sorted(p for p in root.iterdir() if p.name not in own) if root.is_dir() else []:
+        for d in (first, *(sorted(first.iterdir()) if _real_dir(first) else [])):
+            if _real_dir(d) and (
+                os.path.lexists(d / MANIFEST) or _real_dir(d / "runs")
+            ):  # fmt: skip
+                found.append(d)
+    return found
+
+
+def _real_dir(p: Path) -> bool:
+    return p.is_dir() and not p.is_symlink()
+
+
+def _merge(rep: VerifyReport, sub: VerifyReport) -> None:
+    """Add the report of a sub-store ``sub`` to ``rep`` (its tables named by their path)."""
+    rel = sub.root.relative_to(rep.root)
+    rep.n_runs_ok += sub.n_runs_ok
+    rep.n_runs_failed += sub.n_runs_failed
+    rep.n_runs_bad += sub.n_runs_bad
+    rep.n_files_ok += sub.n_files_ok
+    rep.tables_ok += [f"{rel}/{t}" for t in sub.tables_ok]
+    rep.problems += sub.problems
+    rep.notes += [f"{rel}: {n}" for n in sub.notes]
+    if rep.quarantined_to is None:
+        rep.quarantined_to = sub.quarantined_to
 
 
 def _notes(layout: Layout, records: dict[str, RunCheck], rep: VerifyReport) -> None:
