@@ -18,6 +18,7 @@ SRC = ROOT / "src"
 LAZY_OK = {
     ("carrynet.cli.report", "carrynet.render"),  # importing it selects the GL backend
     ("carrynet.render.video", "carrynet.physics.model"),  # imports mujoco: after MUJOCO_GL is set
+    ("carrynet._entry", "carrynet.cli"),  # after the Ctrl-C handler: the import takes seconds
 }
 
 

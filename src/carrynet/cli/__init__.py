@@ -30,6 +30,7 @@ from carrynet.cli.common import say
 from carrynet.errors import CarrynetError, ConfigError, SimulationError
 from carrynet.plugins import load_entry_points
 from carrynet.store.oserrors import describe as describe_os_error
+from carrynet.store.paths import shown
 
 app = typer.Typer(
     name="carrynet",
@@ -130,7 +131,7 @@ def _status(exc: BaseException, argv: list[str]) -> int:
     log file named in the line, never to the terminal)."""
     for kind, prefix, status in _ERRORS:
         if isinstance(exc, kind):
-            say(f"carrynet: {prefix}: {_one_line(str(exc))}")
+            say(f"carrynet: {prefix}: {shown(_one_line(str(exc)))}")  # control chars escaped
             return status
     # click's usage errors (typer vendors click, so match by shape, not by class)
     if type(exc).__name__ == "NoArgsIsHelpError":

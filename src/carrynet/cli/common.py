@@ -17,6 +17,7 @@ from rich.console import Console
 
 from carrynet.errors import ConfigError
 from carrynet.plugins import load_plugins
+from carrynet.store.paths import shown
 from carrynet.userinput import parse_override
 
 err = Console(stderr=True, highlight=False)
@@ -84,6 +85,20 @@ def _nearest_existing(path: Path) -> Path:
     return p
 
 
+def refuse_dangling_link(p: Path, option: str) -> None:
+    """A symbolic link whose target does not exist, at ``p`` or on the way to it, is a
+    one-line :class:`ConfigError` (writing through it would create a file elsewhere, or fail
+    after the work)."""
+    for q in (p, *p.parents):
+        if q.is_symlink() and not q.exists():
+            raise ConfigError(
+                f"{option} {shown(p)}: {shown(q)} is a dangling symbolic link (to "
+                f"{shown(os.readlink(q))}); remove it or give another path"
+            )
+        if q.exists():
+            return
+
+
 def check_output_file(path: str | Path | None, option: str, *, dash_ok: bool = False) -> None:
     """Refuse, with a one-line :class:`ConfigError`, an output file that could not be written:
     a directory, a file without write permission, or a parent that is missing, not a
@@ -93,17 +108,19 @@ def check_output_file(path: str | Path | None, option: str, *, dash_ok: bool = F
     if str(path) == "":
         raise ConfigError(f"{option}: no file name given")
     p = Path(path)
+    refuse_dangling_link(p, option)
+    path = shown(path)  # control characters escaped in every message below
     if p.is_dir():
         raise ConfigError(f"{option} {path}: is a directory; give a file name")
     parent = p.absolute().parent
     if not parent.exists():
-        raise ConfigError(f"{option} {path}: directory {parent} does not exist")
+        raise ConfigError(f"{option} {path}: directory {shown(parent)} does not exist")
     if not parent.is_dir():
-        raise ConfigError(f"{option} {path}: {parent} is not a directory")
+        raise ConfigError(f"{option} {path}: {shown(parent)} is not a directory")
     if p.exists() and not os.access(p, os.W_OK):
         raise ConfigError(f"{option} {path}: the file is not writable")
     if not p.exists() and not os.access(parent, os.W_OK | os.X_OK):
-        raise ConfigError(f"{option} {path}: directory {parent} is not writable")
+        raise ConfigError(f"{option} {path}: directory {shown(parent)} is not writable")
 
 
 def check_output_dir(path: str | Path, option: str) -> None:
@@ -111,13 +128,15 @@ def check_output_dir(path: str | Path, option: str) -> None:
     created or written: an existing non-directory (at the path or on the way to it) or a
     directory without write permission. Writes nothing."""
     p = Path(path)
+    refuse_dangling_link(p, option)
+    path = shown(path)  # control characters escaped in every message below
     if p.exists() and not p.is_dir():
         raise ConfigError(f"{option} {path}: is a file, not a directory; give a directory")
     base = _nearest_existing(p)
     if not base.is_dir():
-        raise ConfigError(f"{option} {path}: {base} is a file, not a directory")
+        raise ConfigError(f"{option} {path}: {shown(base)} is a file, not a directory")
     if not os.access(base, os.W_OK | os.X_OK):
-        raise ConfigError(f"{option} {path}: directory {base} is not writable")
+        raise ConfigError(f"{option} {path}: directory {shown(base)} is not writable")
 
 
 # ---- executors ------------------------------------------------------------------------------

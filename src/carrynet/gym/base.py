@@ -59,9 +59,22 @@ class CarrynetEnv(gymnasium.Env):
         self.run: EpisodeRun | None = None
         self.run_seed: int | None = None
         self._ended = True
+        self._closed = False
+
+    def close(self) -> None:
+        """Release the episode; :meth:`step` and :meth:`reset` raise afterwards."""
+        self._closed = True
+        self.run = None
+        self._ended = True
+        super().close()
+
+    def _check_open(self) -> None:
+        if getattr(self, "_closed", False):
+            raise RuntimeError("the environment is closed: make a new one (gymnasium.make)")
 
     def _start(self, seed: int | None) -> EpisodeRun:
         """A new episode: seed ``seed``, or one drawn from ``np_random``."""
+        self._check_open()
         super().reset(seed=seed)
         run_seed = seed if seed is not None else int(self.np_random.integers(0, MAX_SEED))
         self.run_seed = int(run_seed)
@@ -71,6 +84,7 @@ class CarrynetEnv(gymnasium.Env):
         return self.run
 
     def _check_running(self) -> EpisodeRun:
+        self._check_open()
         if self.run is None or self._ended:
             raise RuntimeError("the episode has ended (or not begun): call reset() first")
         return self.run

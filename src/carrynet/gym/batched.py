@@ -167,7 +167,9 @@ class SamplingPeriodVecEnv(VectorEnv):
 
     def step(self, actions: Any):
         """One decision of every environment; those that ended at the previous step are
-        reset instead (reward 0, their action ignored)."""
+        reset instead (reward 0, their action ignored). Raises after :meth:`close`."""
+        if getattr(self, "closed", False):
+            raise RuntimeError("the environment is closed: make a new one")
         periods = self._periods_of(actions)
         resets = np.flatnonzero(self._needs_reset)
         live = np.flatnonzero(~self._needs_reset)
