@@ -2,7 +2,12 @@
 out (as in test_reliability_inputs.py); prints each one's line and counts the outcomes that
 break a promise of docs/reliability.md: exit status other than 2, more than one line, a
 traceback, something written, an unclear message. Not collected by pytest; run it as
-``PYTHONPATH=src python tests/hostile_inputs.py``."""
+``PYTHONPATH=src python tests/hostile_inputs.py``.
+
+``--issue19`` also runs the cases of issue 19 (:mod:`hostile_issue19`: interrupts, concurrent
+writers, OS errors, hostile store files, render, odds and ends; each in a fresh interpreter,
+some minutes) and prints the count of broken cases per class; ``--only CLASS`` (repeatable)
+runs those classes of it alone, ``--issue19-only`` skips the input cases."""
 
 import os
 import sys
@@ -233,7 +238,7 @@ for o in [
 
 bad = {"status": 0, "lines": 0, "traceback": 0, "written": 0, "unclear": 0}
 
-for args in CASES:
+for args in [] if "--issue19-only" in sys.argv else CASES:
     try:
         o = t.cli(args, F)
     except t.WorkStarted:
@@ -258,3 +263,13 @@ for args in CASES:
             bad[k] += 1
     print(("!! " + ", ".join(probs) + " " if probs else "") + " ".join(args)[:70], "->", msg[:230])
 print(len(CASES), "cases;", bad)
+
+if "--issue19" in sys.argv or "--issue19-only" in sys.argv:
+    import hostile_issue19  # noqa: E402
+
+    only = {sys.argv[i + 1] for i, a in enumerate(sys.argv[:-1]) if a == "--only"} or None
+    counts = hostile_issue19.main(only)
+    for cls, (n, broken) in counts.items():
+        print(f"issue 19, {cls}: {n} cases, {broken} broken")
+    print("issue 19:", sum(n for n, _ in counts.values()), "cases,",
+          sum(b for _, b in counts.values()), "broken")  # fmt: skip

@@ -70,3 +70,16 @@ def test_a_full_disk_mid_study_is_one_line_and_the_study_resumes(tmp_path, monke
     assert main([*SWEEP, "--out", str(out)]) == 0
     assert verify_store(out).clean
     pd.testing.assert_frame_equal(_runs(out), _runs(ref))
+
+
+def test_an_output_cut_short_leaves_no_file(tmp_path, monkeypatch, capsys):
+    # the trace writer fails half-way (a file-size limit): no truncated t.parquet is left
+    def half_then_too_large(self, path, *a, **k):
+        path.write(b"PAR1" + b"x" * 1000)
+        raise OSError(errno.EFBIG, os.strerror(errno.EFBIG))
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(pd.DataFrame, "to_parquet", half_then_too_large)
+    assert main(["run", "S0", "--comm-only", "--trace", "t.parquet", "--json", "s.json"]) == 1
+    assert capsys.readouterr().err.strip() == "carrynet: error: t.parquet: file too large"
+    assert sorted(p.name for p in tmp_path.iterdir()) == []  # no t.parquet, no temporary file
