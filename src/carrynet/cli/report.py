@@ -41,7 +41,7 @@ def check_store(directory: Path) -> None:
     for sub in subs:
         manifest = read_json(sub.manifest_path)
         if isinstance(manifest, dict):
-            check_manifest(manifest, sub.manifest_path)
+            check_manifest(manifest, sub.manifest_path, store_keys=False)
     for path in [p for s in (store, *subs) for p in (s.runs_path, s.summary_path)]:
         why = file_problem(path, path.parent)
         if why == "missing":

@@ -140,7 +140,7 @@ def resume_check(
             return {}, []
         old, diffs = {}, ["runs/ holds records but manifest.json is missing or unreadable"]
     else:
-        check_manifest(old, store.manifest_path)  # the wrong shape: one line, exit 2
+        check_manifest(old, store.manifest_path, store_keys=False)  # wrong shape: exit 2
         diffs = binding_differences(old.get("binding"), bound)
     if diffs and not allow_mixed:
         raise ConfigError(

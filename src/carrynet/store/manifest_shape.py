@@ -30,7 +30,7 @@ _TYPES: dict[str, tuple[type, ...]] = {
     "carrynet_version": (str,),
 }
 #: Keys every manifest a study wrote has (any one of them makes it a store's manifest).
-STORE_KEYS = ("status", "binding", "sessions", "started", "carrynet_version")
+STORE_KEYS = ("status", "binding", "sessions", "started", "carrynet_version", "seeds")
 _JSON = {dict: "an object", list: "a list", str: "a string", int: "a number",
          float: "a number", bool: "true or false", type(None): "null"}  # fmt: skip
 
@@ -39,11 +39,12 @@ def _json_name(v: Any) -> str:
     return _JSON.get(type(v), type(v).__name__)
 
 
-def manifest_problem(data: Any) -> str | None:
-    """Why ``data`` (the parsed manifest) is not of a manifest's shape, or None."""
+def manifest_problem(data: Any, *, store_keys: bool = True) -> str | None:
+    """Why ``data`` (the parsed manifest) is not of a manifest's shape, or None;
+    ``store_keys``: it must also have one of :data:`STORE_KEYS` (``{}`` is no store's)."""
     if not isinstance(data, dict):
         return f"is {_json_name(data)}, not a JSON object"
-    if not any(k in data for k in STORE_KEYS):
+    if store_keys and not any(k in data for k in STORE_KEYS):
         return "has none of a store manifest's keys (" + ", ".join(STORE_KEYS) + ")"
     for key, types in _TYPES.items():
         if key in data and not isinstance(data[key], types):
@@ -58,10 +59,10 @@ def manifest_problem(data: Any) -> str | None:
     return None
 
 
-def check_manifest(data: Any, path: Path) -> dict[str, Any]:
-    """``data`` when it is of a manifest's shape, else a one-line ConfigError naming the file
-    and the key (exit 2: the directory is not a store carrynet can use)."""
-    why = manifest_problem(data)
+def check_manifest(data: Any, path: Path, *, store_keys: bool = True) -> dict[str, Any]:
+    """``data`` when it is of a manifest's shape (:func:`manifest_problem`), else a one-line
+    ConfigError naming the file and the key (exit 2: not a store carrynet can use)."""
+    why = manifest_problem(data, store_keys=store_keys)
     if why is not None:
         raise ConfigError(
             f"{shown(path)} {why}: not a carrynet store's manifest (edited or written by "

@@ -104,7 +104,9 @@ class StoreReader(Layout):
     def manifest(self) -> dict[str, Any]:
         """``manifest.json`` ({} when absent or torn)."""
         data = read_json(self.manifest_path)
-        return check_manifest(data, self.manifest_path) if isinstance(data, dict) else {}
+        if not isinstance(data, dict):
+            return {}
+        return check_manifest(data, self.manifest_path, store_keys=False)
 
     @cached_property
     def has_plant(self) -> bool:
