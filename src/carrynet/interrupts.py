@@ -48,7 +48,7 @@ class Interrupted(BaseException):
 
 _state: dict[str, object] = {"count": 0, "said": False, "installed": False}
 _temp_paths: set[str] = set()
-_lock = threading.Lock()
+_lock = threading.RLock()  # re-entrant: a second signal may arrive inside the first handler
 
 
 def installed() -> bool:
