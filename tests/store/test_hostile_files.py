@@ -136,15 +136,18 @@ def test_verify_covers_the_readings_sub_stores(made, tmp_path):
     out = tmp_path / "store"
     shutil.copytree(made, out)
     shutil.copytree(made, out / "readings" / "alt")
-    assert verify_store(out).clean
-    assert verify_store(out).n_runs_ok == 2 * verify_store(made).n_runs_ok
+    rep = verify_store(out)
+    assert rep.clean and [s.root for s in rep.subs] == [out / "readings" / "alt"]
+    assert rep.subs[0].n_runs_ok == rep.n_runs_ok == verify_store(made).n_runs_ok
     rec = _a_record(out / "readings" / "alt")
     rec.write_text(rec.read_text().replace('"ok"', '"bad"', 1))
     rep = verify_store(out)
+    assert not rep.clean and rep.problems == []  # the main store is fine, its reading is not
     assert (
         f"readings/alt/runs/{rec.name}: record does not match its checksum (edited or "
-        "corrupt)" in [p.line(out) for p in rep.problems]
+        "corrupt)" in [p.line(out) for p in rep.all_problems]
     )
+    assert main(["verify", str(out)]) == 1
 
 
 def test_report_names_a_damaged_sub_store_file_before_drawing(made, tmp_path, capsys):

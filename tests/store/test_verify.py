@@ -42,10 +42,14 @@ def test_a_clean_store(store, capsys):
     assert rep.tables_ok == ["runs.parquet", "summary.parquet"]
     assert main(["verify", str(store)]) == 0
     out = capsys.readouterr().out.splitlines()
-    assert out == [
+    assert out[0] == (
         f"{store}: 4 runs verified (0 of them recorded as failed), 12 run files ok, 0 runs "
         "bad; tables ok: runs.parquet, summary.parquet; 0 problems"
-    ]
+    )
+    # then one line per sub-store (the readings' readings/<name>/), each clean
+    assert len(out) == 1 + len(rep.subs) and all(
+        line.startswith(f"{store}/readings/") and line.endswith("; 0 problems") for line in out[1:]
+    )
 
 
 def test_every_damage_is_listed_with_its_path_and_nothing_changes(store, capsys):

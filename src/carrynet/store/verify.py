@@ -38,10 +38,18 @@ class VerifyReport:
     problems: list[Problem] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
     quarantined_to: Path | None = None
+    #: the reports of the stores inside this one (``readings/<name>/``)
+    subs: list[VerifyReport] = field(default_factory=list)
 
     @property
     def clean(self) -> bool:
-        return not self.problems
+        """No problem here nor in a sub-store."""
+        return not self.problems and all(s.clean for s in self.subs)
+
+    @property
+    def all_problems(self) -> list[Problem]:
+        """The problems of this store and of its sub-stores."""
+        return [*self.problems, *(p for s in self.subs for p in s.all_problems)]
 
     def lines(self) -> list[str]:
         """The summary line, one ``bad:`` line per problem, then the notes."""
@@ -56,6 +64,9 @@ class VerifyReport:
         out += [f"note: {n}" for n in self.notes]
         if self.quarantined_to is not None:
             out.append(f"moved to {rel(self.quarantined_to)} (the next reproduce redoes them)")
+        for sub in self.subs:  # each sub-store's lines, its head naming it
+            first, *rest = sub.lines()
+            out += [first, *(f"{rel(sub.root)}: {line}" for line in rest)]
         return out
 
 
@@ -151,7 +162,7 @@ def verify_store(root: str | Path, *, quarantine: bool = False) -> VerifyReport:
     _check_tables(layout, manifest, records, rep)
     _notes(layout, records, rep)
     for sub in sub_stores(layout.root):  # readings/<name>/ and any store inside this one
-        _merge(rep, verify_store(sub, quarantine=quarantine))
+        rep.subs.append(verify_store(sub, quarantine=quarantine))
     if quarantine and rep.problems:
         q = Quarantine(layout)
         for chk in records.values():
@@ -181,20 +192,6 @@ def sub_stores(root: Path) -> list[Path]:
 
 def _real_dir(p: Path) -> bool:
     return p.is_dir() and not p.is_symlink()
-
-
-def _merge(rep: VerifyReport, sub: VerifyReport) -> None:
-    """Add the report of a sub-store ``sub`` to ``rep`` (its tables named by their path)."""
-    rel = sub.root.relative_to(rep.root)
-    rep.n_runs_ok += sub.n_runs_ok
-    rep.n_runs_failed += sub.n_runs_failed
-    rep.n_runs_bad += sub.n_runs_bad
-    rep.n_files_ok += sub.n_files_ok
-    rep.tables_ok += [f"{rel}/{t}" for t in sub.tables_ok]
-    rep.problems += sub.problems
-    rep.notes += [f"{rel}: {n}" for n in sub.notes]
-    if rep.quarantined_to is None:
-        rep.quarantined_to = sub.quarantined_to
 
 
 def _notes(layout: Layout, records: dict[str, RunCheck], rep: VerifyReport) -> None:
