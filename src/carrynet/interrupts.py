@@ -170,16 +170,35 @@ def worker_signals() -> None:
 
 
 @contextlib.contextmanager
-def children_ignore_sigint() -> Iterator[None]:
-    """While the block runs, SIGINT is blocked in this thread, so that the threads and
-    processes it starts inherit the block (a Dask worker started then never sees a Ctrl-C,
-    so prints no traceback: the parent stops it); after the block, a SIGINT that arrived
-    meanwhile is delivered, not lost."""
-    before = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+def spawned_children_ignore_sigint() -> Iterator[None]:
+    """While the block runs (and the processes it starts run), a process that
+    :mod:`multiprocessing` spawns (a Dask worker: ``spawn`` start method) starts with SIGINT
+    ignored, so a terminal's Ctrl-C prints no traceback from it: the parent stops it. The
+    spawn executable is a two-line shell script, ``trap '' INT; exec python "$@"`` (an ignored
+    signal stays ignored across ``exec``, and Python then installs no KeyboardInterrupt);
+    a signal mask would not do, the spawn resets it. On a system without ``/bin/sh`` the
+    block runs unchanged."""
+    from multiprocessing import spawn
+
+    if not os.path.exists("/bin/sh"):
+        yield
+        return
+    import tempfile
+
+    before = spawn.get_executable()
+    folder = tempfile.mkdtemp(prefix="carrynet-spawn-")
+    script = os.path.join(folder, "python")
+    with open(script, "w") as fh:
+        fh.write(f"#!/bin/sh\ntrap '' INT\nexec '{os.fsdecode(before)}' \"$@\"\n")
+    os.chmod(script, 0o755)
+    spawn.set_executable(script)
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, before)
+        spawn.set_executable(before)
+        with contextlib.suppress(OSError):
+            os.unlink(script)
+            os.rmdir(folder)
 
 
 def child_pids() -> set[int]:

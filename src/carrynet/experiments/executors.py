@@ -199,12 +199,18 @@ class DaskRunner(Executor):
 
         self.cluster = None
         self.before = interrupts.child_pids()
+        self._quiet = contextlib.ExitStack()
         if address is None:
-            with interrupts.children_ignore_sigint():  # the parent stops the workers
+            # the workers ignore a terminal's Ctrl-C: abort() stops them, without tracebacks
+            self._quiet.enter_context(interrupts.spawned_children_ignore_sigint())
+            try:
                 self.cluster = LocalCluster(
                     n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=None
                 )
-            self.client = Client(self.cluster)
+                self.client = Client(self.cluster)
+            except BaseException:
+                self._quiet.close()
+                raise
         else:
             try:
                 self.client = Client(address, timeout="10s")
@@ -241,6 +247,7 @@ class DaskRunner(Executor):
         self.client.close()
         if self.cluster is not None:
             self.cluster.close()
+        self._quiet.close()
 
     def abort(self) -> None:
         # the cluster's worker processes (started by this runner) are killed; closing the
@@ -252,6 +259,7 @@ class DaskRunner(Executor):
             for nanny in (self.cluster.workers if self.cluster is not None else {}).values():
                 nanny.status = Status.closing
         interrupts.kill_pids(sorted(interrupts.child_pids() - self.before), timeout_s=0.0)
+        self._quiet.close()
 
 
 def describe_executor(spec: str, jobs: int) -> str:
