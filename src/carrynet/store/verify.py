@@ -51,22 +51,24 @@ class VerifyReport:
         """The problems of this store and of its sub-stores."""
         return [*self.problems, *(p for s in self.subs for p in s.all_problems)]
 
-    def lines(self) -> list[str]:
-        """The summary line, one ``bad:`` line per problem, then the notes."""
-        rel = lambda p: p.relative_to(self.root) if p.is_relative_to(self.root) else p  # noqa: E731
+    def lines(self, top: Path | None = None) -> list[str]:
+        """The summary line, one ``bad:`` line per problem, then the notes; then the same
+        for each sub-store, its paths relative to ``top`` (default this store's root)."""
+        top = top or self.root
+        rel = lambda p: p.relative_to(top) if p.is_relative_to(top) else p  # noqa: E731
+        where = "" if self.root == top else f"{rel(self.root)}: "
         head = (
             f"{self.root}: {self.n_runs_ok + self.n_runs_failed} runs verified "
             f"({self.n_runs_failed} of them recorded as failed), {self.n_files_ok} run files "
             f"ok, {self.n_runs_bad} runs bad; tables ok: "
             f"{', '.join(self.tables_ok) or 'none'}; {len(self.problems)} problems"
         )
-        out = [head] + [f"bad: {p.line(self.root)}" for p in self.problems]
-        out += [f"note: {n}" for n in self.notes]
+        out = [head] + [f"bad: {p.line(top)}" for p in self.problems]
+        out += [f"note: {where}{n}" for n in self.notes]
         if self.quarantined_to is not None:
             out.append(f"moved to {rel(self.quarantined_to)} (the next reproduce redoes them)")
-        for sub in self.subs:  # each sub-store's lines, its head naming it
-            first, *rest = sub.lines()
-            out += [first, *(f"{rel(sub.root)}: {line}" for line in rest)]
+        for sub in self.subs:  # each sub-store's lines (readings/<name>/)
+            out += sub.lines(top)
         return out
 
 
