@@ -29,6 +29,7 @@ import socket
 import sys
 import time
 import traceback
+import warnings
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
@@ -204,9 +205,12 @@ class DaskRunner(Executor):
             # the workers ignore a terminal's Ctrl-C: abort() stops them, without tracebacks
             self._quiet.enter_context(interrupts.spawned_children_ignore_sigint())
             try:
-                self.cluster = LocalCluster(
-                    n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=None
-                )
+                with warnings.catch_warnings():  # a busy port 8787: Dask picks another
+                    warnings.filterwarnings("ignore", message="Port .* is already in use")
+                    self.cluster = LocalCluster(
+                        n_workers=jobs, threads_per_worker=1, processes=True,
+                        dashboard_address=None,
+                    )  # fmt: skip
                 self.client = Client(self.cluster)
             except BaseException:
                 self._quiet.close()
