@@ -58,11 +58,23 @@ def installed() -> bool:
 
 
 def install(grace_s: float = GRACE_S) -> None:
-    """Handle SIGINT and SIGTERM as the module says (main thread only)."""
+    """Handle SIGINT and SIGTERM as the module says (main thread only).
+
+    A signal may be delivered to any thread; Python runs its handler in the main thread only
+    when that thread next runs Python code, which a main thread blocked in a wait may not do
+    for long. So every signal is also written to a pipe (:func:`signal.set_wakeup_fd`, which
+    the signal itself does, whatever thread it reaches), and a watchdog thread reading it ends
+    the process at the second signal, or :data:`GRACE_S` after the first."""
     _state["grace_s"] = grace_s
     _state["installed"] = True
+    with contextlib.suppress(ImportError):  # now: two threads may need it at once later
+        import psutil  # noqa: F401
     for sig in _SIGNALS:
         signal.signal(sig, _handler)
+    read_fd, write_fd = os.pipe()
+    os.set_blocking(write_fd, False)
+    signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
+    threading.Thread(target=_watchdog, args=(read_fd, grace_s), daemon=True).start()
 
 
 def _handler(signum: int, _frame: object) -> None:
@@ -72,16 +84,27 @@ def _handler(signum: int, _frame: object) -> None:
     if not first:
         hard_exit(128 + signum)
     _state["status"] = 128 + signum
-    watchdog = threading.Thread(
-        target=_watchdog, args=(float(_state.get("grace_s", GRACE_S)), 128 + signum), daemon=True
-    )  # type: ignore[arg-type]
-    watchdog.start()
     raise Interrupted(signum)
 
 
-def _watchdog(grace_s: float, status: int) -> None:
-    time.sleep(grace_s)
-    hard_exit(status)
+def _watchdog(read_fd: int, grace_s: float) -> None:
+    """Count the SIGINT and SIGTERM written to ``read_fd``: end the process at the second,
+    or ``grace_s`` after the first."""
+    import select
+
+    wanted = {int(s) for s in _SIGNALS}
+    seen: list[int] = []
+    deadline = None
+    while True:
+        timeout = None if deadline is None else max(0.0, deadline - time.monotonic())
+        ready, _, _ = select.select([read_fd], [], [], timeout)
+        if not ready:  # the grace after the first signal is over
+            hard_exit(128 + seen[0])
+        seen += [b for b in os.read(read_fd, 64) if b in wanted]
+        if len(seen) >= 2:
+            hard_exit(128 + seen[1])
+        if seen and deadline is None:
+            deadline = time.monotonic() + grace_s
 
 
 def say_once() -> None:
