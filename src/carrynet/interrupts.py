@@ -67,14 +67,14 @@ def install(grace_s: float = GRACE_S) -> None:
     the process at the second signal, or :data:`GRACE_S` after the first."""
     _state["grace_s"] = grace_s
     _state["installed"] = True
-    with contextlib.suppress(ImportError):  # now: two threads may need it at once later
-        import psutil  # noqa: F401
     for sig in _SIGNALS:
         signal.signal(sig, _handler)
     read_fd, write_fd = os.pipe()
     os.set_blocking(write_fd, False)
     signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
     threading.Thread(target=_watchdog, args=(read_fd, grace_s), daemon=True).start()
+    with contextlib.suppress(ImportError):  # now: two threads may need it at once later
+        import psutil  # noqa: F401
 
 
 def _handler(signum: int, _frame: object) -> None:
@@ -255,8 +255,8 @@ def run_program(load_main: Callable[[], Callable[[], int]]) -> NoReturn:
     with its status. On an interrupt (130, 143) the children are killed (a worker cut short
     leaves at most a temporary file: the store stays whole), the line is said once and the
     process ends at once, without atexit handlers (one could wait for a worker that is gone)."""
-    install()
     try:
+        install()
         status = load_main()()
     except (Interrupted, KeyboardInterrupt) as exc:
         status = getattr(exc, "status", 130)
