@@ -5,7 +5,8 @@
 
 The names below are loaded on first use (PEP 562): ``import carrynet`` itself imports no
 numerical library, so that a command imports only what it runs (docs/experiments.md,
-"Startup").
+"Startup"), and the ``carrynet`` command can handle a Ctrl-C before the seconds the
+simulator's imports take.
 """
 
 from __future__ import annotations
@@ -36,13 +37,18 @@ _LAZY = {
 
 
 def __getattr__(name: str) -> Any:
-    """A public name, imported from its module on first use (then cached in the package)."""
-    module = _LAZY.get(name)
-    if module is None:
-        raise AttributeError(f"module 'carrynet' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
+    """A public name, imported from its module on first use (then cached in the package);
+    a submodule (``carrynet.gym``) imported when asked for."""
+    if name in _LAZY:
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
+    try:
+        return importlib.import_module(f"{__name__}.{name}")
+    except ModuleNotFoundError as exc:
+        if exc.name != f"{__name__}.{name}":
+            raise
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
 
 
 def __dir__() -> list[str]:

@@ -22,11 +22,14 @@ from typing import Annotated, Any
 
 import typer
 
+from carrynet import interrupts
 from carrynet._version import __version__
 from carrynet.cli import analyze, report, run, study, verify
 from carrynet.cli.common import say
 from carrynet.errors import CarrynetError, ConfigError, SimulationError
 from carrynet.plugins import load_entry_points
+from carrynet.store.oserrors import describe as describe_os_error
+from carrynet.store.paths import shown
 
 app = typer.Typer(
     name="carrynet",
@@ -89,12 +92,9 @@ def _one_line(text: str, limit: int | None = None) -> str:
 
 
 def _os_error(exc: OSError) -> str:
-    """An OSError as the user reads it: what failed on which path, without ``[Errno N]``."""
-    what = exc.strerror or type(exc).__name__
-    if exc.filename is not None:
-        where = f" -> {exc.filename2}" if exc.filename2 is not None else ""
-        return f"{exc.filename}{where}: {what}"
-    return what if exc.strerror else str(exc) or what
+    """An OSError as the user reads it: what failed on which path, in words, without
+    ``[Errno N]`` (:func:`carrynet.store.oserrors.describe`)."""
+    return describe_os_error(exc)
 
 
 def log_dir() -> Path:
@@ -132,7 +132,7 @@ def _status(exc: BaseException, argv: list[str]) -> int:
     log file named in the line, never to the terminal)."""
     for kind, prefix, status in _ERRORS:
         if isinstance(exc, kind):
-            say(f"carrynet: {prefix}: {_one_line(str(exc))}")
+            say(f"carrynet: {prefix}: {shown(_one_line(str(exc)))}")  # control chars escaped
             return status
     # click's usage errors (typer vendors click, so match by shape, not by class)
     if type(exc).__name__ == "NoArgsIsHelpError":
@@ -172,12 +172,15 @@ def main(argv: list[str] | None = None) -> int:
             load_entry_points()
         rc = _command()(args=args, prog_name="carrynet", standalone_mode=False)
     except typer.Exit as exc:
-        return exc.exit_code
+        rc = exc.exit_code
     except (typer.Abort, KeyboardInterrupt):
-        say("carrynet: interrupted")
-        return 130
+        rc = 130
+    except interrupts.Interrupted as exc:  # SIGINT or SIGTERM (carrynet.interrupts)
+        rc = exc.status
     except Exception as exc:  # noqa: BLE001 - the top-level guard: one line, never a traceback
         return _status(exc, args)
+    if rc in (130, 143):  # typer turns a KeyboardInterrupt into Exit(130): said here
+        interrupts.say_once()
     return rc if isinstance(rc, int) else 0
 
 

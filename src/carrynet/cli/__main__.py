@@ -1,7 +1,7 @@
-"""``python -m carrynet.cli``: the same as the ``carrynet`` command."""
+"""``python -m carrynet.cli``: the same as the ``carrynet`` command (``python -m carrynet``
+also handles a Ctrl-C during the import)."""
 
-import sys
-
+from carrynet import interrupts
 from carrynet.cli import main
 
-sys.exit(main())
+interrupts.run_program(lambda: main)

@@ -89,7 +89,9 @@ def write_json(obj: dict[str, Any], path: str) -> None:
     if path == "-":
         sys.stdout.write(text + "\n")
     else:
-        Path(path).write_text(text + "\n")
+        from carrynet.store.files import atomic_write_text
+
+        atomic_write_text(path, text + "\n")
 
 
 def run(
@@ -117,6 +119,7 @@ def run(
     cfg = resolve(scenario, profile, robots, seed, sets, config)
     from carrynet.api import late_warning, run_config
     from carrynet.net.episode import check_comm_only
+    from carrynet.store.files import atomic_write
 
     check_comm_only(cfg, comm_only)
     # every output is checked before the run, so that a bad path does not cost the run
@@ -130,9 +133,11 @@ def run(
     if warning:  # a valid configuration whose every packet is late (docs/experiments.md)
         say(warning)
     if trace is not None:
-        res.trace.to_parquet(trace, index=False)
+        atomic_write(trace, lambda fh: res.trace.to_parquet(fh, index=False))
     if packets is not None:
-        res.log.to_frame(res.config.n_robots).to_parquet(packets, index=False)  # per receiver
+        atomic_write(
+            packets, lambda fh: res.log.to_frame(res.config.n_robots).to_parquet(fh, index=False)
+        )  # per receiver
     if json_out is not None:
         write_json(res.summary, json_out)
     if json_out != "-":

@@ -21,15 +21,19 @@ derived from the seed inside the configuration.
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import os
 import signal
 import socket
 import sys
 import time
 import traceback
+import warnings
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
+from carrynet import interrupts
 from carrynet._version import __version__
 from carrynet.api import run_config
 from carrynet.config import from_dict
@@ -103,11 +107,19 @@ class Executor:
     def __enter__(self) -> Executor:
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def __exit__(self, kind: type[BaseException] | None, *exc: object) -> None:
+        if kind is not None and not issubclass(kind, Exception):
+            self.abort()  # Ctrl-C, SIGTERM: stop the workers now, wait for none
+        else:
+            self.close()
 
     def close(self) -> None:
         """Release workers."""
+
+    def abort(self) -> None:
+        """Stop the workers at once (an interrupt): a run cut short leaves no record, so the
+        next study redoes it."""
+        self.close()
 
     def run(
         self, fn: Callable[..., dict[str, Any]], tasks: Iterable[Task]
@@ -124,13 +136,16 @@ class InlineExecutor(Executor):
         for i, task in enumerate(tasks):
             try:
                 yield i, fn(*task)
-            except Exception as exc:  # noqa: BLE001 - e.g. the store's disk is full
+            except OSError:
+                raise  # the store cannot be written (a full disk): the study stops here
+            except Exception as exc:  # noqa: BLE001 - the run's own failure: it is recorded
                 yield i, exc
 
 
 def _die_with_parent() -> None:
     """Pool worker initializer: on Linux ask the kernel to SIGKILL this worker when the parent
     dies (a SIGKILLed study leaves no orphan still writing to the store)."""
+    interrupts.worker_signals()
     if not sys.platform.startswith("linux"):
         return
     try:
@@ -159,6 +174,8 @@ class ProcessPoolRunner(Executor):
         try:
             for fut in as_completed(futures):
                 exc = fut.exception()
+                if isinstance(exc, OSError):
+                    raise exc  # the store cannot be written (a full disk): the study stops
                 yield futures[fut], (exc if exc is not None else fut.result())
         finally:
             for fut in futures:
@@ -166,6 +183,11 @@ class ProcessPoolRunner(Executor):
 
     def close(self) -> None:
         self.pool.shutdown(wait=True, cancel_futures=True)
+
+    def abort(self) -> None:
+        procs = list(getattr(self.pool, "_processes", None) or {})  # pids (CPython's pool)
+        self.pool.shutdown(wait=False, cancel_futures=True)
+        interrupts.kill_pids(procs)
 
 
 class DaskRunner(Executor):
@@ -177,11 +199,22 @@ class DaskRunner(Executor):
         from dask.distributed import Client, LocalCluster
 
         self.cluster = None
+        self.before = interrupts.child_pids()
+        self._quiet = contextlib.ExitStack()
         if address is None:
-            self.cluster = LocalCluster(
-                n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=None
-            )
-            self.client = Client(self.cluster)
+            # the workers ignore a terminal's Ctrl-C: abort() stops them, without tracebacks
+            self._quiet.enter_context(interrupts.spawned_children_ignore_sigint())
+            try:
+                with warnings.catch_warnings():  # a busy port 8787: Dask picks another
+                    warnings.filterwarnings("ignore", message="Port .* is already in use")
+                    self.cluster = LocalCluster(
+                        n_workers=jobs, threads_per_worker=1, processes=True,
+                        dashboard_address=None,
+                    )  # fmt: skip
+                self.client = Client(self.cluster)
+            except BaseException:
+                self._quiet.close()
+                raise
         else:
             try:
                 self.client = Client(address, timeout="10s")
@@ -198,19 +231,39 @@ class DaskRunner(Executor):
             # pure=False: never let Dask deduplicate or cache; the store does that.
             fut = self.client.submit(fn, *task, pure=False)
             futures[fut] = i
+        interrupted = False
         try:
             for fut in as_completed(futures):
                 if fut.status == "error":
+                    if isinstance(fut.exception(), OSError):
+                        raise fut.exception()  # the store cannot be written: stop
                     yield futures[fut], fut.exception()
                 else:
                     yield futures[fut], fut.result()
+        except (KeyboardInterrupt, interrupts.Interrupted):
+            interrupted = True  # abort() kills the workers: a cancel would make them log
+            raise
         finally:
-            self.client.cancel(list(futures))
+            if not interrupted:
+                self.client.cancel(list(futures))
 
     def close(self) -> None:
         self.client.close()
         if self.cluster is not None:
             self.cluster.close()
+        self._quiet.close()
+
+    def abort(self) -> None:
+        # the cluster's worker processes (started by this runner) are killed; closing the
+        # client or the cluster would wait for them; Dask's warnings about it are not shown
+        logging.getLogger("distributed").setLevel(logging.CRITICAL)
+        with contextlib.suppress(Exception):  # no nanny restarts the workers killed here
+            from distributed.core import Status
+
+            for nanny in (self.cluster.workers if self.cluster is not None else {}).values():
+                nanny.status = Status.closing
+        interrupts.kill_pids(sorted(interrupts.child_pids() - self.before), timeout_s=0.0)
+        self._quiet.close()
 
 
 def describe_executor(spec: str, jobs: int) -> str:

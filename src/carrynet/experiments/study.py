@@ -62,6 +62,7 @@ from carrynet.experiments.readings import plans as reading_plans
 from carrynet.experiments.studies import get_study
 from carrynet.store.integrity import Quarantine, sha256_file
 from carrynet.store.layout import RUNS_TABLE, SUMMARY_TABLE, Layout
+from carrynet.store.lock import locked_store
 from carrynet.store.readings import Reading
 from carrynet.store.tables import build_runs_table, build_summary_table, row_record
 from carrynet.store.writer import StoreWriter, satisfies
@@ -95,6 +96,7 @@ class StudyResult:
         return int((self.runs["status"] != "ok").sum()) if len(self.runs) else 0
 
 
+@locked_store("out_dir")  # one writer per store (carrynet.store.lock)
 def run_study(
     experiments: list[Experiment],
     *,
@@ -318,6 +320,7 @@ def _named_study(
     )
 
 
+@locked_store("out_dir")  # held over the readings' sub-stores too
 def reproduce(
     out_dir: str | Path = "results",
     *,

@@ -18,6 +18,10 @@ from typing import IO, Any
 
 import pandas as pd
 
+from carrynet import interrupts
+from carrynet.store.oserrors import with_path
+from carrynet.store.safeio import UnsafeFile, read_bytes
+
 TMP_SUFFIX = ".tmp"
 _UMASK = os.umask(0)
 os.umask(_UMASK)
@@ -75,6 +79,7 @@ def atomic_write(
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=TMP_SUFFIX, dir=path.parent)
+    interrupts.remove_on_exit(tmp)  # a second Ctrl-C ends the process: no temp file left
     try:
         os.fchmod(fd, 0o666 & ~_UMASK)  # mkstemp makes 0600; results are for sharing
         with os.fdopen(fd, "wb") as fh:
@@ -83,10 +88,16 @@ def atomic_write(
             if durable:
                 os.fsync(fh.fileno())
         os.replace(tmp, path)
+    except OSError as exc:  # a full disk, a size limit: name the file being written
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise with_path(exc, path) from None
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+    finally:
+        interrupts.forget(tmp)
     if durable:
         _fsync_dir(path.parent)
 
@@ -164,8 +175,10 @@ def atomic_write_parquet(path: str | Path, df: pd.DataFrame, *, floats_split: bo
 
 
 def read_json(path: Path) -> Any | None:
-    """The JSON in ``path``, or None when it is missing or does not parse (a torn file)."""
+    """The JSON in ``path``, or None when it is missing, does not parse (a torn file) or is
+    not a regular file of a sane size (a FIFO, a device: never opened to wait or read without
+    end; :mod:`carrynet.store.safeio`)."""
     try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError):
+        return json.loads(read_bytes(path))
+    except (OSError, ValueError, UnsafeFile):
         return None
