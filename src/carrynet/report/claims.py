@@ -75,6 +75,8 @@ class Claim:
     ref: dict[str, Any] = field(default_factory=dict)
     note: str | None = None
     reason: str | None = None
+    #: id of a known cause shared with other claims (``[cause.<id>]`` in ``claims.toml``)
+    cause: str | None = None
 
     def cell(self, **override: Any) -> dict[str, Any]:
         sel = {
@@ -110,10 +112,36 @@ def _half_ulp(printed: str) -> float:
     return 0.5 * 10.0 ** int(exp) if isinstance(exp, int) else 0.0
 
 
-def load_claims() -> list[Claim]:
-    """All claims shipped with carrynet (package data ``carrynet/report/claims.toml``)."""
+@dataclass(frozen=True)
+class Cause:
+    """A known difference of model or reading that explains several claims at once."""
+
+    id: str
+    title: str
+    text: str
+
+
+def _claims_data() -> dict[str, Any]:
     text = resources.files("carrynet.report").joinpath("claims.toml").read_text()
-    return [Claim(**c) for c in tomllib.loads(text)["claim"]]
+    return tomllib.loads(text)
+
+
+def load_causes() -> dict[str, Cause]:
+    """The shared causes of ``claims.toml`` by id (``[cause.<id>]``: title, text)."""
+    return {k: Cause(k, **v) for k, v in _claims_data().get("cause", {}).items()}
+
+
+def load_claims() -> list[Claim]:
+    """All claims shipped with carrynet (package data ``carrynet/report/claims.toml``); a
+    claim that names a shared cause gets the cause's text as its reason."""
+    data = _claims_data()
+    causes = data.get("cause", {})
+    out = []
+    for c in data["claim"]:
+        if c.get("cause"):
+            c = {**c, "reason": causes[c["cause"]]["text"]}
+        out.append(Claim(**c))
+    return out
 
 
 def _cell_mask(df: pd.DataFrame, sel: dict[str, Any]) -> np.ndarray:
@@ -180,6 +208,7 @@ def evaluate(claim: Claim, store: StoreReader) -> dict[str, Any]:
         "pi95_hi": math.nan,
         "verdict": MISSING,
         "reason": "",
+        "cause": claim.cause or "",
     }
     found = _carrynet_value(claim, store)
     if found is None:

@@ -13,8 +13,8 @@ from typing import Any
 
 import pandas as pd
 
-from carrynet.report import style
-from carrynet.report.claims import claims_table
+from carrynet.report import numbers, page, style
+from carrynet.report.claims import claims_table, load_causes, load_claims
 from carrynet.store.reader import StoreReader, config_get
 from carrynet.store.tables import flatten_config
 
@@ -49,27 +49,13 @@ MAIN_METRICS = (
 
 
 def fmt_ci(m: float, lo: float, hi: float, digits: int = 3) -> str:
-    """``mean [lo, hi]`` in ``digits`` significant figures; '-' when absent."""
-    if not math.isfinite(m):
-        return "-"
-    f = f"{{:.{digits}g}}"
-    if not (math.isfinite(lo) and math.isfinite(hi)):
-        return f.format(m)
-    return f"{f.format(m)} [{f.format(lo)}, {f.format(hi)}]"
+    """``mean ± half-width`` (:func:`carrynet.report.numbers.fmt_ci`); '-' when absent."""
+    return numbers.fmt_ci(m, lo, hi, digits)
 
 
 def to_markdown(df: pd.DataFrame) -> str:
-    """A GitHub-flavoured Markdown table (no extra dependency)."""
-    cols = [str(c) for c in df.columns]
-
-    def cell(v: Any) -> str:
-        if isinstance(v, float):
-            v = "-" if math.isnan(v) else f"{v:.4g}"
-        return str(v).replace("|", "\\|").replace("\n", " ")
-
-    lines = ["| " + " | ".join(cols) + " |", "|" + "|".join("---" for _ in cols) + "|"]
-    lines += ["| " + " | ".join(cell(v) for v in row) + " |" for row in df.itertuples(index=False)]
-    return "\n".join(lines) + "\n"
+    """A GitHub-flavoured Markdown table (:func:`carrynet.report.page.to_markdown`)."""
+    return page.to_markdown(df)
 
 
 def _flatten(cfg: dict[str, Any]) -> dict[str, Any]:
@@ -129,36 +115,72 @@ def scenario_table(store: StoreReader) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+#: a field that a scenario's configuration does not have (its part takes no such parameter)
+ABSENT = "—"
+
+
 def parameters_table(store: StoreReader) -> pd.DataFrame:
-    """Every configuration field, one column per scenario (main, nominal, first run)."""
+    """Every configuration field, one column per scenario (main, nominal, first run); ``differs``
+    when two scenarios set it to different values (a field one scenario lacks, shown as —, is
+    not a difference)."""
     cfgs = {sc: _flatten(c) for sc, c in _configs(store).items()}
     keys: list[str] = []
     for c in cfgs.values():
         keys += [k for k in c if k not in keys and k != "seed"]
     rows = []
     for k in keys:
-        vals = [cfgs[sc].get(k, "") for sc in cfgs]
+        vals = [cfgs[sc].get(k, ABSENT) for sc in cfgs]
         row = {"parameter": k, **{sc: v for sc, v in zip(cfgs, vals, strict=True)}}
-        row["differs"] = "yes" if len({str(v) for v in vals}) > 1 else ""
+        present = {str(v) for v in vals if v is not ABSENT}
+        row["differs"] = "yes" if len(present) > 1 else ""
         rows.append(row)
     return pd.DataFrame(rows)
 
 
+def paper_value(metric: str, scenario: str, profile: str, experiment: str = "main") -> str:
+    """The paper's printed value of ``metric`` in a cell, in the metric's display unit
+    (:mod:`carrynet.report.numbers`; as printed when the units agree), or "" when the paper
+    prints none."""
+    for c in load_claims():
+        if (c.kind, c.metric, c.experiment, c.scenario, c.profile) == (
+            "value",
+            metric,
+            experiment,
+            scenario,
+            profile,
+        ) and c.n_robots == 4:
+            k = numbers.info(metric).scale
+            return c.paper if c.scale == k else numbers.fmt_num(float(c.paper) / c.scale * k)
+    return ""
+
+
 def main_table(store: StoreReader, profile: str = "nominal") -> pd.DataFrame:
-    """Mean [95 % CI] of the main metrics per scenario."""
+    """One row per main metric (its unit), one column per scenario: the mean ± 95 % CI over
+    seeds; under it the paired difference against S0 (same seeds) ± its 95 % CI and the paper's
+    value where it prints one."""
     s = store.summary
     sub = s[(s["experiment"] == "main") & (s["profile"] == profile)]
     rows = []
     for m in MAIN_METRICS:
-        r = sub[sub["metric"] == m]
+        r = sub[(sub["metric"] == m) & (sub["n"] > 0)]
         if r.empty:
             continue
-        row = {"metric": m}
+        inf = numbers.info(m)
+        row = {"metric (unit)": inf.heading}
         for sc in style.order_scenarios(r["scenario"].unique()):
             x = r[r["scenario"] == sc].iloc[0]
-            row[sc] = fmt_ci(float(x["mean"]), float(x["ci95_lo"]), float(x["ci95_hi"]))
+            lines = [numbers.fmt_ci(*numbers.scaled(m, *(float(x[k]) for k in _MCI)))]
+            if sc != "S0" and int(x["diff_n"]) > 0:
+                lines.append(f"Δ vs S0 {numbers.diff_text(m, x)}")
+            p = paper_value(m, sc, profile)
+            if p:
+                lines.append(f"paper {p}")
+            row[sc] = "\n".join(lines)
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+_MCI = ("mean", "ci95_lo", "ci95_hi")
 
 
 def scalability_table(store: StoreReader) -> pd.DataFrame:
@@ -194,24 +216,46 @@ def scalability_table(store: StoreReader) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def claims_frame(store: StoreReader) -> pd.DataFrame:
-    """The claims table, formatted for reading."""
-    df = claims_table(store)
+def short_reason(reason: str, cause: str) -> str:
+    """``reason`` with a shared cause's text replaced by the cause's title in brackets (the
+    report explains each cause once)."""
+    c = load_causes().get(cause) if cause else None
+    if c is None:
+        return reason
+    return reason.replace(c.text.removeprefix("known: "), f"[{c.title}]").replace(
+        c.text, f"[{c.title}]"
+    )
+
+
+def claims_frame(
+    store: StoreReader, full: bool = True, table: pd.DataFrame | None = None
+) -> pd.DataFrame:
+    """The claims table, formatted for reading; ``full=False`` names a shared cause by its
+    title instead of repeating its text; ``table``: :func:`claims_table` already computed."""
+    df = claims_table(store) if table is None else table
     out = df[["id", "section", "claim", "paper", "unit"]].copy()
     out["carrynet [95% CI]"] = [
-        fmt_ci(m, lo, hi)
+        numbers.fmt_ci(m, lo, hi)
         for m, lo, hi in zip(df["carrynet"], df["ci95_lo"], df["ci95_hi"], strict=True)
     ]
     out["one seed [95% PI]"] = [
-        "" if not math.isfinite(lo) else f"[{lo:.3g}, {hi:.3g}]"
+        "" if not math.isfinite(lo) else f"[{numbers.fmt_num(lo)}, {numbers.fmt_num(hi)}]"
         for lo, hi in zip(df["pi95_lo"], df["pi95_hi"], strict=True)
     ]
     out["seeds"] = df["n_seeds"]
     out["verdict"] = df["verdict"]
-    out["reason"] = df["reason"]
+    out["reason"] = (
+        df["reason"]
+        if full
+        else [short_reason(r, c) for r, c in zip(df["reason"], df["cause"], strict=True)]
+    )
     return out
 
 
+MAIN_TITLE = (
+    "Main results, {profile} channel: mean ± 95 % CI over seeds; Δ: paired difference against "
+    "S0 on the same seeds ± 95 % CI"
+)
 TABLES = (
     ("scenarios", "Scenario definitions", scenario_table),
     (
@@ -219,12 +263,8 @@ TABLES = (
         "Parameters actually used (stored configuration, main nominal, first run of each scenario)",
         parameters_table,
     ),
-    ("main_nominal", "Main results, nominal profile: mean [95 % CI] over seeds", main_table),
-    (
-        "main_harsh",
-        "Main results, harsh profile: mean [95 % CI] over seeds",
-        lambda st: main_table(st, "harsh"),
-    ),
+    ("main_nominal", MAIN_TITLE.format(profile="nominal"), main_table),
+    ("main_harsh", MAIN_TITLE.format(profile="harsh"), lambda st: main_table(st, "harsh")),
     ("scalability", "Scalability: S2 (random rotation) and S2-RR (round-robin)", scalability_table),
     ("claims", "The paper's claims against carrynet", claims_frame),
 )
