@@ -85,8 +85,9 @@ class Section:
 
 
 def caption(spec: Any) -> str:
-    """The plain-words caption of a figure: its function's first docstring line."""
-    return (spec.fn.__doc__ or "").strip().splitlines()[0]
+    """The plain-words caption of a figure: the first paragraph of its function's docstring."""
+    para = (spec.fn.__doc__ or "").strip().split("\n\n")[0]
+    return " ".join(line.strip() for line in para.splitlines())
 
 
 def write_tables(sections: list[Section], out_dir: Path) -> None:

@@ -34,11 +34,11 @@ from carrynet.report.figures.studies import (
     fig_oracle,
 )
 from carrynet.report.figures.sweeps import SENSITIVITY_PANELS, fig_scalability, fig_sensitivity
+from carrynet.report.figures.switches import fig_jimb
 from carrynet.report.figures.timeseries import (
     fig_airtime,
     fig_ccomm_time,
     fig_dhat,
-    fig_jimb,
     fig_path,
     fig_ts,
 )
@@ -84,7 +84,7 @@ STUDY_FIGURES: tuple[FigureSpec, ...] = (
 FIGURES: tuple[FigureSpec, ...] = (
     FigureSpec("ts_time", "Sampling period T_s(t)", "Fig. ts-time (§V-A)", fig_ts),
     FigureSpec("delay", "Delay estimate D_hat(t)", "Fig. delay (§V-B)", fig_dhat),
-    FigureSpec("force_imb", "Force imbalance J_imb(t)", "Fig. force-imb (§V-B)", fig_jimb),
+    FigureSpec("force_imb", "Force imbalance around a switch", "Fig. force-imb (§V-B)", fig_jimb),
     FigureSpec("imb_boxplot", "Normalised imbalance peaks", "Fig. imb-boxplot (§V-B)", fig_imb_box),
     FigureSpec(
         "comm_cost_breakdown", "C_comm breakdown", "Fig. comm-cost (a) (§V-C)", fig_ccomm_breakdown

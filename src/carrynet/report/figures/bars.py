@@ -21,9 +21,11 @@ from carrynet.report.figures.common import (
     require_plant,
     scenarios,
     stat,
+    value_label,
     yerr,
 )
 from carrynet.report.figures.paper import mark_paper, paper_points
+from carrynet.report.numbers import V_UNIT
 from carrynet.store.reader import StoreReader
 from carrynet.store.stats import mean_ci
 
@@ -109,7 +111,9 @@ def _derived(store: StoreReader, experiment: str, profile: str, scenario: str, f
 
 
 def fig_ccomm_breakdown(store: StoreReader) -> Figure:
-    """(e) Fig. comm-cost:breakdown: C_comm = C_loss + C_delay, stacked."""
+    """The communication cost of each scenario split into its loss and delay parts (means over
+    seeds; the error bar is the 95 % interval of the total), with the paper's totals as
+    stars."""
     scs = scenarios(main_nominal(store))
     fig, (ax,) = new_figure()
     for x, sc in enumerate(scs):
@@ -136,9 +140,8 @@ def fig_ccomm_breakdown(store: StoreReader) -> Figure:
             label="$C_{delay}$ (light, dotted)" if x == 0 else None,
         )
         ax.errorbar(x, cc[0], yerr=yerr(*cc), color="0.15", capsize=3, lw=1)
-        ax.annotate(
-            f"{cc[0]:.3f}", (x, cc[0]), textcoords="offset points", xytext=(8, 4), fontsize=7
-        )
+        value_label(ax, x, f"{cc[0]:.3f}", 7)
+    _mark_scenarios(ax, "C_comm", scs)
     ax.set_xticks(range(len(scs)), scs)
     ax.set_xlabel("scenario")
     ax.set_ylabel("communication cost (-)")
@@ -150,7 +153,8 @@ def fig_ccomm_breakdown(store: StoreReader) -> Figure:
 
 
 def fig_tx(store: StoreReader) -> Figure:
-    """(g) Fig. tx-counts: leader transmissions attempted and lost per scenario."""
+    """The leader's packets per run, attempted and lost, for each scenario (mean over seeds,
+    95 % interval)."""
     scs = scenarios(main_nominal(store))
     att = [_nominal(store, "packets_attempted", s) for s in scs]
     lost = [
@@ -181,7 +185,9 @@ def fig_tx(store: StoreReader) -> Figure:
 
 
 def fig_fairness(store: StoreReader) -> Figure:
-    """(h) Fig. fairness-metrics: Jain, Gini and CoV of airtime per scenario."""
+    """How evenly the robots share the airtime: Jain's index, the Gini coefficient and the
+    coefficient of variation per scenario (mean over seeds, 95 % interval; stars: the
+    paper)."""
     scs = scenarios(main_nominal(store))
     fig, (ax,) = new_figure()
     mets = [("jain", "Jain $\\mathcal{J}$"), ("gini", "Gini $G$"), ("cov", "CoV")]
@@ -206,21 +212,37 @@ def fig_fairness(store: StoreReader) -> Figure:
     return fig
 
 
+def _mark_scenarios(ax, metric: str, scs: list[str], scale: float = 1.0,
+                    profile: str = "nominal") -> None:  # fmt: skip
+    """The paper's value of ``metric`` over each scenario's bar (main, ``profile``)."""
+    marks = []
+    for x, sc in enumerate(scs):
+        pts = paper_points(experiment="main", metric=metric, x="scenario", scale=scale,
+                           scenario=sc, profile=profile, n_robots=4)  # fmt: skip
+        marks += [(x, y, h) for _, y, h in pts]
+    mark_paper(ax, marks)
+
+
 def fig_overall(store: StoreReader) -> Figure:
-    """(i) Fig. overall-metrics: J_combined and packet loss rate per scenario."""
+    """The combined objective and the leader's packet loss of each scenario (mean over seeds,
+    95 % interval), with the paper's values as stars."""
     scs = scenarios(main_nominal(store))
     fig, (a1, a2) = new_figure(style.WIDE_IN, ncols=2)
     _bars(a1, store, "J_combined", scs)
+    _mark_scenarios(a1, "J_combined", scs)
     a1.set_ylabel(r"$J_{combined} = J_D + J_{rate} + C_{comm}$ (-)")
     a1.set_title("Combined objective")
     _bars(a2, store, "loss_rate", scs, scale=100, annotate="{:.1f}")
+    _mark_scenarios(a2, "loss_rate", scs, scale=100)
     a2.set_ylabel("packet loss rate (%)")
     a2.set_title("Leader packet loss")
+    legend_below(fig, a1)
     return fig
 
 
 def fig_harsh(store: StoreReader) -> Figure:
-    """(j) Fig. harsh-comparison: nominal vs harsh loss and J_combined."""
+    """Packet loss and the combined objective on the nominal and the harsh channel, per
+    scenario (mean over seeds, 95 % interval)."""
     scs = scenarios(need(store.select("main"), "main"))
     fig, (a1, a2) = new_figure(style.WIDE_IN, ncols=2)
     for ax, metric, scale, lab in (
@@ -238,19 +260,47 @@ def fig_harsh(store: StoreReader) -> Figure:
 
 
 def fig_stability(store: StoreReader) -> Figure:
-    """(l) Fig. stability: V_ss,mean and V_ss,max, nominal and harsh."""
+    """The steady formation error V_ss (mean and maximum) per scenario on the nominal and the
+    harsh channel, on a log axis: carrynet's means with their 95 % intervals against the
+    paper's values (stars), the gap between them written on the figure."""
     require_plant(store)
     scs = scenarios(need(store.select("main"), "main"))
     fig, (a1, a2) = new_figure(style.WIDE_IN, ncols=2)
     any_data = False
     for ax, metric, lab in ((a1, "V_ss_mean", r"$V_{ss,mean}$"), (a2, "V_ss_max", r"$V_{ss,max}$")):
         series = _by_profile(store, metric, scs)
-        any_data |= any(math.isfinite(v[0]) for _, vals, _ in series for v in vals)
+        any_data |= any(math.isfinite(v[0]) and v[0] > 0 for _, vals, _ in series for v in vals)
         _grouped(ax, scs, series, annotate="{:.2g}")
+        ax.set_yscale("log")
+        k = len(PROFILES)
+        width = 0.8 / k
+        marks = []
+        for j, prof in enumerate(PROFILES):
+            for x, sc in enumerate(scs):
+                pts = paper_points(experiment="main", metric=metric, x="scenario", scenario=sc,
+                                   profile=prof, n_robots=4)  # fmt: skip
+                marks += [(x + (j - (k - 1) / 2) * width, y, h) for _, y, h in pts]
+        mark_paper(ax, marks)
+        _gap_note(ax, series, marks)
         ax.set_xlabel("scenario")
-        ax.set_ylabel(f"{lab} (m$^2$ + m$^2$/s$^2$)")
-        ax.set_title(f"Steady-state formation-error energy {lab}")
+        ax.set_ylabel(f"{lab} ({V_UNIT}), log scale")
+        ax.set_title(f"Steady formation error {lab}")
     legend_below(fig, a1)
     if not any_data:
         raise NotAvailable(COMM_ONLY)
     return fig
+
+
+def _gap_note(ax, series, marks) -> None:
+    """Write the ratio of the paper's values to carrynet's (geometric means) on ``ax``."""
+    ours = [v[0] for _, vals, _ in series for v in vals if math.isfinite(v[0]) and v[0] > 0]
+    theirs = [y for _, y, _ in marks if y > 0]
+    if not ours or not theirs:
+        return
+    ratio = math.exp(np.mean(np.log(theirs)) - np.mean(np.log(ours)))
+    lo = min(min(ours), min(theirs))
+    hi = max(max(ours), max(theirs))
+    ax.set_ylim(lo / 4, hi * 4)
+    ax.text(0.02, 0.5, f"the paper's values are {ratio:,.0f}× carrynet's\n(geometric means)",
+            transform=ax.transAxes, fontsize=7, va="center",
+            bbox={"fc": "white", "ec": "0.7", "boxstyle": "round"})  # fmt: skip

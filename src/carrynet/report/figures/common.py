@@ -182,15 +182,21 @@ def ci_errors(rows: pd.DataFrame, scale: float = 1.0) -> tuple[np.ndarray, np.nd
     return m, np.nan_to_num(err)
 
 
+#: the value label of a bar: inside it at its base, on a white box (never under an error bar
+#: or a paper marker, which sit at the bar's top)
+_BOX = {"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.85}
+VALUE_LABEL = {"ha": "center", "va": "bottom", "zorder": 7, "bbox": _BOX}
+
+
+def value_label(ax, x: float, text: str, fontsize: float) -> None:
+    """Write ``text`` inside the bar at ``x``, just above the axis' bottom."""
+    ax.annotate(text, (x, 0), xycoords=("data", "axes fraction"), textcoords="offset points",
+                xytext=(0, 3), fontsize=fontsize, **VALUE_LABEL)  # fmt: skip
+
+
 def bar_ci(ax, x, iv: Interval, fmt: str, *, capsize, dy, fontsize, **kw) -> None:
-    """One bar with its 95 % interval, its value ``fmt``-ed ``dy`` points above it."""
+    """One bar with its 95 % interval, its value ``fmt``-ed inside the bar at its base
+    (``dy`` is kept for the callers' spacing and unused)."""
     m, lo, hi = iv
     ax.bar(x, m, yerr=yerr(m, lo, hi), capsize=capsize, **kw)
-    ax.annotate(
-        fmt.format(m),
-        (x, m),
-        textcoords="offset points",
-        xytext=(0, dy),
-        ha="center",
-        fontsize=fontsize,
-    )
+    value_label(ax, x, fmt.format(m), fontsize)

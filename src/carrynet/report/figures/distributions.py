@@ -26,7 +26,8 @@ from carrynet.store.reader import StoreReader, config_get
 
 
 def fig_imb_box(store: StoreReader) -> Figure:
-    """(d) Fig. imb-boxplot: normalised per-segment imbalance peaks, pooled over seeds."""
+    """Each segment's imbalance peak divided by the run's mean peak, every segment of every
+    seed (the axis spans the boxes; points beyond it are counted in the title)."""
     require_plant(store)
     df = main_nominal(store)
     data, names = [], []
@@ -45,7 +46,7 @@ def fig_imb_box(store: StoreReader) -> Figure:
     if not data:
         raise NotAvailable(COMM_ONLY)
     fig, (ax,) = new_figure()
-    bp = ax.boxplot(data, patch_artist=True, widths=0.6)
+    bp = ax.boxplot(data, patch_artist=True, widths=0.6, showfliers=False)
     ax.set_xticks(range(1, len(names) + 1), names)
     for patch, sc in zip(bp["boxes"], names, strict=True):
         s = style.scenario_style(sc)
@@ -53,9 +54,23 @@ def fig_imb_box(store: StoreReader) -> Figure:
     for med in bp["medians"]:
         med.set(color="white", linewidth=1.5)
     ax.axhline(1.0, color="0.5", lw=0.8, ls=":")
+    # scaled to the data: the whiskers of every box, with a margin
+    ends = [line.get_ydata() for line in bp["whiskers"]]
+    lo, hi = min(float(np.min(e)) for e in ends), max(float(np.max(e)) for e in ends)
+    pad = 0.15 * (hi - lo) if hi > lo else 0.01 * max(abs(hi), 1.0)
+    ax.set_ylim(lo - pad, hi + pad)
+    y0, y1 = ax.get_ylim()
+    rng = np.random.default_rng(0)  # jitter of the points only, fixed
+    outside = 0
+    for k, vals in enumerate(data, start=1):
+        v = np.asarray(vals)
+        inside = (v >= y0) & (v <= y1)
+        outside += int((~inside).sum())
+        ax.plot(k + rng.uniform(-0.2, 0.2, int(inside.sum())), v[inside], ".", ms=2,
+                color="0.2", alpha=0.4)  # fmt: skip
     ax.set_xlabel("scenario")
-    ax.set_ylabel(r"normalised segment peak $\tilde J_{imb}$ (-)")
-    ax.set_title("Per-segment imbalance peaks / mean peak (all seeds)")
+    ax.set_ylabel(r"segment peak / mean peak $\tilde J_{imb}$ (-)")
+    ax.set_title(f"Per-segment imbalance peaks, all seeds ({outside} points beyond the axis)")
     return fig
 
 

@@ -51,11 +51,13 @@ def _jain_twin(ax, store: StoreReader, experiment: str) -> None:
     tw.grid(False)
     h1, l1 = ax.get_legend_handles_labels()
     h2, l2 = tw.get_legend_handles_labels()
-    ax.legend(h1 + h2, l1 + l2, loc="lower right", fontsize=7)
+    # below the panels, never over the data
+    ax.figure.legend(h1 + h2, l1 + l2, loc="outside lower center", ncols=4, fontsize=7)
 
 
 def fig_sensitivity(store: StoreReader) -> Figure:
-    """(k) Fig. sensitivity: J_combined of S2 against four parameters (Jain for T_rot)."""
+    """How S2's combined objective moves with four parameters, one at a time (mean over seeds,
+    95 % interval; stars: the paper; Jain's index on the right axis for T_rot)."""
     fig, axes = new_figure(style.WIDE_IN, ncols=4)
     found = 0
     s2 = style.line_kw("S2")
@@ -82,8 +84,6 @@ def fig_sensitivity(store: StoreReader) -> Figure:
         ax.set_ylabel("$J_{combined}$ (-)")
         if exp == "sens_t_rot":
             _jain_twin(ax, store, exp)
-        else:
-            ax.legend(fontsize=7)
     if not found:
         raise NotAvailable("not available: no sensitivity experiments in the store")
     for ax, t in zip(axes, "abcd", strict=True):
@@ -92,7 +92,9 @@ def fig_sensitivity(store: StoreReader) -> Figure:
 
 
 def fig_scalability(store: StoreReader) -> Figure:
-    """Scalability, N = 4, 8, 12: S2 (random rotation) against S2-RR (round-robin)."""
+    """Loss, fairness and formation error as the team grows to 8 and 12 robots: random
+    rotation (S2) against round-robin (S2-RR), mean over seeds with 95 % intervals; stars: the
+    paper's S2."""
     s = store.summary
     sub = s[s["experiment"] == "scalability"]
     if sub.empty:

@@ -132,14 +132,16 @@ def _time_series(
 
 
 def fig_ts(store: StoreReader) -> Figure:
-    """(a) Fig. ts-time: sampling period T_s(t)."""
+    """The sampling period T_s over the mission, mean over seeds with its 95 % band (shaded:
+    the congestion phase)."""
     return _time_series(
         store, "ts_s", "sampling period $T_s$ (ms)", "Sampling period (main, nominal)", scale=1e3
     )
 
 
 def fig_dhat(store: StoreReader) -> Figure:
-    """(b) Fig. delay: EWMA delay estimate D_hat(t)."""
+    """The leader's delay estimate D̂ (an exponential moving average) over the mission, mean
+    over seeds with its 95 % band."""
     return _time_series(
         store,
         "dhat_s",
@@ -147,23 +149,6 @@ def fig_dhat(store: StoreReader) -> Figure:
         "EWMA delay estimate (main, nominal)",
         scale=1e3,
     )
-
-
-def fig_jimb(store: StoreReader) -> Figure:
-    """(c) Fig. force-imb: force imbalance J_imb(t), per 0.5 s bin maximum."""
-    require_plant(store)
-    fig = _time_series(
-        store,
-        "J_imb_n2",
-        r"force imbalance $J_{imb}$ (N$^2$)",
-        "Force imbalance, 0.5 s bin maxima (main, nominal)",
-        bin_s=0.5,
-        how="max",
-        plant=True,
-    )
-    fig.axes[0].set_yscale("symlog", linthresh=1.0)
-    fig.axes[0].set_ylim(bottom=0.0)
-    return fig
 
 
 def _packet_bins(pk: pd.DataFrame, edges: np.ndarray, alpha: float, beta: float) -> np.ndarray:
@@ -186,7 +171,8 @@ def _packet_bins(pk: pd.DataFrame, edges: np.ndarray, alpha: float, beta: float)
 
 
 def fig_ccomm_time(store: StoreReader, bin_s: float = 2.0) -> Figure:
-    """(f) Fig. comm-cost:timeseries: C_comm per 2 s bin, from the packet logs."""
+    """The communication cost over the mission, per 2 s bin of packets generated (mean over
+    seeds, 95 % band)."""
     df = main_nominal(store)
     fig, (ax,) = new_figure()
     plotted = 0
