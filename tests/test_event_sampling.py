@@ -124,10 +124,13 @@ def test_command_changes_and_minimum_rate_alone():
 
 @pytest.fixture(scope="module")
 def with_plant():
-    """The policy with the plant, 30 s (three segments), run twice with one seed."""
+    """The policy with the plant, 30 s (three segments), run twice with one seed; third, the
+    same with the formation-error rule off (the age rule alone)."""
     plants = Plants()
     ov = {"sampling.policy": "event_triggered", "mission.n_segments": 3}
-    return [carrynet.run("S1", seed=5, overrides=ov, plants=plants) for _ in range(2)]
+    age_only = {**ov, "sampling.params.error_threshold_m": 0.0}
+    runs = [carrynet.run("S1", seed=5, overrides=ov, plants=plants) for _ in range(2)]
+    return [*runs, carrynet.run("S1", seed=5, overrides=age_only, plants=plants)]
 
 
 def test_sends_at_every_command_change_and_at_the_minimum_rate(with_plant):
@@ -144,10 +147,41 @@ def test_sends_at_every_command_change_and_at_the_minimum_rate(with_plant):
     assert set(gen_ns[short + 1].tolist()) <= {10_000_000_000, 20_000_000_000}
     # the plant rules fired: more than the 252 packets of changes and minimum rate alone
     assert len(gen) > 252
+    # the age rule alone (the formation-error rule off, the fixture's third run): a packet
+    # that opens a firing (more than min_gap + a tick = 28 ms after the last; the one 24 ms
+    # later comes from the plant view's lag) is sent when a follower's command is older than
+    # age_threshold_s = 0.2 s. The trace samples every 10 ms, so its age may be up to one
+    # sample low: each shows an age above 0.2 - 0.011 = 0.189 s (a threshold of 0.1 s sends
+    # at about 0.1 s and fails), and there are such packets.
+    fired = [(tp, a) for tp, gap, a in _age_rule_packets(with_plant[2]) if gap > 0.028 + 1e-9]
+    assert len(fired) >= 5
+    assert min(a for _, a in fired) > 0.189, fired
+    # and not later than needed: below 0.2 + 0.004 (a tick) + 0.011 = 0.215 s
+    assert max(a for _, a in fired) < 0.215, fired
+
+
+def _age_rule_packets(res, max_period_s=0.12):
+    """(time, gap from the last packet, the oldest follower command age then) of each packet
+    that neither a command change (every 10 s) nor the minimum rate explains: sent by a plant
+    rule. The age is the trace's at its last 10 ms sample before the packet, advanced to the
+    packet's time."""
+    tr, gen = res.trace, res.packets["gen_time_s"].to_numpy()
+    t = tr["time_s"].to_numpy()
+    n = sum(c.endswith("_cmd_age_s") for c in tr.columns)
+    ages = np.column_stack([tr[f"r{i}_cmd_age_s"].to_numpy() for i in range(n)])
+    out = []
+    for k in range(1, len(gen)):
+        tp, gap = gen[k], gen[k] - gen[k - 1]
+        if abs(tp - round(tp / 10.0) * 10.0) < 1e-9 or gap >= max_period_s - 1e-9:
+            continue
+        j = np.searchsorted(t, tp, side="right") - 1
+        followers = [i for i in range(n) if i != int(tr["leader"].iloc[j])]
+        out.append((tp, gap, float(ages[j, followers].max()) + (tp - t[j])))
+    return out
 
 
 def test_same_seed_same_result(with_plant):
-    a, b = with_plant
+    a, b = with_plant[:2]
     assert a.packets.equals(b.packets)
     assert {k: v for k, v in a.summary.items() if k != "wall_s"} == {
         k: v for k, v in b.summary.items() if k != "wall_s"

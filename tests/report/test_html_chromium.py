@@ -21,7 +21,10 @@ window.addEventListener('load', function () {
   var bad = imgs.filter(function (i) { return !(i.complete && i.naturalWidth > 0); });
   var d = document.createElement('pre');
   d.id = 'probe';
-  d.textContent = 'IMAGES=' + imgs.length + ' BROKEN=' + bad.length;
+  var secs = Array.from(document.querySelectorAll('section')).map(function (s) { return s.id; });
+  var h2 = document.querySelector('h2');
+  d.textContent = 'IMAGES=' + imgs.length + ' BROKEN=' + bad.length +
+    ' FIRST=' + secs[0] + ' H2=' + (h2 ? h2.textContent : '') + ' END';
   document.body.appendChild(d);
 });
 </script></body>"""
@@ -57,3 +60,10 @@ def test_report_html_in_chromium(store_dir, tmp_path):
 
     assert int(m.group(1)) == len(FIGURES)
     assert int(m.group(2)) == 0
+    # the headline section comes first, and the page opens with its findings
+    first = re.search(r"FIRST=(\S+) H2=(.*?) END", proc.stdout)
+    assert first and first.group(1) == "headline", proc.stdout[-500:]
+    assert first.group(2) == "What the study shows"
+    head = proc.stdout[proc.stdout.index('id="headline"') :]
+    assert head.index('class="lead"') < head.index("<table")  # the findings before any table
+    assert "/tmp" not in proc.stdout.split('id="headline"')[0]  # no absolute store path

@@ -56,3 +56,69 @@ def test_sensitivity_and_fairness_figures_mark_the_paper(comm_store_dir):
     # Jain and Gini of the four scenarios: 8 markers, S2's 0.91 and 0.16 among them
     assert len(fair) == 1 and len(fair[0][2]) == 8
     assert sorted(fair[0][2]) == pytest.approx([0.16, 0.25, 0.25, 0.25, 0.75, 0.75, 0.75, 0.91])
+
+
+def _data_lines(fig):
+    """(axis index, label, x, y) of every carrynet series (error bars not labelled as the
+    paper's)."""
+    out = []
+    for k, ax in enumerate(fig.axes):
+        for c in ax.containers:
+            lab = str(c.get_label())
+            if PAPER_LABEL in lab or not hasattr(c, "lines") or c.lines[0] is None:
+                continue
+            x, y = c.lines[0].get_data()
+            out.append((k, lab, list(x), list(y)))
+    return out
+
+
+def test_each_scalability_panel_plots_its_own_metric(comm_store_dir):
+    # panel 0 loss (%), 1 Jain, 2 Gini, 3 V_ss: the carrynet points are the summary's means
+    # of that panel's metric (a figure that plots loss_rate in every panel fails here)
+    store = StoreReader(comm_store_dir)
+    s = store.summary
+    lines = _data_lines(fig_scalability(store))
+    panels = {k for k, *_ in lines}
+    assert panels == {0, 1, 2}  # comm-only: no V_ss points, only the paper's stars
+    for k, metric, scale in ((0, "loss_rate", 100.0), (1, "jain", 1.0), (2, "gini", 1.0)):
+        for _, sc, x, y in (ln for ln in lines if ln[0] == k):
+            r = s[(s["experiment"] == "scalability") & (s["metric"] == metric)
+                  & (s["scenario"] == sc)].sort_values("n_robots")  # fmt: skip
+            assert x == [4, 8, 12]
+            assert y == pytest.approx(list(r["mean"] * scale)), (k, sc)
+
+
+def test_bar_figures_mark_the_paper(store_dir):
+    from carrynet.report.figures import fig_ccomm_breakdown, fig_overall, fig_stability
+
+    store = StoreReader(store_dir)
+    ov = _paper_lines(fig_overall(store))
+    # J_combined 0.165 0.163 0.158 0.170 (S0 S1 S2 Baseline); loss 17.1 11.1 13.3 19.5 %
+    assert {k for k, _, _ in ov} == {0, 1}
+    by = {k: y for k, _, y in ov}
+    assert by[0] == pytest.approx([0.165, 0.163, 0.158, 0.170])
+    assert by[1] == pytest.approx([17.1, 11.1, 13.3, 19.5])
+    cc = _paper_lines(fig_ccomm_breakdown(store))
+    assert cc[0][2] == pytest.approx([0.035, 0.025, 0.029, 0.038])
+    st = fig_stability(store)
+    assert st.axes[0].get_yscale() == "log"
+    vss = _paper_lines(st)
+    assert 0.063 in [round(v, 3) for _, _, y in vss for v in y]
+    assert "m², velocity term × 1 s²" in st.axes[0].get_ylabel()
+
+
+def test_fairness_value_labels_sit_apart_from_the_stars(comm_store_dir):
+    # value labels at the base of the bars; the paper's stars at their values (>= 0.16)
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    fig = fig_fairness(StoreReader(comm_store_dir))
+    ax = fig.axes[0]
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    labels = [t for t in ax.texts if t.get_text().replace(".", "").isdigit()]
+    assert labels
+    ((_, _, ys),) = _paper_lines(fig)
+    y_top = ax.transData.transform((0, min(ys)))[1]
+    for t in labels:
+        box = t.get_window_extent(canvas.get_renderer())
+        assert box.y1 < y_top, t.get_text()
