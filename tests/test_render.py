@@ -98,6 +98,18 @@ def test_fates_counted_at_arrival():
     assert markers.fates_so_far(LOG, 3.0) == {DELIVERED: 2, LATE: 1, ERASED: 1}
 
 
+def test_fates_of_the_clip_count_only_its_packets():
+    # a clip from 1.05 s: the packets generated before it (p0 at 1.0) are not counted
+    gen = LOG.gen_time_s
+    since = 1.05
+    want = markers.fates_so_far(LOG, 3.0)
+    early = {code: int(np.sum((gen < since) & (LOG.status == code)
+                              & (gen + LOG.delay_s <= 3.0))) for code in want}  # fmt: skip
+    got = markers.fates_so_far(LOG, 3.0, since_s=since)
+    assert got == {code: want[code] - early[code] for code in want}
+    assert sum(early.values()) >= 1  # the clip really leaves some out
+
+
 # ---- path and camera --------------------------------------------------------------------------
 def test_path_is_simplified_and_cut_at_now():
     t = np.arange(7) * 0.1
@@ -181,6 +193,19 @@ def test_stale_command_age_bar_is_red():
     assert not np.any(np.all(fresh == red, axis=-1))
     stale = s.at(60.0, np.array([0.0, 0.05, 0.2, math.inf]), 0)  # robot 2: 200 ms > D_max
     assert np.any(np.all(stale == red, axis=-1))
+
+
+def test_command_age_bars_have_a_scale_with_d_max():
+    # D_max = 150 ms: the scale under the bars reads 0 and 300 ms at its ends and
+    # "D_max = 150 ms" under its middle; its grey axis line spans the bars (about 90 px)
+    s = _strip()
+    img = s.at(60.0, np.array([0.0, 0.05, 0.1, math.inf]), 0)
+    grey = np.all(img == (90, 90, 90), axis=-1)
+    rows = np.flatnonzero(grey[:, s.cols[1] + 40 :].sum(axis=1) > 50)  # a long grey line
+    assert rows.size >= 1 and rows.max() > s.height_px - 60
+    # the text of the scale is drawn (dark pixels) under that line, right of the plot
+    below = img[rows.max() + 4 :, s.cols[1] + 40 :]
+    assert np.any(np.all(below == (60, 60, 60), axis=-1))
 
 
 def test_congested_phase_is_the_worst():

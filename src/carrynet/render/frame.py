@@ -48,8 +48,9 @@ class Frames:
         box = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "box")
         self.box_top_m = 2.0 * float(model.geom_size[box, 2])
         self.cam = scene.follow_camera(mujoco, cfg.n_robots)
-        self.font = font(max(12, renderer.height // 24))
-        self.small = font(max(11, renderer.height // 28))
+        # legible at the default 640 x 480: 15 px and 14 px
+        self.font = font(max(15, renderer.height // 22))
+        self.small = font(max(14, renderer.height // 24))
 
     def at(self, t: float) -> np.ndarray:
         from PIL import Image, ImageDraw
@@ -86,11 +87,16 @@ class Frames:
         return np.vstack([np.asarray(img), self.strip.at(t, tr["age"][j], lead)])
 
     def _names(self, draw, glcam, robots: np.ndarray, lead: int, size: tuple[int, int]) -> None:
-        pts = np.column_stack([robots, np.full(robots.shape[0], self.box_top_m + 0.05)])
+        """Each robot's name under it, on a white box: the packets travel on arcs above the
+        robots, so they never cover a name (the names are drawn over the rendered scene)."""
+        pts = np.column_stack([robots, np.zeros(robots.shape[0])])
         for i, (c, r) in enumerate(scene.project(glcam, pts, *size)):
             colour = (150, 70, 0) if i == lead else (20, 40, 110)
-            text_at(draw, (c, r - 10), f"r{i}", self.small, "md", fill=colour,
-                    stroke_width=2, stroke_fill=(255, 255, 255))  # fmt: skip
+            x0, y0, x1, y1 = draw.textbbox((0, 0), f"r{i}", font=self.small)
+            w, h = x1 - x0, y1 - y0
+            box = [c - w / 2 - 3, r + 6, c + w / 2 + 3, r + 6 + h + 6]
+            draw.rectangle(box, fill=(255, 255, 255), outline=colour)
+            text_at(draw, (c, r + 9), f"r{i}", self.small, "ma", fill=colour)
 
     def _header(self, draw, width: int, t: float, lead: int) -> None:
         cfg = self.cfg
@@ -102,14 +108,17 @@ class Frames:
         text_at(draw, (8, 5), label, self.font, fill=(0, 0, 0))
 
     def _legend(self, draw, height: int, t: float) -> None:
-        """Packet colours, with how many met each fate so far."""
-        counts = markers.fates_so_far(self.log, t)
+        """Packet colours, with how many packets of this clip (generated since its start) met
+        each fate so far, labelled as such."""
+        counts = markers.fates_so_far(self.log, t, since_s=self.strip.t0_s)
         size = font_px(self.small)
         y = height - size / 2 - 8  # the legend's middle line
-        draw.rectangle([0, y - size / 2 - 5, 8 + 70 + 130 * len(markers.LEGEND), height],
+        head = "packets in this clip:"
+        hw = draw.textbbox((0, 0), head, font=self.small)[2] + 10
+        draw.rectangle([0, y - size / 2 - 5, 8 + hw + 130 * len(markers.LEGEND), height],
                        fill=(255, 255, 255))  # fmt: skip
-        text_at(draw, (8, y), "packets:", self.small, "lm", fill=(0, 0, 0))
-        x = 8 + 70
+        text_at(draw, (8, y), head, self.small, "lm", fill=(0, 0, 0))
+        x = 8 + hw
         for code, word in markers.LEGEND:
             r = size / 2 - 1
             draw.ellipse([x, y - r, x + 2 * r, y + r], fill=rgb255(markers.STATUS_RGBA[code]))

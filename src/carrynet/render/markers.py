@@ -67,9 +67,9 @@ def arc_points(src_xy_m: np.ndarray, dst_xy_m: np.ndarray, z_m: float, arc_m: fl
     return np.column_stack([xy, z_m + 4.0 * arc_m * f * (1.0 - f)])
 
 
-def fates_so_far(log: PacketLog, t_s: float) -> dict[int, int]:
-    """How many packets have reached their fate by ``t_s`` (arrival ``<= t_s``), per status
-    code of :data:`LEGEND`."""
+def fates_so_far(log: PacketLog, t_s: float, since_s: float = -np.inf) -> dict[int, int]:
+    """How many packets generated at or after ``since_s`` (the clip's start) have reached their
+    fate by ``t_s`` (arrival ``<= t_s``), per status code of :data:`LEGEND`."""
     with np.errstate(invalid="ignore"):
-        done = log.gen_time_s + log.delay_s <= t_s
+        done = (log.gen_time_s + log.delay_s <= t_s) & (log.gen_time_s >= since_s - 1e-12)
     return {code: int(np.count_nonzero(done & (log.status == code))) for code, _ in LEGEND}

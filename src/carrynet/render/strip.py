@@ -95,17 +95,17 @@ class Strip:
             if a > self.t0_s:
                 ax.axvline(a, color="0.55", lw=0.8)
             name = phases[k].name or f"phase {k + 1}"
-            ax.text(a + 0.01 * (self.t1_s - self.t0_s), 0.97 * top, name, va="top", fontsize=7,
+            ax.text(a + 0.01 * (self.t1_s - self.t0_s), 0.97 * top, name, va="top", fontsize=9,
                     color="0.25")  # fmt: skip
         ax.axhline(1e3 * d_max_s, color="0.35", lw=0.8, ls="--")
         ax.plot(t, ts_ms, color=TS_RGB, lw=1.4, drawstyle="steps-post", label="$T_s$")
         ax.plot(t, dh_ms, color=DHAT_RGB, lw=1.4, drawstyle="steps-post", label=r"$\hat D$")
         ax.plot([], [], color="0.35", lw=0.8, ls="--", label="$D_{max}$")
-        ax.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), fontsize=7, ncol=3,
+        ax.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), fontsize=9, ncol=3,
                   frameon=False, borderpad=0.0, handlelength=1.2, columnspacing=0.8)  # fmt: skip
-        ax.set_ylabel("ms", fontsize=7, labelpad=1)
-        ax.set_xlabel("t (s)", fontsize=7, labelpad=0)
-        ax.tick_params(labelsize=7, length=2, pad=1)
+        ax.set_ylabel("ms", fontsize=9, labelpad=1)
+        ax.set_xlabel("t (s)", fontsize=9, labelpad=0)
+        ax.tick_params(labelsize=9, length=2, pad=1)
         canvas.draw()
         self.base = np.asarray(canvas.buffer_rgba())[..., :3].copy()
         x0, y1 = ax.transAxes.transform((0.0, 0.0))
@@ -113,7 +113,7 @@ class Strip:
         # pixel rows of the axes box (matplotlib counts rows from the bottom)
         self.rows = (int(round(height_px - y0)), int(round(height_px - y1)))
         self.cols = (int(round(x0)), int(round(x1)))
-        self.font = font(max(9, height_px // 13))
+        self.font = font(max(12, height_px // 12))
 
     @staticmethod
     def key_rgb() -> list[tuple[int, int, int]]:
@@ -150,7 +150,8 @@ class Strip:
         return np.asarray(pil)
 
     def _ages(self, draw, age_s: np.ndarray, leader: int) -> None:
-        """Command-age bars right of the plot: full bar = ``2 D_max``, red past ``D_max``."""
+        """Command-age bars right of the plot: full bar = ``2 D_max``, red past ``D_max``; a
+        scale under them (0, ``D_max`` and ``2 D_max`` in ms, ``D_max`` named)."""
         n = age_s.shape[0]
         x0 = int(self.width_px * (AXES[0] + AXES[2])) + 14
         x_text = self.width_px - 58
@@ -158,6 +159,7 @@ class Strip:
         top, bottom = 6, self.height_px - 6
         text_at(draw, (x0, 2), "command age", self.font, fill=(60, 60, 60))
         top += font_px(self.font) + 2
+        bottom = self._age_scale(draw, bar0, bar1, bottom)
         row = (bottom - top) / max(n, 1)
         full_s = 2.0 * self.d_max_s
         x_dmax = bar0 + (bar1 - bar0) * self.d_max_s / full_s
@@ -181,3 +183,21 @@ class Strip:
                 draw.rectangle([x_dmax, yc - h / 2, xe, yc + h / 2], fill=STALE_RGB)
             text_at(draw, (x_text, yc), label, self.font, "lm", fill=(0, 0, 0))
         draw.line([x_dmax, top, x_dmax, bottom], fill=(90, 90, 90), width=1)
+
+    def _age_scale(self, draw, bar0: float, bar1: float, bottom: float) -> float:
+        """The age bars' axis at the strip's bottom: ticks at 0, ``D_max`` and ``2 D_max``,
+        "0" and ``2 D_max`` in ms at the ends, "D_max = ... ms" under the middle tick; returns
+        the bottom left for the bars."""
+        size = font_px(self.font)
+        y_axis = bottom - 2 * size - 4
+        draw.line([bar0, y_axis, bar1, y_axis], fill=(90, 90, 90), width=1)
+        dmax_ms = 1e3 * self.d_max_s
+        x_dmax = bar0 + (bar1 - bar0) / 2
+        for x in (bar0, x_dmax, bar1):
+            draw.line([x, y_axis, x, y_axis + 3], fill=(90, 90, 90), width=1)
+        text_at(draw, (bar0, y_axis + 4), "0", self.font, "la", fill=(60, 60, 60))
+        text_at(draw, (bar1, y_axis + 4), f"{2 * dmax_ms:.0f} ms", self.font, "ra",
+                fill=(60, 60, 60))  # fmt: skip
+        text_at(draw, (x_dmax, y_axis + 5 + size), f"D_max = {dmax_ms:.0f} ms", self.font, "ma",
+                fill=(60, 60, 60))  # fmt: skip
+        return y_axis - 3
