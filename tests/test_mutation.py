@@ -10,7 +10,6 @@ import importlib.util
 import os
 
 import pytest
-
 from tests.mutation import MIN_KILL_RATE, MODULES, REDUCED, check, rate, table
 
 pytestmark = [
