@@ -3,6 +3,7 @@ documented way. It must give the textbook figures, agree packet for packet with 
 Python form in the reference loop, and run from the command line with ``--plugin``."""
 
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -21,13 +22,23 @@ aloha = load_plugin(str(EXAMPLE))
 
 
 class _PlainAloha(aloha.SlottedAloha):
-    """The same MAC as plain Python: no compiled form, so the registry sends it to the
-    reference loop."""
+    """The same MAC written again, independently, in plain Python from the rule the example
+    states (the attempt in the k-th slot from the next boundary; erased when any other robot
+    draws below p); no compiled form, so the registry sends it to the reference loop. It shares
+    only the draws with the example, not its code."""
 
     compiled = None
 
     def transmit(self, ctx, consts, draws):
-        return aloha.aloha_transmit.py_func(ctx, consts, draws)
+        k = int(draws[0])
+        if k > consts.max_slots:  # gave up: never on the air
+            return math.nan, math.nan, 0.0, aloha.DROPPED
+        whole, rest = divmod(int(ctx.t_ns), int(ctx.slot_ns))
+        boundary_ns = (whole + (1 if rest else 0)) * int(ctx.slot_ns)
+        tx_ns = boundary_ns + (k - 1) * int(ctx.slot_ns)
+        others = [float(u) for u in draws[1 : int(ctx.n_robots)]]
+        status = aloha.ERASED if any(u < consts.p for u in others) else aloha.DELIVERED
+        return tx_ns / 1e9, (tx_ns - int(ctx.t_ns)) / 1e9, 0.0, status
 
 
 carrynet.net.mac.register_mac("test_plain_aloha", _PlainAloha())
@@ -58,11 +69,16 @@ def test_textbook_success_and_geometric_access(p, n):
 
 
 def test_compiled_equals_plain_reference():
+    # the compiled example against the MAC written again in plain Python (_PlainAloha)
     fast = simulate_network(_cfg(0.3, 4, seed=5))
     assert prepare(_cfg(0.3, 4, mac="test_plain_aloha")).compiled is False
     plain = simulate_network(_cfg(0.3, 4, seed=5, mac="test_plain_aloha"))
-    for f in ("gen_time_s", "sender", "tx_time_s", "delay_s", "status", "ts_s", "dhat_s"):
+    for f in ("gen_time_s", "sender", "status", "ts_s"):
         np.testing.assert_array_equal(getattr(fast, f), getattr(plain, f), err_msg=f)
+    # the times in seconds: ns * 1e-9 there, ns / 1e9 here, so equal to the last bit or two
+    for f in ("tx_time_s", "delay_s", "dhat_s"):
+        np.testing.assert_allclose(getattr(fast, f), getattr(plain, f), rtol=0, atol=1e-12,
+                                   err_msg=f)  # fmt: skip
 
 
 def test_airtime_is_one_slot_per_attempt():
