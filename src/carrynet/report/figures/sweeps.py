@@ -125,6 +125,9 @@ def fig_scalability(store: StoreReader) -> Figure:
             na_panel(ax, COMM_ONLY, fontsize=7)
         mark_paper(ax, paper_points(experiment="scalability", metric=m, x="n_robots",
                                     scale=scale, scenario="S2"))  # fmt: skip
+        if m == "V_ss_mean" and len(ax.containers) > 1:  # carrynet's and the paper's: decades
+            ax.set_yscale("log")
+            lab += ", log scale"
         ax.set_xlabel("team size N")
         ax.set_ylabel(lab)
         ax.set_xticks([4, 8, 12])
