@@ -18,7 +18,6 @@ from carrynet.report.figures.sweeps import SENSITIVITY_PANELS
 from carrynet.report.tables import MAIN_METRICS, fmt_ci
 
 PLANT_FIGURES = {"force_imb", "imb_boxplot", "stability", "payload_path"}
-NUMBER = r"-?\d+(?:\.\d+)?(?:e[-+]\d+)?"
 
 
 @pytest.fixture(scope="module")
@@ -67,27 +66,52 @@ def test_value_claims_carry_the_summary_interval(summary, claims):
     assert n >= 30
 
 
-def _parse(cell: str) -> tuple[float, float, float]:
-    m = re.fullmatch(rf"({NUMBER}) \[({NUMBER}), ({NUMBER})\]", cell)
-    assert m, cell
-    return float(m[1]), float(m[2]), float(m[3])
+_NUM = r"[-+]?\d+(?:\.\d+)?(?:e-?\d+)?"
+
+
+def _num(s: str) -> float:
+    return float(s)  # fixed "0.0352" or engineering "10.2e-6"
+
+
+def _parse(text: str) -> tuple[float, float]:
+    """(value, half-width) of "m ± h" or "m" (no spread: half-width 0)."""
+    m = re.fullmatch(rf"({_NUM})(?: ± ({_NUM}))?(?: \w+)?", text)
+    assert m, text
+    return _num(m[1]), _num(m[2]) if m[2] else 0.0
+
+
+def _close(got: float, want: float, half: float) -> bool:
+    # 3 significant figures of the larger of |value| and the half-width, as printed
+    return abs(got - want) <= 5e-3 * max(abs(want), half) + 1e-12
 
 
 @pytest.mark.parametrize("profile", ["nominal", "harsh"])
 def test_main_table_in_report_md_is_the_summary(reproduced, summary, profile):
+    from carrynet.report.numbers import info
+    from carrynet.report.tables import MAIN_TITLE
+
     md = (reproduced / "report.md").read_text()
-    rows = markdown_table(md, f"### Main results, {profile} profile: mean [95 % CI] over seeds")
+    rows = markdown_table(md, f"### {MAIN_TITLE.format(profile=profile)}")
     main = summary[(summary["experiment"] == "main") & (summary["profile"] == profile)]
-    assert [r["metric"] for r in rows] == [m for m in MAIN_METRICS if m in set(main["metric"])]
-    for r in rows:
+    metrics = [m for m in MAIN_METRICS if m in set(main.loc[main["n"] > 0, "metric"])]
+    assert [r["metric (unit)"] for r in rows] == [info(m).heading for m in metrics]
+    for metric, r in zip(metrics, rows, strict=True):
         assert list(r)[1:] == ["S0", "S1", "S2", "Baseline"]
+        k = info(metric).scale
         for sc in ("S0", "S1", "S2", "Baseline"):
-            x = main[(main["metric"] == r["metric"]) & (main["scenario"] == sc)].iloc[0]
-            got = _parse(r[sc])
-            want = (x["mean"], x["ci95_lo"], x["ci95_hi"])
-            for g, w in zip(got, want, strict=True):  # 3 significant digits as printed
-                assert g == pytest.approx(w, rel=5e-3, abs=1e-12), (r["metric"], sc, got, want)
-            assert got[1] <= got[0] <= got[2]
+            x = main[(main["metric"] == metric) & (main["scenario"] == sc)].iloc[0]
+            lines = r[sc].split("<br>")
+            v, h = _parse(lines[0])
+            want_h = 0.5 * (x["ci95_hi"] - x["ci95_lo"]) * k
+            assert _close(v, x["mean"] * k, want_h), (metric, sc, lines[0])
+            assert _close(h, want_h, max(abs(x["mean"] * k), want_h)), (metric, sc, lines[0])
+            diff = [ln for ln in lines if ln.startswith("Δ vs S0 ")]
+            assert bool(diff) == (sc != "S0"), (metric, sc, lines)  # S0 is the reference
+            if diff:
+                d, dh = _parse(diff[0].removeprefix("Δ vs S0 "))
+                want_dh = 0.5 * (x["diff_ci95_hi"] - x["diff_ci95_lo"]) * k
+                ref = max(abs(x["diff_mean"] * k), want_dh, 1e-9 * abs(x["mean"] * k))
+                assert abs(d - x["diff_mean"] * k) <= 5e-3 * ref + 1e-12, (metric, sc, diff)
     # the same cells differ between the profiles: the table is not one profile twice
     s0 = main[(main["metric"] == "loss_rate") & (main["scenario"] == "S0")]["mean"].iloc[0]
     other = summary[
