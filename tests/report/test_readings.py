@@ -117,15 +117,20 @@ def test_report_opens_with_the_headline_and_shows_the_readings(reproduced):
     # the store of carrynet.reproduce (every experiment, comm-only, 20 s) with its report
     md = (reproduced / "report.md").read_text()
     heads = [line for line in md.splitlines() if line.startswith("## ")]
-    order = ["## What the study shows", "## Readings of the paper", "## Claims of the paper",
+    # the readings come after the claims they move
+    order = ["## What the study shows", "## Claims of the paper", "## Readings of the paper",
              "## Figures", "## Tables"]  # fmt: skip
     assert [h for h in heads if h in order] == order
-    head = md[: md.index("## Readings of the paper")]
-    assert "### Main results, nominal profile" in head and "### J_combined and loss rate" in head
+    head = md[: md.index("## Claims of the paper")]
+    assert "### Main results, nominal channel" in head and "**J_combined and loss rate**" in head
     # reproduce ran the registered override reading into its sub-store; the report shows it
     assert (reading_dir(reproduced, "handover_per_robot") / "summary.parquet").is_file()
-    sec = md[md.index("### handover_per_robot") : md.index("## Claims of the paper")]
+    readings = md[md.index("## Readings of the paper") : md.index("## Figures")]
+    sec = readings[readings.index("Reading handover_per_robot:") :]
     assert "not run" not in sec and "claims; as implemented:" in sec
+    # a plain title, not the reading's id
+    assert "### S2's sampling controller state" in readings
     # V needs the plant: the received-state reading says why it is not available
-    v = md[md.index("### received_state_v") : md.index("### handover_per_robot")]
+    v = readings[readings.index("Reading received_state_v:") : readings.index(
+        "Reading handover_per_robot:")]  # fmt: skip
     assert "not available" in v and "comm-only" in v

@@ -222,8 +222,8 @@ def short_reason(reason: str, cause: str) -> str:
     c = load_causes().get(cause) if cause else None
     if c is None:
         return reason
-    return reason.replace(c.text.removeprefix("known: "), f"[{c.title}]").replace(
-        c.text, f"[{c.title}]"
+    return reason.replace(c.text, f"[{c.title}]").replace(
+        c.text.removeprefix("known: "), f"[{c.title}]"
     )
 
 
