@@ -20,6 +20,7 @@ from carrynet.cosim import Plants, cosimulate, summarize, trace_columns
 from carrynet.errors import ConfigError
 from carrynet.net.episode import check_comm_only
 from carrynet.net.packets import PacketLog
+from carrynet.profiles import REPLACED as REPLACED_PROFILES
 from carrynet.scenarios import apply_run_options, scenario_config
 
 
@@ -61,10 +62,29 @@ def run_config(
         "comm_only": comm_only,
         "carrynet_version": __version__,
     }
+    provenance = part_provenance(cfg)
+    if provenance:  # a user's part: every result names it (and what it replaced)
+        summary["plugin_parts"] = provenance
     summary.update(summarize(cfg, res))
     trace = pd.DataFrame(trace_columns(cfg, res))
     summary["wall_s"] = time.perf_counter() - wall0
     return RunResult(config=cfg, summary=summary, log=res.log, trace=trace)
+
+
+def part_provenance(cfg: RunConfig) -> str:
+    """The parts of ``cfg`` that come from plugins, with their content hash and what they
+    replaced, ``"; "``-separated (``"mac tdma: plugin evil.py (sha256 ...), replacing the
+    built-in"``); empty when every part is carrynet's own."""
+    sections = (("mac", cfg.mac), ("loss", cfg.channel), ("sampling", cfg.sampling),
+                ("leadership", cfg.leadership))  # fmt: skip
+    out = []
+    for kind, section in sections:
+        part = section.part
+        if part.provenance is not None:
+            out.append(f"{kind} {part.name}: {part.provenance}")
+    if cfg.channel.profile in REPLACED_PROFILES:
+        out.append(f"profile {cfg.channel.profile}: replaced by a plugin")
+    return "; ".join(out)
 
 
 def run(

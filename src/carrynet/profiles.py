@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass
 
 from carrynet.errors import ConfigError
+from carrynet.names import check_name, name_problem
 
 
 @dataclass(frozen=True)
@@ -42,6 +43,8 @@ class Phase:
             raise ConfigError(
                 f"channel.phases.extra_loss={self.extra_loss} is out of range: allowed [0, 1]"
             )
+        if isinstance(self.name, str) and self.name and name_problem(self.name):
+            raise ConfigError(f"channel.phases.name={self.name!r} {name_problem(self.name)}")
 
 
 PROFILES: dict[str, tuple[Phase, ...]] = {
@@ -58,10 +61,27 @@ PROFILES: dict[str, tuple[Phase, ...]] = {
 }
 
 
-def register_profile(name: str, phases: list[Phase] | tuple[Phase, ...]) -> None:
-    """Make ``name`` usable as ``channel.profile`` (for example ``--profile name``)."""
+#: Profiles a plugin replaced (``register_profile(..., replace=True)``); results say so.
+REPLACED: set[str] = set()
+
+
+def register_profile(
+    name: str, phases: list[Phase] | tuple[Phase, ...], *, replace: bool = False
+) -> None:
+    """Make ``name`` usable as ``channel.profile`` (for example ``--profile name``). A name
+    already registered is refused unless ``replace`` (then every result records it)."""
+    check_name(name, "channel profile")
     if not phases:
-        raise ValueError("a profile needs at least one phase")
+        raise ConfigError(f"channel profile {name!r} needs at least one phase")
+    if not all(isinstance(p, Phase) for p in phases):
+        raise ConfigError(f"channel profile {name!r}: every phase must be a Phase")
+    if name in PROFILES and tuple(phases) != PROFILES[name]:
+        if not replace:
+            raise ConfigError(
+                f"channel profile {name!r} is already registered; register yours under another "
+                "name, or say register_profile(..., replace=True) to replace it"
+            )
+        REPLACED.add(name)
     PROFILES[name] = tuple(phases)
 
 

@@ -27,7 +27,7 @@ from carrynet._version import __version__
 from carrynet.cli import analyze, report, run, study, verify
 from carrynet.cli.common import say
 from carrynet.errors import CarrynetError, ConfigError, SimulationError
-from carrynet.plugins import load_entry_points
+from carrynet.plugins import enable_entry_points
 
 app = typer.Typer(
     name="carrynet",
@@ -161,13 +161,15 @@ def _command() -> Any:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point: loads the ``carrynet.plugins`` entry points of installed packages, then
-    runs the command. Every exception ends as one line on stderr and an exit status: 2 for a
-    usage or configuration mistake, 1 for a failed run or an unexpected error (its traceback
-    is written to a log file named in the line), 130 on interrupt. Never a traceback."""
+    """Entry point: runs the command, with the ``carrynet.plugins`` entry points of installed
+    packages loaded lazily (at the first lookup of a part: never for ``--help``,
+    ``--version``, ``verify`` or ``report``). Every exception ends as one line on stderr and
+    an exit status: 2 for a usage or configuration mistake, 1 for a failed run or an
+    unexpected error (its traceback is written to a log file named in the line), 130 on
+    interrupt. Never a traceback."""
     args = list(sys.argv[1:] if argv is None else argv)
     try:
-        load_entry_points()
+        enable_entry_points()
         rc = _command()(args=args, prog_name="carrynet", standalone_mode=False)
     except typer.Exit as exc:
         return exc.exit_code

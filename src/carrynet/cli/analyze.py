@@ -19,6 +19,7 @@ from carrynet.cli.common import (
     RobotsOpt,
     SetOpt,
     check_output_file,
+    stdout_to_stderr,
     use_plugins,
 )
 from carrynet.cli.run import resolve, write_json
@@ -108,10 +109,11 @@ def analyze_cmd(
 
     Example: carrynet analyze S0 --profile harsh --json s0.json
     """
-    use_plugins(plugins)
-    cfg = resolve(scenario, profile, robots, None, sets, config)
-    check_output_file(json_out, "--json", dash_ok=True)
-    res = analyze(cfg)
+    with stdout_to_stderr(json_out == "-"):  # a plugin's prints never reach --json -
+        use_plugins(plugins)
+        cfg = resolve(scenario, profile, robots, None, sets, config)
+        check_output_file(json_out, "--json", dash_ok=True)
+        res = analyze(cfg)
     if json_out is not None:
         write_json(_clean(res.to_dict()), json_out)
     if json_out != "-":

@@ -5,10 +5,14 @@ Usage errors are not handled here: they raise and :func:`carrynet.cli.main` maps
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import importlib.util
 import math
 import os
 import re
+import sys
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated, Any, NoReturn
 
@@ -174,6 +178,31 @@ PluginOpt = Annotated[
         help="Load your parts from a module or a .py file (repeatable); see docs/extending.md.",
     ),
 ]
+
+
+@contextlib.contextmanager
+def stdout_to_stderr(active: bool) -> Iterator[None]:
+    """While ``active`` (``--json -``), whatever is written to stdout goes to stderr: Python's
+    ``sys.stdout`` and file descriptor 1 (a plugin's prints, numba's included), so that only
+    the JSON written after the block reaches stdout."""
+    if not active:
+        yield
+        return
+    sys.stdout.flush()
+    try:
+        saved = os.dup(1)
+        os.dup2(2, 1)
+    except OSError:  # no file descriptor 1 (an embedding host): Python's stdout only
+        saved = None
+    try:
+        with contextlib.redirect_stdout(sys.stderr):
+            yield
+    finally:
+        if saved is not None:
+            with contextlib.suppress(Exception):
+                ctypes.CDLL(None).fflush(None)  # C stdio buffers of fd 1 go to stderr too
+            os.dup2(saved, 1)
+            os.close(saved)
 
 
 def use_plugins(plugins: list[str] | None) -> tuple[str, ...]:

@@ -27,6 +27,7 @@ from carrynet.cli.common import (
     check_output_file,
     err,
     parse_sets,
+    stdout_to_stderr,
     use_plugins,
 )
 from carrynet.config import RunConfig
@@ -110,16 +111,17 @@ def run(
 
     Example: carrynet run S2 --profile harsh --robots 8 --seed 2 --json s2.json
     """
-    use_plugins(plugins)
-    cfg = resolve(scenario, profile, robots, seed, sets, config)
-    check_comm_only(cfg, comm_only)
-    # every output is checked before the run, so that a bad path does not cost the run
-    check_output_file(json_out, "--json", dash_ok=True)
-    check_output_file(trace, "--trace")
-    check_output_file(packets, "--packets")
-    spinner = err.status(f"running {scenario}", spinner="dots")
-    with spinner if err.is_terminal else contextlib.nullcontext():
-        res = run_config(cfg, comm_only=comm_only)
+    with stdout_to_stderr(json_out == "-"):  # a plugin's prints never reach --json -
+        use_plugins(plugins)
+        cfg = resolve(scenario, profile, robots, seed, sets, config)
+        check_comm_only(cfg, comm_only)
+        # every output is checked before the run, so that a bad path does not cost the run
+        check_output_file(json_out, "--json", dash_ok=True)
+        check_output_file(trace, "--trace")
+        check_output_file(packets, "--packets")
+        spinner = err.status(f"running {scenario}", spinner="dots")
+        with spinner if err.is_terminal else contextlib.nullcontext():
+            res = run_config(cfg, comm_only=comm_only)
     if trace is not None:
         res.trace.to_parquet(trace, index=False)
     if packets is not None:

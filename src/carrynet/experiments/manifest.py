@@ -101,10 +101,36 @@ def binding_differences(old: dict[str, Any] | None, new: dict[str, Any]) -> list
     if plant and old.get("mujoco_version") != new["mujoco_version"]:
         out.append(f"MuJoCo {old.get('mujoco_version')} -> {new['mujoco_version']}")
     for k in sorted(set(o_opts) | set(n_opts)):
-        if o_opts.get(k) != n_opts.get(k):
+        if k == "plugins" and o_opts.get(k) != n_opts.get(k):
+            out += plugin_differences(o_opts.get(k) or [], n_opts.get(k) or [])
+        elif o_opts.get(k) != n_opts.get(k):
             out.append(f"{k} {_short(o_opts.get(k))} -> {_short(n_opts.get(k))}")
     if not out and old.get("plan_sha256") != new["plan_sha256"]:
         out.append("the planned runs (experiment definitions) differ")
+    return out
+
+
+def _plugin_key(p: Any) -> tuple[str, str | None]:
+    """(label, sha256) of one entry of a binding's ``plugins`` (a path before 0.3: no hash)."""
+    if isinstance(p, dict):
+        return str(p.get("plugin")), p.get("sha256")
+    return str(p), None
+
+
+def plugin_differences(old: list[Any], new: list[Any]) -> list[str]:
+    """What differs between two bindings' plugins, one phrase each: a plugin whose files
+    changed (by sha256, whatever its path), one added, one removed."""
+    o = dict(_plugin_key(p) for p in old)
+    n = dict(_plugin_key(p) for p in new)
+    out = []
+    for name in [*o, *(k for k in n if k not in o)]:
+        if name not in n:
+            out.append(f"plugin {name} no longer loaded")
+        elif name not in o:
+            out.append(f"plugin {name} added")
+        elif o[name] != n[name]:
+            old_sha = (o[name] or "unrecorded")[:12]
+            out.append(f"plugin {name} changed (sha256 {old_sha} -> {(n[name] or '?')[:12]})")
     return out
 
 

@@ -48,6 +48,7 @@ from carrynet.experiments.manifest import (
 from carrynet.experiments.readings import plans as reading_plans
 from carrynet.experiments.studies import get_study
 from carrynet.net.episode import check_comm_only
+from carrynet.plugins import identities as plugin_identities
 from carrynet.store.integrity import Quarantine
 from carrynet.store.layout import Layout, run_key
 from carrynet.store.readings import Reading
@@ -197,7 +198,7 @@ def run_study(
             "seeds": seeds,
             "comm_only": comm_only,
             "overrides": overrides or {},
-            "plugins": list(plugins),
+            "plugins": plugin_identities(plugins),  # their content, not their paths
             **(manifest_extra or {}),
         },
         plan_sha256(rows),

@@ -39,13 +39,14 @@ LeaderPolicy = Callable[[int, int, LeadershipConfig, np.random.Generator], np.nd
 
 
 def register_leadership(
-    name: str, params: type[Params] | None = None
+    name: str, params: type[Params] | None = None, *, replace: bool = False
 ) -> Callable[[LeaderPolicy], LeaderPolicy]:
     """Decorator: make a policy function available as ``leadership.policy = name``, with its
-    parameter dataclass ``params`` (none by default) as ``[leadership.params]``."""
+    parameter dataclass ``params`` (none by default) as ``[leadership.params]``; ``replace``:
+    see :func:`carrynet.net.mac.register_mac`."""
 
     def deco(fn: LeaderPolicy) -> LeaderPolicy:
-        registry("leadership").register(name, fn, params)
+        registry("leadership").register(name, fn, params, replace=replace)
         return fn
 
     return deco
@@ -141,10 +142,11 @@ class DynamicBase:
         return int(fn(t_s, leader, airtime_s, window_start_s, window_end_s, state, consts))
 
 
-def register_dynamic_leadership(name: str, policy: Any) -> Part:
+def register_dynamic_leadership(name: str, policy: Any, *, replace: bool = False) -> Part:
     """Make ``policy`` (an object with the :class:`DynamicLeadership` methods, usually derived
-    from :class:`DynamicBase`) available as ``leadership.policy = name``."""
-    return registry("leadership").register(name, policy)
+    from :class:`DynamicBase`) available as ``leadership.policy = name``; ``replace``: see
+    :func:`carrynet.net.mac.register_mac`."""
+    return registry("leadership").register(name, policy, replace=replace)
 
 
 def is_dynamic(part: Part) -> bool:

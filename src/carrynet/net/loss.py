@@ -153,9 +153,10 @@ class GilbertElliott(LossBase):
             )
 
 
-def register_loss(name: str, model: Any) -> Part:
-    """Make ``model`` available as ``channel.loss_model = name``."""
-    return registry("loss").register(name, model)
+def register_loss(name: str, model: Any, *, replace: bool = False) -> Part:
+    """Make ``model`` available as ``channel.loss_model = name``; ``replace``: see
+    :func:`carrynet.net.mac.register_mac`."""
+    return registry("loss").register(name, model, replace=replace)
 
 
 register_loss("bernoulli", Bernoulli())

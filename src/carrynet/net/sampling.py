@@ -266,10 +266,11 @@ class DelayAwareFFPI(SamplingBase):
         return np.array([t0, 0.0, t0])
 
 
-def register_sampling(name: str, policy: Any) -> Part:
+def register_sampling(name: str, policy: Any, *, replace: bool = False) -> Part:
     """Make ``policy`` (an object with the :class:`SamplingPolicy` methods, usually derived
-    from :class:`SamplingBase`) available as ``sampling.policy = name``."""
-    return registry("sampling").register(name, policy)
+    from :class:`SamplingBase`) available as ``sampling.policy = name``; ``replace``: see
+    :func:`carrynet.net.mac.register_mac`."""
+    return registry("sampling").register(name, policy, replace=replace)
 
 
 register_sampling("fixed", FixedPeriod())

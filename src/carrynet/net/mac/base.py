@@ -22,6 +22,7 @@ from typing import Any, ClassVar, NamedTuple, Protocol, runtime_checkable
 import numpy as np
 
 from carrynet.config import RunConfig
+from carrynet.errors import ConfigError
 from carrynet.net.compiled import NoConstants, python_form
 from carrynet.net.packets import DROPPED, PacketLog, TxContext
 from carrynet.params import NoParams, Params
@@ -104,13 +105,14 @@ def packet_airtime_s(
     return np.bincount(log.sender[sel], minlength=n_robots).astype(np.float64) * per_packet_s
 
 
-def register_mac(name: str, mac: Any) -> Part:
+def register_mac(name: str, mac: Any, *, replace: bool = False) -> Part:
     """Make ``mac`` (an object with the :class:`Mac` methods) available as
-    ``mac.name = name``; its ``Params`` become ``[mac.params]``."""
+    ``mac.name = name``; its ``Params`` become ``[mac.params]``. A name already registered
+    is refused unless ``replace`` (a built-in MAC only; :mod:`carrynet.parts`)."""
     missing = [
         m for m in ("constants", "draws", "transmit", "independent_loss", "airtime_s")
         if not callable(getattr(mac, m, None))
     ]  # fmt: skip
     if missing:
-        raise TypeError(f"MAC {name!r} lacks {', '.join(missing)} (derive from MacBase)")
-    return registry("mac").register(name, mac)
+        raise ConfigError(f"MAC {name!r} lacks {', '.join(missing)} (derive from MacBase)")
+    return registry("mac").register(name, mac, replace=replace)
