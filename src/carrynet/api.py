@@ -8,10 +8,12 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from carrynet._version import __version__
@@ -44,12 +46,30 @@ class RunResult:
         return pd.DataFrame([self.summary])
 
 
+def check_call(what: str, overrides: Any = None, comm_only: Any = False) -> None:
+    """The Python API's own arguments: ``overrides`` a mapping (or None) of dotted keys,
+    ``comm_only`` a bool; else a one-line :class:`ConfigError` naming ``what``, before any
+    work (``comm_only="no"`` would otherwise be true, a list of overrides an internal error)."""
+    if overrides is not None and not isinstance(overrides, Mapping):
+        raise ConfigError(
+            f"{what}: overrides must be a mapping of dotted keys to values, like "
+            f"{{'channel.p_loss': 0.1}}, got {type(overrides).__name__}"
+        )
+    if overrides is not None and not all(isinstance(k, str) for k in overrides):
+        raise ConfigError(f"{what}: the keys of overrides must be strings (dotted settings)")
+    if not isinstance(comm_only, (bool, np.bool_)):
+        raise ConfigError(f"{what}: comm_only must be True or False, got {comm_only!r}")
+
+
 def run_config(
     cfg: RunConfig, *, comm_only: bool = False, plants: Plants | None = None
 ) -> RunResult:
     """Run one fully resolved configuration. ``plants`` keeps compiled plants for reuse
     across calls (hold one :class:`~carrynet.cosim.Plants` per worker); without it each call
     compiles its own."""
+    check_call("carrynet.run_config", None, comm_only)
+    if not isinstance(cfg, RunConfig):
+        raise ConfigError(f"carrynet.run_config: cfg must be a RunConfig, got {type(cfg).__name__}")
     check_comm_only(cfg, comm_only)
     wall0 = time.perf_counter()
     res = cosimulate(cfg, comm_only=comm_only, plants=plants)
@@ -101,6 +121,7 @@ def run(
     """Run a named scenario (or a :class:`RunConfig`) once. ``profile``, ``n_robots`` and
     ``seed`` apply to a :class:`RunConfig` too (before ``overrides``); ``config_file`` only
     to a named scenario."""
+    check_call("carrynet.run", overrides, comm_only)
     if isinstance(scenario, RunConfig):
         if config_file is not None:
             raise ConfigError(

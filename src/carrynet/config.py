@@ -19,6 +19,7 @@ import tomli_w
 
 from carrynet import parts
 from carrynet.errors import ConfigError
+from carrynet.limits import check_sizes
 from carrynet.params import Params, check_value, coerce, did_you_mean
 from carrynet.params import param as _f
 from carrynet.profiles import PROFILES, Phase, profile_phases
@@ -277,6 +278,11 @@ class RunConfig:
                 f"leadership.static_leader={self.leadership.static_leader} must be "
                 f"below n_robots={self.n_robots}"
             )
+        check_sizes(self)
+        for section in (self.mac, self.channel, self.sampling, self.leadership):
+            check = getattr(section.part.impl, "check_config", None)
+            if check is not None:  # a part's own rules on the whole configuration
+                check(getattr(section, parts.CONFIG_KEYS[section._kind][2]), self)
 
     # ---- derived values -------------------------------------------------------------------
     @property

@@ -26,6 +26,7 @@ from typing import Any
 
 from carrynet.config import RunConfig
 from carrynet.errors import ConfigError
+from carrynet.names import check_name
 from carrynet.scenarios import scenario_config
 
 
@@ -67,6 +68,9 @@ class Experiment:
     name: str
     description: str
     cells: tuple[Cell, ...] = field(default_factory=tuple)
+
+    def __post_init__(self) -> None:
+        check_name(self.name, "experiment")
 
     def cell(self, name: str) -> Cell:
         for c in self.cells:
@@ -223,6 +227,8 @@ def grid_experiment(
     keys = list(grid)
     for k in keys:
         _check_axis(k, grid[k])
+        if k in (base_overrides or {}):  # the grid's values would silently replace it
+            raise ConfigError(f"{k} is given by --set and by --grid; give it once")
     combos = list(itertools.product(*(grid[k] for k in keys)))
     base = tuple((base_overrides or {}).items())
     cells = []

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from carrynet.config import HANDOVER_MODES
 from carrynet.errors import ConfigError
 from carrynet.experiments.definitions import Cell, Experiment, grid_experiment
+from carrynet.names import check_name
 
 BURSTS = (1.0, 2.0, 5.0, 10.0)
 HANDOVER_FRAMES = (0, 1, 2, 5)
@@ -47,6 +48,9 @@ class Study:
     description: str
     experiments: Callable[[], list[Experiment]]
     plant: bool
+
+    def __post_init__(self) -> None:
+        check_name(self.name, "study")
 
 
 def _burst() -> list[Experiment]:

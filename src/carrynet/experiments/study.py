@@ -26,6 +26,7 @@ from typing import Any, Protocol
 
 import pandas as pd
 
+from carrynet.api import check_call
 from carrynet.config import MissionConfig
 from carrynet.errors import ConfigError
 from carrynet.experiments.definitions import (
@@ -189,6 +190,7 @@ def run_study(
     resolve. ``adopt_from``: another store whose verified runs of this plan are taken (hard
     links, :meth:`StoreWriter.adopt_run`) instead of run again, once the store is checked.
     """
+    check_call("run_study", overrides, comm_only)
     keeps_trace(traces, {})  # an unknown policy is refused before anything is written
     rows = plan(experiments, seeds, comm_only=comm_only, overrides=overrides)
     store = StoreWriter(out_dir)

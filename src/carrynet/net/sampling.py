@@ -34,6 +34,7 @@ import numpy as np
 from numba import njit
 
 from carrynet.config import RunConfig
+from carrynet.errors import ConfigError
 from carrynet.net.channel import QUEUE_MODELS
 from carrynet.net.compiled import NoConstants, python_form
 from carrynet.params import NoParams, Params, param
@@ -241,6 +242,27 @@ class DelayAwareFFPI(SamplingBase):
     def min_period_s(self, params: FfpiParams, cfg: RunConfig) -> float:
         s = cfg.sampling
         return min(s.t_fixed_s, align_period_s(s.t_min_s, cfg.frame.slot_s, s.t_min_s, s.t_max_s))
+
+    def check_config(self, params: FfpiParams, cfg: RunConfig) -> None:
+        """Every period it applies lies in ``[T_min, T_max]``: the bounds hold a whole number
+        of slots (its periods are slot multiples, [A11]; otherwise the rounding would leave
+        them, 0.048 or 0.052 s for bounds 0.05..0.05 with 4 ms slots) and the first period
+        ``T_fixed`` lies inside them. Refused in one line otherwise."""
+        s, slot = cfg.sampling, cfg.frame.slot_s
+        k = max(1, math.ceil(s.t_min_s / slot - 1e-9))
+        if k * slot > s.t_max_s + 1e-12:
+            raise ConfigError(
+                f"sampling.t_min_s={s.t_min_s:g} .. sampling.t_max_s={s.t_max_s:g} holds no "
+                f"multiple of frame.slot_s={slot:g} (sampling policy 'delay_aware' applies "
+                f"whole slots): widen the bounds to include one, e.g. {k * slot:g} or "
+                f"{(k - 1) * slot:g}"
+            )
+        if not s.t_min_s <= s.t_fixed_s <= s.t_max_s:
+            raise ConfigError(
+                f"sampling.t_fixed_s={s.t_fixed_s:g}, the first period of sampling policy "
+                f"'delay_aware', is outside sampling.t_min_s={s.t_min_s:g} .. "
+                f"sampling.t_max_s={s.t_max_s:g}"
+            )
 
     def constants(self, params: FfpiParams, cfg: RunConfig) -> FfpiConsts:
         s, q = cfg.sampling, QUEUE_MODELS[cfg.channel.queue_model]

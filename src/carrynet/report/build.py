@@ -142,11 +142,11 @@ def _markdown(figs, tabs, claims, meta, root: Path) -> str:
     lines = [
         "# carrynet report",
         "",
-        f"Store `{meta['store']}` · carrynet {meta['version']} · {meta['n_runs']} runs · "
-        f"{'with' if meta['plant'] else 'without'} plant · built in "
+        f"Store {tables.md_code(meta['store'])} · carrynet {tables.md_text(meta['version'])} · "
+        f"{meta['n_runs']} runs · {'with' if meta['plant'] else 'without'} plant · built in "
         f"{meta['built_s']:.1f} s",
         "",
-        versions_line(meta["manifest"]),
+        tables.md_text(versions_line(meta["manifest"])),
         "",
         "## What the study shows",
         "",
@@ -197,9 +197,10 @@ def _readings_markdown(results: list[ReadingResult]) -> list[str]:
     lines = ["## Readings of the paper", "", READINGS_INTRO, ""]
     for r in results:
         rd = r.reading
-        lines += [f"### {rd.name}: {rd.summary}", "", f"> {rd.sentence} ({rd.where})", ""]
+        lines += [f"### {tables.md_text(rd.name)}: {tables.md_text(rd.summary)}", "",
+                  f"> {tables.md_text(rd.sentence)} ({tables.md_text(rd.where)})", ""]  # fmt: skip
         if r.status:
-            lines += [f"*{r.status}*", ""]
+            lines += [f"*{tables.md_text(r.status)}*", ""]
             continue
         lines += [r.counts + ".", ""]
         if r.moved.empty:
@@ -215,7 +216,7 @@ def _studies_markdown(meta: dict[str, Any], root: Path) -> list[str]:
     if not meta["findings"] and not meta["studies"]:
         return []
     lines = ["## Studies beyond the paper", ""]
-    lines += [f"- **{name}.** {text}" for name, text in meta["findings"]]
+    lines += [f"- **{tables.md_text(n)}.** {tables.md_text(t)}" for n, t in meta["findings"]]
     lines.append("")
     for f in meta["studies"]:
         spec = f["spec"]

@@ -7,7 +7,9 @@ and the paper's claims against carrynet.
 
 from __future__ import annotations
 
+import html
 import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -58,14 +60,31 @@ def fmt_ci(m: float, lo: float, hi: float, digits: int = 3) -> str:
     return f"{f.format(m)} [{f.format(lo)}, {f.format(hi)}]"
 
 
+def md_text(text: Any) -> str:
+    """``text`` safe in Markdown prose: HTML escaped as report.html escapes it (``<script>``
+    shows as text, never runs), on one line."""
+    return html.escape(str(text), quote=False).replace("\n", " ")
+
+
+def md_code(text: Any) -> str:
+    """``text`` as a Markdown code span that holds it whatever it contains: fenced by more
+    backticks than its longest run of them, padded when it starts or ends with one."""
+    s = str(text).replace("\n", " ")
+    longest = max((len(r) for r in re.findall("`+", s)), default=0)
+    fence = "`" * (longest + 1)
+    pad = " " if s.startswith("`") or s.endswith("`") or not s.strip(" ") else ""
+    return f"{fence}{pad}{s}{pad}{fence}"
+
+
 def to_markdown(df: pd.DataFrame) -> str:
-    """A GitHub-flavoured Markdown table (no extra dependency)."""
-    cols = [str(c) for c in df.columns]
+    """A GitHub-flavoured Markdown table (no extra dependency); cells escaped by
+    :func:`md_text` (and ``|``)."""
+    cols = [md_text(c) for c in df.columns]
 
     def cell(v: Any) -> str:
         if isinstance(v, float):
             v = "-" if math.isnan(v) else f"{v:.4g}"
-        return str(v).replace("|", "\\|").replace("\n", " ")
+        return md_text(v).replace("|", "\\|")
 
     lines = ["| " + " | ".join(cols) + " |", "|" + "|".join("---" for _ in cols) + "|"]
     lines += ["| " + " | ".join(cell(v) for v in row) + " |" for row in df.itertuples(index=False)]

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from carrynet.errors import ConfigError
+from carrynet.names import check_name
 
 READINGS_DIR = "readings"
 
@@ -47,6 +48,7 @@ class Reading:
     scenarios: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
+        check_name(self.name, "reading")  # readings/<name>/ is a directory of the store
         if bool(self.columns) == bool(self.overrides):
             raise ConfigError(f"reading {self.name!r}: give either columns or overrides")
         if self.overrides and not self.experiments:
@@ -84,8 +86,9 @@ def readings() -> tuple[Reading, ...]:
 
 
 def reading_dir(root: str | Path, name: str) -> Path:
-    """The sub-store of override reading ``name`` in the store at ``root``."""
-    return Path(root) / READINGS_DIR / name
+    """The sub-store of override reading ``name`` in the store at ``root`` (a name that
+    could leave ``root/readings/`` is a ConfigError)."""
+    return Path(root) / READINGS_DIR / check_name(name, "reading")
 
 
 # ---- the readings the paper's text supports ----------------------------------------------------
