@@ -9,6 +9,7 @@ Plain Python (``compiled = None``), so it runs in carrynet's reference event loo
 """
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -23,6 +24,14 @@ class AimdParams(Params):
     backoff: float = param(1.5, 1.0, None, doc="period multiplier when over target")
 
 
+class AimdConsts(NamedTuple):
+    target_s: float
+    backoff: float
+    slot_s: float
+    t_min_s: float
+    t_max_s: float
+
+
 class AIMD(SamplingBase):
     """Every K frames: back off (T_s x backoff) when the network's delay estimate exceeds
     the target, else speed up by one slot; bounded by [T_min, T_max]."""
@@ -34,7 +43,7 @@ class AIMD(SamplingBase):
 
     def constants(self, params, cfg):
         s = cfg.sampling
-        return (params.target_s, params.backoff, cfg.frame.slot_s, s.t_min_s, s.t_max_s)
+        return AimdConsts(params.target_s, params.backoff, cfg.frame.slot_s, s.t_min_s, s.t_max_s)
 
     def tick(self, t_s, dhat_s, state, consts, plant=None):
         target, backoff, slot, t_min, t_max = consts

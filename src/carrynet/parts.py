@@ -160,9 +160,16 @@ class Registry:
             params._owner = f"{what} {name!r}"
         compiled = getattr(impl, "compiled", None) is not None
         part = Part(self.kind, name, params, impl, compiled, origin, replaced)
-        for check in _CHECKS:
-            check(part)
-        self._parts[name] = part
+        self._parts[name] = part  # registered first: the checks resolve a config naming it
+        try:
+            for check in _CHECKS:
+                check(part)
+        except BaseException:
+            if old is None:
+                del self._parts[name]
+            else:
+                self._parts[name] = old
+            raise
         return part
 
     def get(self, name: str) -> Part:

@@ -6,5 +6,11 @@ register theirs in, :mod:`carrynet.parts`).
 """
 
 import carrynet.net.oracle  # noqa: F401  (registers the oracle policy: needs carrynet.analysis)
-from carrynet.net import event, leadership, loss, sampling  # noqa: F401  (registers built-ins)
+from carrynet.net import (  # noqa: F401  (registers built-ins)
+    checkpart,  # noqa: F401, E402  (checks users' parts as they register)
+    event,
+    leadership,
+    loss,
+    sampling,
+)
 from carrynet.net.mac import csma, negotiated, tdma  # noqa: F401  (registers built-ins)

@@ -18,6 +18,7 @@ from carrynet.net.channel import PhaseTable
 from carrynet.net.leadership import is_dynamic, leader_schedule
 from carrynet.net.mac.tdma import to_ns
 from carrynet.net.packets import ChannelDraws
+from carrynet.net.rules import check_constants
 from carrynet.params import Params
 from carrynet.parts import Part, lookup
 from carrynet.rng import stream
@@ -115,13 +116,15 @@ def prepare(cfg: RunConfig) -> Episode:
 
     def part_run(part: Part, params: Params, with_state: bool) -> PartRun:
         impl = part.impl
+        consts = impl.constants(params, cfg)
+        check_constants(part, consts)  # a plain tuple: a ConfigError naming the rule
         state = impl.initial_state(params, cfg) if with_state else np.zeros(1)
         draws = impl.draws(params, cfg, capacity) if hasattr(impl, "draws") else None
         draws = np.zeros((capacity, 0)) if draws is None else draws
         return PartRun(
             part=part,
             params=params,
-            consts=impl.constants(params, cfg),
+            consts=consts,
             state=np.ascontiguousarray(state, dtype=np.float64),
             draws=np.ascontiguousarray(draws, dtype=np.float64),
         )
