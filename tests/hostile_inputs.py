@@ -231,14 +231,107 @@ for o in [
 ]:
     add(*o)
 
+
+# ==== plugins, registration, settings that fail late, names that become paths (issue 19,
+# items 3, 4, 6 and 8; branch "plugins"). Each case carries its class in PLUGIN_CLASS. ======
+_MAC = (
+    "from typing import NamedTuple\nfrom numba import njit\n"
+    "from carrynet.net.mac import MacBase, register_mac\n"
+    "from carrynet.net.packets import DELIVERED\n"
+    "class C(NamedTuple):\n    d: float\n"
+    "@njit\ndef tx(ctx, c, draws):\n    return ctx.t_ns * 1e-9, 0.0, c.d, DELIVERED\n"
+)
+_LEAD = "from carrynet.net.leadership import register_leadership\n"
+_READING = (
+    "from carrynet.store.readings import Reading, register_reading\n"
+    "register_reading(Reading({name!r}, 's', 'w', 'x', overrides=(('seed', 1),), "
+    "experiments=('main',)))\n"
+)
+F.update(
+    {
+        "dup_tdma.py": "from carrynet.net.mac import MacBase, register_mac\n"
+        "register_mac('tdma', MacBase())\n",
+        "twice_a.py": _LEAD + "@register_leadership('twice')\ndef a(n, r, c, g):\n    return 0\n",
+        "twice_b.py": _LEAD + "@register_leadership('twice')\ndef b(n, r, c, g):\n    return 1\n",
+        "tuple_consts.py": _MAC + "class M(MacBase):\n    compiled = tx\n"
+        "    def constants(self, params, cfg):\n        return (0.001,)\n"
+        "register_mac('tuple_mac', M())\n",
+        "not_njit.py": _MAC + "class M(MacBase):\n    compiled = tx.py_func\n"
+        "    def constants(self, params, cfg):\n        return C(0.0)\n"
+        "register_mac('nj_mac', M())\n",
+        "exit3.py": "import sys\nsys.exit(3)\n",
+        "exit0.py": "raise SystemExit(0)\n",
+        "kbint.py": "raise KeyboardInterrupt\n",
+        "slash_part.py": _LEAD + "register_leadership('a/b')(print)\n",
+        "dots_part.py": _LEAD + "register_leadership('..')(print)\n",
+        "slash_profile.py": "from carrynet.profiles import Phase, register_profile\n"
+        "register_profile('../p', [Phase(0.0, 0.0, 0.0, 0.0, 0.0)])\n",
+        "dup_profile.py": "from carrynet.profiles import Phase, register_profile\n"
+        "register_profile('nominal', [Phase(0.0, 0.0, 0.0, 0.0, 0.0)])\n",
+        "up_reading.py": _READING.format(name="../../../X"),
+        "abs_reading.py": _READING.format(name="/tmp/carrynet_abs_reading"),
+        "no_parts.py": "X = 1\n",
+        "phase_sep.toml": "[[channel.phases]]\nstart_s=0.0\n" + ZERO + "name='../x'\n",
+    }
+)
+PLUGIN_CLASS = {}
+
+
+def add_class(cls, *a):
+    PLUGIN_CLASS[len(CASES)] = cls
+    add(*a)
+
+
+for plugin_args in (
+    ["--plugin", "dup_tdma.py"],
+    ["--plugin", "twice_a.py", "--plugin", "twice_b.py"],
+    ["--plugin", "twice_b.py", "--plugin", "twice_a.py"],
+    ["--plugin", "tuple_consts.py", "--set", "mac.name=tuple_mac"],
+    ["--plugin", "not_njit.py", "--set", "mac.name=nj_mac"],
+    ["--plugin", "exit3.py"],
+    ["--plugin", "exit0.py"],
+    ["--plugin", "kbint.py"],
+    ["--plugin", "dup_profile.py"],
+):
+    add_class("3 registration", *R, *plugin_args)
+add_class("3 registration", *G, "--plugin", "dup_tdma.py")
+for check in (["tuple_consts.py"], ["not_njit.py"], ["no_parts.py"], ["no_parts.py", "nosuch"],
+              ["nofile.py"], ["exit3.py"]):  # fmt: skip
+    add_class("4 part checker", "check-part", *check)
+for sets in (
+    ["metrics.window_end_s=250"],
+    ["metrics.window_start_s=200"],
+    ["metrics.window_end_s=-0.5"],
+    ["mission.n_segments=2", "metrics.window_end_s=120"],
+    ["mission.n_segments=100000"],
+    ["mission.segment_s=1e9"],
+    ["sim.trace_dt_s=1e-6"],
+    ["sampling.t_min_s=1e-7"],
+    ["sampling.policy=delay_aware", "sampling.t_min_s=0.05", "sampling.t_max_s=0.05"],
+    ["sampling.policy=delay_aware", "sampling.t_min_s=0.048", "sampling.t_max_s=0.048"],
+):
+    add_class("7 settings", *R, *(a for s in sets for a in ("--set", s)))
+add_class("7 settings", *G, "--horizon-s", "20", "--set", "metrics.window_end_s=120")
+add_class("7 settings", *G, "--set", "sampling.t_fixed_s=0.06")
+add_class("7 settings", "run", "S2", "--comm-only", "--set", "sampling.t_min_s=0.05",
+          "--set", "sampling.t_max_s=0.05")  # fmt: skip
+for plugin in ("up_reading.py", "abs_reading.py"):
+    add_class("10 path traversal", "reproduce", "-R", "1", "--out", "rr", "--plugin", plugin)
+for plugin in ("slash_part.py", "dots_part.py", "slash_profile.py"):
+    add_class("10 path traversal", *R, "--plugin", plugin)
+add_class("10 path traversal", *R, "--config", "phase_sep.toml")
+# ==== end of the "plugins" block =============================================================
+
 bad = {"status": 0, "lines": 0, "traceback": 0, "written": 0, "unclear": 0}
 
-for args in CASES:
+BROKEN = set()
+for idx, args in enumerate(CASES):
     try:
         o = t.cli(args, F)
-    except t.WorkStarted:
-        print("WORK STARTED", args)
+    except (t.WorkStarted, SystemExit) as exc:  # SystemExit: a plugin's sys.exit escaped
+        print("WORK STARTED" if isinstance(exc, t.WorkStarted) else "ESCAPED SystemExit", args)
         bad["status"] += 1
+        BROKEN.add(idx)
         continue
     lines = o.stderr.splitlines()
     msg = lines[-1] if lines else ""
@@ -256,5 +349,13 @@ for args in CASES:
     for k in bad:
         if any(p.startswith(k) or (k == "lines" and "lines" in p) for p in probs):
             bad[k] += 1
+    if probs:
+        BROKEN.add(idx)
     print(("!! " + ", ".join(probs) + " " if probs else "") + " ".join(args)[:70], "->", msg[:230])
 print(len(CASES), "cases;", bad)
+per_class: dict = {}
+for i, cls in PLUGIN_CLASS.items():
+    n, broken = per_class.get(cls, (0, 0))
+    per_class[cls] = (n + 1, broken + (i in BROKEN))
+for cls, (n, broken) in sorted(per_class.items(), key=lambda kv: int(kv[0].split()[0])):
+    print(f"class {cls}: {n} cases, {broken} break a promise")
