@@ -225,3 +225,25 @@ def test_a_broken_entry_point_fails_only_the_commands_that_use_parts(tmp_path, m
     status, out, err = _run(["config", "show", "S0"], capsys)
     assert status == 2 and err.count("\n") == 1 and out == ""
     assert "entry point broken_ep (no_such_ep_module_q) of group carrynet.plugins" in err
+
+
+def test_a_part_that_fails_during_the_run_is_the_plugins_error(tmp_path, capsys):
+    p = _plugin(
+        tmp_path,
+        "fails_late.py",
+        """
+        from carrynet.net.mac import MacBase, register_mac
+
+        class M(MacBase):
+            def transmit(self, ctx, consts, draws):
+                raise ZeroDivisionError("oops")
+
+        register_mac("t_fails_late", M())
+    """,
+    )
+    status, out, err = _run(
+        ["run", "S0", "--comm-only", "--plugin", p, "--set", "mac.name=t_fails_late",
+         "--set", "mission.n_segments=1"], capsys)  # fmt: skip
+    assert status == 2 and err.count("\n") == 1 and "internal error" not in err, err
+    assert "carrynet: error: plugin fails_late.py (at fails_late.py:6) failed: " in err
+    assert "ZeroDivisionError: oops" in err

@@ -37,6 +37,8 @@ ENTRY_POINT_GROUP = "carrynet.plugins"
 #: sha256 of each plugin loaded in this process: label -> hex digest, in load order.
 _LOADED: dict[str, str] = {}
 _ENTRY_POINTS_ENABLED: list[bool] = []
+#: Module name (or package prefix) of each plugin loaded -> its label, for :func:`blame`.
+_MODULES: dict[str, str] = {}
 
 
 # ---- identity: the content of a plugin, not its path ------------------------------------------
@@ -154,6 +156,7 @@ def load_plugin(spec: str) -> ModuleType:
         with _guarded(what, _origin(spec, sha)):
             module = importlib.import_module(spec)
     _LOADED.setdefault(label(spec), sha)
+    _MODULES[module.__name__] = label(spec)
     return module
 
 
@@ -179,6 +182,7 @@ def load_entry_points() -> list[str]:
                 if callable(obj) and not isinstance(obj, type):
                     obj()
             _LOADED[key] = sha
+            _MODULES[module] = key
         names.append(ep.name)
     return names
 
@@ -193,3 +197,19 @@ def enable_entry_points() -> None:
 
 def _load_entry_points_hook() -> None:
     load_entry_points()
+
+
+def blame(exc: BaseException) -> str | None:
+    """``"plugin x.py (at x.py:12)"`` when the innermost frame of ``exc``'s traceback that
+    belongs to a loaded plugin's module (or its package) exists: the failure is the plugin's,
+    not carrynet's. None otherwise."""
+    found = None
+    tb = exc.__traceback__
+    while tb is not None:
+        name = tb.tb_frame.f_globals.get("__name__", "")
+        for mod, who in _MODULES.items():
+            if name == mod or name.startswith(mod.split(".")[0] + "."):
+                code = tb.tb_frame.f_code
+                found = f"{who} (at {Path(code.co_filename).name}:{tb.tb_lineno})"
+        tb = tb.tb_next
+    return found

@@ -27,7 +27,7 @@ from carrynet._version import __version__
 from carrynet.cli import analyze, checkpart, report, run, study, verify
 from carrynet.cli.common import say
 from carrynet.errors import CarrynetError, ConfigError, SimulationError
-from carrynet.plugins import enable_entry_points
+from carrynet.plugins import blame, enable_entry_points
 
 app = typer.Typer(
     name="carrynet",
@@ -147,6 +147,11 @@ def _status(exc: BaseException, argv: list[str]) -> int:
     if isinstance(exc, OSError):
         say(f"carrynet: error: {_one_line(_os_error(exc), MAX_SHOWN)}")
         return 1
+    culprit = blame(exc)
+    if culprit is not None:  # the user's part failed, not carrynet: theirs to fix
+        say(f"carrynet: error: plugin {culprit.removeprefix('plugin ')} failed: "
+            f"{type(exc).__name__}: {_one_line(str(exc), MAX_SHOWN)}")  # fmt: skip
+        return 2
     log = write_crash_log(exc, argv)
     where = f"full log: {log}" if log is not None else "no log: no writable log directory"
     msg = _one_line(str(exc), MAX_SHOWN)
