@@ -2,8 +2,8 @@
 with its own parameters (``[sampling.params]``, ``--set sampling.params.backoff=2``).
 
 Plain Python (``compiled = None``), so it runs in carrynet's reference event loop; write
-``tick`` as an ``@njit`` function and set ``compiled = tick`` to run it in the compiled kernel
-(``docs/extending.md``).
+``tick`` as a module-level ``@njit`` function ``tick(t_s, dhat_s, state, consts)`` and set
+``compiled`` to it to run it in the compiled kernel (``docs/extending.md`` shows it).
 
     python examples/custom_sampling.py
 """

@@ -15,8 +15,17 @@ DOC = ROOT / "docs" / "extending.md"
 
 
 def python_blocks() -> list[str]:
-    """The ```python blocks of docs/extending.md, in order."""
-    return re.findall(r"^```python\n(.*?)^```", DOC.read_text(), flags=re.S | re.M)
+    """The ```python blocks of docs/extending.md, in order; a block the text says is
+    "Appended to the block above" is joined to it."""
+    text = DOC.read_text()
+    out: list[str] = []
+    for m in re.finditer(r"^```python\n(.*?)^```", text, flags=re.S | re.M):
+        before = text[: m.start()].rsplit("```", 1)[-1]
+        if "Appended to the block above" in before and out:
+            out[-1] += m.group(1)
+        else:
+            out.append(m.group(1))
+    return out
 
 
 def test_the_doc_has_its_examples():
@@ -35,6 +44,11 @@ for i, code in enumerate(blocks):
         traceback.print_exc()
         sys.exit(f"block {i} failed")
     print("ran", i, flush=True)
+# and every part the blocks registered keeps the rules of carrynet check-part
+from carrynet.net.checkpart import check_part, parts_of
+for part in parts_of("module block"):
+    check_part(part)
+    print("checked", part.name, flush=True)
 """
 
 
@@ -46,4 +60,7 @@ def test_each_python_block_runs_as_written(tmp_path):
         capture_output=True, text=True, timeout=600,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-3000:]
-    assert proc.stdout.split() == [w for i in range(len(blocks)) for w in ("ran", str(i))]
+    lines = proc.stdout.split("\n")
+    assert lines[: len(blocks)] == [f"ran {i}" for i in range(len(blocks))]
+    checked = sorted(line.split()[1] for line in lines[len(blocks) :] if line)
+    assert checked == ["aimd", "aimd_compiled", "shuffled_cycles", "slotted_aloha", "to_one"]
