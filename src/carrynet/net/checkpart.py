@@ -29,9 +29,10 @@ from carrynet.config import RunConfig
 from carrynet.errors import ConfigError
 from carrynet.net import compiled as cc
 from carrynet.net.leadership import DynamicLeadership
+from carrynet.net.network import simulate_network
 from carrynet.net.packets import DELIVERED, DROPPED, ERASED, TxContext
 from carrynet.net.rules import PartError, check_constants
-from carrynet.parts import CONFIG_KEYS, Part, add_registration_check, lookup
+from carrynet.parts import CONFIG_KEYS, REGISTRIES, Part, add_registration_check, lookup
 from carrynet.rng import stream
 
 _METHODS = {
@@ -168,8 +169,6 @@ def check_returns(part: Part, cfg: RunConfig) -> None:
 
 def check_agrees(part: Part, cfg: RunConfig) -> None:
     """Rule ``agrees``: the compiled and the plain loop give the same packets."""
-    from carrynet.net.network import simulate_network
-
     fast = simulate_network(cfg).to_frame()
     plain = simulate_network(cfg, force_reference=True).to_frame()
     if not fast.equals(plain):
@@ -251,16 +250,12 @@ def check_registration(part: Part) -> None:
 
 def parts_of(origin_prefix: str) -> list[Part]:
     """The registered parts whose origin starts with ``origin_prefix``."""
-    from carrynet.parts import REGISTRIES
-
     return [p for r in REGISTRIES.values() for p in r._parts.values()
             if p.origin is not None and p.origin.startswith(origin_prefix)]  # fmt: skip
 
 
 def find_part(name: str) -> Part:
     """The part ``name`` of whichever kind has one (a ConfigError if none or several)."""
-    from carrynet.parts import REGISTRIES
-
     kinds = [k for k, r in REGISTRIES.items() if name in r]
     if len(kinds) != 1:
         where = "no registry" if not kinds else f"several registries ({', '.join(kinds)})"
