@@ -247,3 +247,20 @@ def test_a_part_that_fails_during_the_run_is_the_plugins_error(tmp_path, capsys)
     assert status == 2 and err.count("\n") == 1 and "internal error" not in err, err
     assert "carrynet: error: plugin fails_late.py (at fails_late.py:6) failed: " in err
     assert "ZeroDivisionError: oops" in err
+
+
+def test_a_real_ctrl_c_during_a_plugins_import_stays_an_interrupt(tmp_path, capsys):
+    # the plugin raising KeyboardInterrupt itself is its failure (exit 2, above); a SIGINT
+    # arriving while it imports is the user's Ctrl-C: "interrupted", exit 130
+    p = _plugin(
+        tmp_path,
+        "slow_import.py",
+        """
+        import os, signal, time
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(5)
+    """,
+    )
+    status, _, err = _run(["config", "show", "S0", "--plugin", p], capsys)
+    # (the line "carrynet: interrupted" is the interrupt handling's, issue 19 item 1)
+    assert status == 130 and "error" not in err and "slow_import" not in err, err

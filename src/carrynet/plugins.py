@@ -24,6 +24,7 @@ import hashlib
 import importlib
 import importlib.metadata
 import importlib.util
+import signal
 import sys
 from collections.abc import Iterable, Iterator
 from pathlib import Path
@@ -93,12 +94,51 @@ def identities(specs: Iterable[str]) -> list[dict[str, str]]:
 
 # ---- loading ----------------------------------------------------------------------------------
 @contextlib.contextmanager
+def _sigint_seen() -> Iterator[list[bool]]:
+    """A list that holds True once a real SIGINT (Ctrl-C) arrived inside the block, which
+    still interrupts as before: a KeyboardInterrupt a plugin raises itself is the plugin's
+    failure, one the user's Ctrl-C raises is an interrupt."""
+    seen: list[bool] = []
+    old: Any = None
+    try:
+        old = signal.getsignal(signal.SIGINT)
+
+        def handler(signum: int, frame: Any) -> None:
+            seen.append(True)
+            if callable(old):
+                old(signum, frame)
+            elif old != signal.SIG_IGN:
+                raise KeyboardInterrupt
+
+        signal.signal(signal.SIGINT, handler)
+    except (ValueError, TypeError):  # not the main thread, or no Python-level handler
+        old = None
+    try:
+        yield seen
+    finally:
+        if old is not None:
+            signal.signal(signal.SIGINT, old)
+
+
+@contextlib.contextmanager
 def _guarded(what: str, origin: str) -> Iterator[None]:
     """Import a plugin: its registrations are ``origin``'s, its prints go to stderr, and any
-    exception (SystemExit, KeyboardInterrupt included) is one ConfigError naming ``what``."""
+    exception (SystemExit, KeyboardInterrupt included) is one ConfigError naming ``what``;
+    a real Ctrl-C meanwhile stays an interrupt."""
     try:
-        with contextlib.redirect_stdout(sys.stderr), parts.loading(origin):
-            yield
+        with (
+            _sigint_seen() as seen,
+            contextlib.redirect_stdout(sys.stderr),
+            parts.loading(origin),
+        ):
+            try:
+                yield
+            except KeyboardInterrupt:
+                if seen:
+                    raise _Interrupted from None
+                raise
+    except _Interrupted:
+        raise KeyboardInterrupt from None
     except ConfigError as exc:
         raise ConfigError(f"{what}: {exc}") from None
     except ModuleNotFoundError as exc:
@@ -109,6 +149,10 @@ def _guarded(what: str, origin: str) -> Iterator[None]:
         raise ConfigError(f"{what}: loading failed: KeyboardInterrupt while importing") from None
     except BaseException as exc:  # noqa: BLE001 - the user's code: one line, never a traceback
         raise ConfigError(f"{what}: loading failed: {type(exc).__name__}: {exc}") from None
+
+
+class _Interrupted(BaseException):  # noqa: N818 - internal: a real Ctrl-C, passed through
+    """A real Ctrl-C during a plugin's import (see :func:`_sigint_seen`)."""
 
 
 def _from_file(path: Path, what: str, origin: str) -> ModuleType:
