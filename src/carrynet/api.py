@@ -92,15 +92,16 @@ def run_config(
 
 
 def part_provenance(cfg: RunConfig) -> str:
-    """The parts of ``cfg`` that come from plugins, with their content hash and what they
-    replaced, ``"; "``-separated (``"mac tdma: plugin evil.py (sha256 ...), replacing the
-    built-in"``); empty when every part is carrynet's own."""
+    """The parts of ``cfg`` that a plugin put in place of a built-in one (``replace=True``),
+    with the plugin's content hash, ``"; "``-separated (``"mac tdma: plugin evil.py (sha256
+    ...), replacing the built-in"``); empty when no built-in name is replaced (a part under a
+    name of its own is named by its name, and its plugin by the store's binding)."""
     sections = (("mac", cfg.mac), ("loss", cfg.channel), ("sampling", cfg.sampling),
                 ("leadership", cfg.leadership))  # fmt: skip
     out = []
     for kind, section in sections:
         part = section.part
-        if part.provenance is not None:
+        if part.replaced is not None and part.provenance is not None:
             out.append(f"{kind} {part.name}: {part.provenance}")
     if cfg.channel.profile in REPLACED_PROFILES:
         out.append(f"profile {cfg.channel.profile}: replaced by a plugin")

@@ -69,7 +69,7 @@ class Part:
     @property
     def provenance(self) -> str | None:
         """None for a built-in part; else ``"plugin X"``, with ``", replacing the built-in"``
-        when it replaced one: what every result that uses the part records."""
+        when it replaced one (what every result that uses such a part records)."""
         if self.origin is None:
             return None
         return self.origin + (f", replacing the {self.replaced}" if self.replaced else "")
