@@ -676,10 +676,13 @@ def test_os_error_during_work_is_one_line_without_errno(tmp_path):
 def test_installed_command_never_shows_a_traceback(tmp_path):
     # the real entry point in a fresh interpreter: a plugin breaks carrynet from the inside
     plugin = tmp_path / "breaks.py"
+    # (_boom is defined as carrynet's own code: a failure in a plugin's code is the plugin's
+    # error, exit 2, tests/test_plugin_identity.py)
     plugin.write_text(
         "import carrynet.cli.run as r\n"
-        "def _boom(*a, **k):\n    raise KeyError('deep inside')\n"
-        "r.resolve = _boom\n"
+        "ns = {'__name__': 'carrynet.cli.run'}\n"
+        "exec(\"def _boom(*a, **k):\\n    raise KeyError('deep inside')\\n\", ns)\n"
+        "r.resolve = ns['_boom']\n"
     )
     env = dict(os.environ, CARRYNET_LOG_DIR=str(tmp_path / "logs"))
     proc = subprocess.run(
