@@ -24,10 +24,10 @@ import typer
 
 from carrynet import interrupts
 from carrynet._version import __version__
-from carrynet.cli import analyze, report, run, study, verify
+from carrynet.cli import analyze, checkpart, report, run, study, verify
 from carrynet.cli.common import say
 from carrynet.errors import CarrynetError, ConfigError, SimulationError
-from carrynet.plugins import load_entry_points
+from carrynet.plugins import blame, enable_entry_points
 from carrynet.store.oserrors import describe as describe_os_error
 from carrynet.store.paths import shown
 
@@ -69,6 +69,7 @@ study.register(app)
 report.register(app)
 analyze.register(app)
 verify.register(app)
+checkpart.register(app)
 
 # Exceptions that are the user's to fix or a run's to report: (type, message prefix, status).
 _ERRORS: tuple[tuple[type[BaseException], str, int], ...] = (
@@ -147,6 +148,11 @@ def _status(exc: BaseException, argv: list[str]) -> int:
     if isinstance(exc, OSError):
         say(f"carrynet: error: {_one_line(_os_error(exc), MAX_SHOWN)}")
         return 1
+    culprit = blame(exc)
+    if culprit is not None:  # the user's part failed, not carrynet: theirs to fix
+        say(f"carrynet: error: plugin {culprit.removeprefix('plugin ')} failed: "
+            f"{type(exc).__name__}: {_one_line(str(exc), MAX_SHOWN)}")  # fmt: skip
+        return 2
     log = write_crash_log(exc, argv)
     where = f"full log: {log}" if log is not None else "no log: no writable log directory"
     msg = _one_line(str(exc), MAX_SHOWN)
@@ -162,14 +168,15 @@ def _command() -> Any:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point: loads the ``carrynet.plugins`` entry points of installed packages, then
-    runs the command. Every exception ends as one line on stderr and an exit status: 2 for a
-    usage or configuration mistake, 1 for a failed run or an unexpected error (its traceback
-    is written to a log file named in the line), 130 on interrupt. Never a traceback."""
+    """Entry point: runs the command, with the ``carrynet.plugins`` entry points of installed
+    packages loaded lazily (at the first lookup of a part: never for ``--help``,
+    ``--version``, ``verify`` or ``report``). Every exception ends as one line on stderr and
+    an exit status: 2 for a usage or configuration mistake, 1 for a failed run or an
+    unexpected error (its traceback is written to a log file named in the line), 130 on
+    interrupt. Never a traceback."""
     args = list(sys.argv[1:] if argv is None else argv)
     try:
-        if not {"--help", "--version"} & set(args) and args:  # help needs no plugin
-            load_entry_points()
+        enable_entry_points()  # lazy: loaded at the first lookup of a part, never for --help
         rc = _command()(args=args, prog_name="carrynet", standalone_mode=False)
     except typer.Exit as exc:
         rc = exc.exit_code

@@ -26,6 +26,7 @@ from carrynet.cli.common import (
     err,
     parse_sets,
     say,
+    stdout_to_stderr,
     use_plugins,
 )
 
@@ -115,20 +116,21 @@ def run(
 
     Example: carrynet run S2 --profile harsh --robots 8 --seed 2 --json s2.json
     """
-    use_plugins(plugins)
-    cfg = resolve(scenario, profile, robots, seed, sets, config)
-    from carrynet.api import late_warning, run_config
-    from carrynet.net.episode import check_comm_only
-    from carrynet.store.files import atomic_write
+    with stdout_to_stderr(json_out == "-"):  # a plugin's prints never reach --json -
+        use_plugins(plugins)
+        cfg = resolve(scenario, profile, robots, seed, sets, config)
+        from carrynet.api import late_warning, run_config
+        from carrynet.net.episode import check_comm_only
+        from carrynet.store.files import atomic_write
 
-    check_comm_only(cfg, comm_only)
-    # every output is checked before the run, so that a bad path does not cost the run
-    check_output_file(json_out, "--json", dash_ok=True)
-    check_output_file(trace, "--trace")
-    check_output_file(packets, "--packets")
-    spinner = err.status(f"running {scenario}", spinner="dots")
-    with spinner if err.is_terminal else contextlib.nullcontext():
-        res = run_config(cfg, comm_only=comm_only)
+        check_comm_only(cfg, comm_only)
+        # every output is checked before the run, so that a bad path does not cost the run
+        check_output_file(json_out, "--json", dash_ok=True)
+        check_output_file(trace, "--trace")
+        check_output_file(packets, "--packets")
+        spinner = err.status(f"running {scenario}", spinner="dots")
+        with spinner if err.is_terminal else contextlib.nullcontext():
+            res = run_config(cfg, comm_only=comm_only)
     warning = late_warning(res.config, res.summary)
     if warning:  # a valid configuration whose every packet is late (docs/experiments.md)
         say(warning)

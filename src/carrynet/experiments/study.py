@@ -25,6 +25,7 @@ from typing import Any, Protocol
 
 import pandas as pd
 
+from carrynet.api import check_call
 from carrynet.experiments.definitions import (
     DEFAULT_SEEDS,
     Experiment,
@@ -60,6 +61,7 @@ from carrynet.experiments.planning import (  # noqa: F401  (re-exported: importe
 )
 from carrynet.experiments.readings import plans as reading_plans
 from carrynet.experiments.studies import get_study
+from carrynet.plugins import identities as plugin_identities
 from carrynet.store.integrity import Quarantine, sha256_file
 from carrynet.store.layout import RUNS_TABLE, SUMMARY_TABLE, Layout
 from carrynet.store.lock import locked_store
@@ -143,6 +145,7 @@ def run_study(
     manifest holds ``plan``, a :class:`~carrynet.experiments.planning.PlanSummary`, and
     ``run_ids``; ``will_adopt``: the run ids a dry run counts as reused (the main study's).
     """
+    check_call("run_study", overrides, comm_only)
     keeps_trace(traces, {})  # an unknown policy is refused before anything is written
     rows = plan(experiments, seeds, comm_only=comm_only, overrides=overrides)
     store = StoreWriter(out_dir)
@@ -152,7 +155,7 @@ def run_study(
             "seeds": seeds,
             "comm_only": comm_only,
             "overrides": overrides or {},
-            "plugins": list(plugins),
+            "plugins": plugin_identities(plugins),  # their content, not their paths
             **(manifest_extra or {}),
         },
         plan_sha256(rows),

@@ -13,6 +13,7 @@ from __future__ import annotations
 import base64
 import html
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -118,12 +119,29 @@ def _cell_text(v: Any) -> str:
 
 
 # ---- Markdown ----------------------------------------------------------------------------------
+def md_text(text: Any) -> str:
+    """``text`` safe in Markdown prose: HTML escaped as report.html escapes it (``<script>``
+    shows as text, never runs), on one line."""
+    return html.escape(str(text), quote=False).replace("\n", " ")
+
+
+def md_code(text: Any) -> str:
+    """``text`` as a Markdown code span that holds it whatever it contains: fenced by more
+    backticks than its longest run of them, padded when it starts or ends with one."""
+    s = str(text).replace("\n", " ")
+    longest = max((len(r) for r in re.findall("`+", s)), default=0)
+    fence = "`" * (longest + 1)
+    pad = " " if s.startswith("`") or s.endswith("`") or not s.strip(" ") else ""
+    return f"{fence}{pad}{s}{pad}{fence}"
+
+
 def to_markdown(df: pd.DataFrame) -> str:
-    """A GitHub-flavoured Markdown table (a second line of a cell after ``<br>``)."""
-    cols = [str(c) for c in df.columns]
+    """A GitHub-flavoured Markdown table (a second line of a cell after ``<br>``); cells
+    escaped by :func:`md_text` (and ``|``)."""
+    cols = [md_text(c) for c in df.columns]
 
     def cell(v: Any) -> str:
-        return _cell_text(v).replace("|", "\\|").replace("\n", "<br>")
+        return "<br>".join(md_text(x).replace("|", "\\|") for x in _cell_text(v).split("\n"))
 
     lines = ["| " + " | ".join(cols) + " |", "|" + "|".join("---" for _ in cols) + "|"]
     lines += ["| " + " | ".join(cell(v) for v in row) + " |" for row in df.itertuples(index=False)]
@@ -133,14 +151,14 @@ def to_markdown(df: pd.DataFrame) -> str:
 def markdown(title: str, header: list[Text], sections: list[Section], root: Path) -> str:
     lines = [f"# {title}", ""]
     for t in header:
-        lines += [t.text, ""]
+        lines += [md_text(t.text), ""]
     for s in sections:
         lines += _md_section(s, root)
     return "\n".join(lines)
 
 
 def _md_section(s: Section, root: Path) -> list[str]:
-    lines = [f"{'#' * s.level} {s.title}", ""]
+    lines = [f"{'#' * s.level} {md_text(s.title)}", ""]
     for b in s.blocks:
         lines += _md_block(b, root)
     return lines
@@ -150,11 +168,13 @@ def _md_block(b: Any, root: Path) -> list[str]:
     if isinstance(b, Section):
         return _md_section(b, root)
     if isinstance(b, Text):
-        return [f"*{b.text}*" if b.cls == "na" else b.text, ""]
+        text = md_text(b.text)
+        return [f"*{text}*" if b.cls == "na" else text, ""]
     if isinstance(b, Items):
-        return [*(f"- **{h}.** {t}" if h else f"- {t}" for h, t in b.items), ""]
+        items = [(md_text(h), md_text(t)) for h, t in b.items]
+        return [*(f"- **{h}.** {t}" if h else f"- {t}" for h, t in items), ""]
     if isinstance(b, Quote):
-        return [f"> {b.text}", ""]
+        return [f"> {md_text(b.text)}", ""]
     if isinstance(b, Table):
         csv = b.paths["csv"].relative_to(root).as_posix()
         body = [to_markdown(b.df), f"[CSV]({csv}){' · ' + b.note if b.note else ''}", ""]

@@ -15,6 +15,7 @@ import pandas as pd
 
 from carrynet.report import numbers, page, style
 from carrynet.report.claims import claims_table, load_causes, load_claims
+from carrynet.report.page import md_code, md_text  # noqa: F401  (re-exported)
 from carrynet.store.files import atomic_write_text
 from carrynet.store.reader import StoreReader, config_get
 from carrynet.store.tables import flatten_config
