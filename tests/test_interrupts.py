@@ -131,7 +131,7 @@ def test_keyboard_interrupt_inside_a_command_is_said(monkeypatch, capsys):
     def boom(*_a, **_k):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr("carrynet.cli.run.run_config", boom)
+    monkeypatch.setattr("carrynet.api.run_config", boom)
     assert main(["run", "S0", "--comm-only"]) == 130
     assert capsys.readouterr().err.strip().splitlines()[-1] == "carrynet: interrupted"
 

@@ -160,11 +160,11 @@ def no_work() -> Iterator[None]:
     """Every function that does a command's work (simulate, analyse, execute a study's runs,
     build a report) raises :class:`WorkStarted`."""
     targets = (
-        "carrynet.cli.run.run_config",
-        "carrynet.cli.analyze.analyze",
+        # where the commands look them up (each imports them when it runs)
+        "carrynet.api.run_config",
+        "carrynet.analysis.analyze",
         "carrynet.experiments.study._execute",
-        "carrynet.cli.report.build_report",
-        "carrynet.cli.study.build_report",
+        "carrynet.report.build.build_report",
     )
     with contextlib.ExitStack() as stack:
         for t in targets:
