@@ -52,7 +52,17 @@ SeedsOpt = Annotated[
     typer.Option(
         "--seeds",
         "-R",
-        help="Seeds per cell: 0..R-1 (shared by all cells: paired differences).",
+        help="Seeds per cell: S..S+R-1, S = --seed-start (shared by all cells: paired "
+        "differences).",
+        parser=decimal_int,
+    ),
+]
+SeedStartOpt = Annotated[
+    int,
+    typer.Option(
+        "--seed-start",
+        help="First seed S: the seeds are S..S+R-1 (held-out seeds: S beyond the seeds a "
+        "design was tuned on).",
         parser=decimal_int,
     ),
 ]
@@ -168,7 +178,7 @@ def _command(ctx: typer.Context) -> dict[str, Any]:
 # them from ctx.params, so the commands declare them but do not pass them on
 _STUDY_OPTIONS = (
     "seeds", "executor", "jobs", "comm_only", "horizon_s", "retry_failed", "traces",
-    "allow_mixed",
+    "allow_mixed", "seed_start",
 )  # fmt: skip
 
 
@@ -186,7 +196,7 @@ def _run(
     The executor, ``--jobs`` and the result directory ``out`` are checked first: a mistake
     there is refused before anything is created."""
     wall0 = time.perf_counter()
-    options = {k: ctx.params[k] for k in _STUDY_OPTIONS}
+    options = {k: ctx.params[k] for k in _STUDY_OPTIONS if k in ctx.params}
     options["plugins"] = use_plugins(ctx.params.get("plugins"))
     check_executor(options["executor"], options["jobs"])
     check_output_dir(out, "--out")
@@ -240,6 +250,7 @@ def parse_grid(items: list[str] | None) -> dict[str, list[Any]]:
 def reproduce(
     ctx: typer.Context,
     seeds: SeedsOpt = DEFAULT_SEEDS,
+    seed_start: SeedStartOpt = 0,
     out: Annotated[Path, typer.Option("--out", "-o", help="Result directory.")] = Path("results"),
     executor: ExecutorOpt = "local",
     jobs: JobsOpt = None,
@@ -292,6 +303,7 @@ def sweep(
         typer.Option("--grid", help="key=v1,v2,... (repeatable; the full cartesian product runs)."),
     ] = None,
     seeds: SeedsOpt = DEFAULT_SEEDS,
+    seed_start: SeedStartOpt = 0,
     profile: Annotated[str | None, typer.Option("--profile", "-p", help="Channel profile.")] = None,
     robots: Annotated[
         int | None, typer.Option("--robots", "-n", help="Team size.", parser=decimal_int)

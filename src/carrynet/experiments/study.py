@@ -119,15 +119,19 @@ def plan(
     *,
     comm_only: bool,
     overrides: dict[str, Any] | None = None,
+    seed_start: int = 0,
 ) -> list[PlannedRun]:
-    """Every (experiment, cell, seed) with its resolved configuration; seeds ``0..R-1`` are
-    shared by all cells (common random numbers). A configuration error raises ConfigError."""
+    """Every (experiment, cell, seed) with its resolved configuration; seeds ``S..S+R-1``
+    (``S = seed_start``) are shared by all cells (common random numbers). A configuration
+    error raises ConfigError."""
     if seeds < 1:
         raise ConfigError(f"--seeds must be at least 1, got {seeds}")
+    if seed_start < 0:
+        raise ConfigError(f"--seed-start must be at least 0, got {seed_start}")
     rows = []
     for exp in experiments:
         for cell in exp.cells:
-            for seed in range(seeds):
+            for seed in range(seed_start, seed_start + seeds):
                 try:
                     resolved = cell.config(seed, overrides)
                     check_comm_only(resolved, comm_only)
@@ -143,11 +147,11 @@ def plan(
 TRACE_POLICIES = ("all", "first", "none")
 
 
-def keeps_trace(policy: str, config: dict[str, Any]) -> bool:
+def keeps_trace(policy: str, config: dict[str, Any], first_seed: int = 0) -> bool:
     """Whether a run keeps its full trace under ``policy`` (see :func:`run_study`)."""
     if policy not in TRACE_POLICIES:
         raise ConfigError(f"--traces={policy!r} is not one of {', '.join(TRACE_POLICIES)}")
-    return policy == "all" or (policy == "first" and config.get("seed") == 0)
+    return policy == "all" or (policy == "first" and config.get("seed") == first_seed)
 
 
 def run_study(
@@ -168,12 +172,13 @@ def run_study(
     allow_mixed: bool = False,
     notify: Callable[[str], None] | None = None,
     adopt_from: Layout | None = None,
+    seed_start: int = 0,
 ) -> StudyResult:
     """Run ``experiments`` x seeds into the store at ``out_dir`` and write its tables.
 
-    ``traces``: which runs keep their full 10 ms trace — ``"all"``, ``"first"`` (seed 0 of
-    each configuration, the default: what the report draws single runs from) or ``"none"``.
-    Every run keeps its packet log and its binned series, which the figures need.
+    ``traces``: which runs keep their full 10 ms trace — ``"all"``, ``"first"`` (seed
+    ``seed_start`` of each configuration, the default: what the report draws single runs
+    from) or ``"none"``. Every run keeps its packet log and its binned series (the figures').
 
     Runs already complete in the store, whose record and files verify, are skipped
     (``retry_failed`` reruns failed ones); a run whose record or files do not verify is set
@@ -189,12 +194,14 @@ def run_study(
     links, :meth:`StoreWriter.adopt_run`) instead of run again, once the store is checked.
     """
     keeps_trace(traces, {})  # an unknown policy is refused before anything is written
-    rows = plan(experiments, seeds, comm_only=comm_only, overrides=overrides)
+    rows = plan(experiments, seeds, comm_only=comm_only, overrides=overrides,
+                seed_start=seed_start)  # fmt: skip
     store = StoreWriter(out_dir)
     bound = binding(
         {
             "experiments": sorted(e.name for e in experiments),
             "seeds": seeds,
+            **({"seed_start": seed_start} if seed_start else {}),  # old stores' binding stays
             "comm_only": comm_only,
             "overrides": overrides or {},
             "plugins": list(plugins),
@@ -211,7 +218,7 @@ def run_study(
     if adopt_from is not None:
         for rid in unique:
             store.adopt_run(adopt_from, rid)
-    keep = {rid: keeps_trace(traces, cfg) for rid, cfg in unique.items()}
+    keep = {rid: keeps_trace(traces, cfg, seed_start) for rid, cfg in unique.items()}
     quarantine = Quarantine(store)
     todo = [
         rid
@@ -230,7 +237,7 @@ def run_study(
         "started": now(),
         "finished": None,
         "status": "running",
-        "seeds": list(range(seeds)),
+        "seeds": list(range(seed_start, seed_start + seeds)),
         "executor": describe_executor(executor, jobs_n),
         "jobs": jobs_n,
         "comm_only": comm_only,
@@ -347,16 +354,17 @@ def reproduce(
     notify: Callable[[str], None] | None = None,
     with_readings: bool = True,
     reading_list: tuple[Reading, ...] | None = None,
+    seed_start: int = 0,
 ) -> StudyResult:
-    """Run the paper's experiments (all, or those in ``only``) for seeds ``0..seeds-1``, then
+    """Run the paper's experiments (all, or those in ``only``) for seeds ``S..S+R-1``, then
     the override readings (``with_readings``; :func:`run_readings`).
 
     >>> res = reproduce("results", seeds=2, comm_only=True, only=["main"])  # doctest: +SKIP
     >>> res.summary.query("metric == 'J_combined'")  # doctest: +SKIP
 
-    ``horizon_s`` shortens the mission (``mission.n_segments = horizon_s / 10``).
-    ``reading_list``: the readings to consider (default: the registered ones,
-    :func:`carrynet.store.readings.readings`). The report is built separately, from the
+    ``S = seed_start``, ``R = seeds``; ``horizon_s`` shortens the mission (``mission.n_segments
+    = horizon_s / 10``). ``reading_list``: the readings to consider (default: the registered
+    ones, :func:`carrynet.store.readings.readings`). The report is built separately, from the
     store: ``carrynet.report.build.build_report(res.out_dir)``.
     """
     experiments = select_experiments(only)
@@ -364,6 +372,7 @@ def reproduce(
         "seeds": seeds, "executor": executor, "jobs": jobs, "comm_only": comm_only,
         "retry_failed": retry_failed, "progress": progress, "command": command,
         "plugins": plugins, "traces": traces, "allow_mixed": allow_mixed, "notify": notify,
+        "seed_start": seed_start,
     }  # fmt: skip
     res = _named_study("reproduce", experiments, horizon_s=horizon_s, out_dir=out_dir, **options)
     if with_readings:
@@ -422,6 +431,7 @@ def sweep(
     traces: str = "first",
     allow_mixed: bool = False,
     notify: Callable[[str], None] | None = None,
+    seed_start: int = 0,
 ) -> StudyResult:
     """Full cartesian ``grid`` (dotted key -> values) over ``scenario``, experiment "sweep";
     ``overrides`` apply to every cell, under the grid values.
@@ -443,19 +453,10 @@ def sweep(
             "profile": profile,
             "n_robots": n_robots,
         },
-        seeds=seeds,
-        out_dir=out_dir,
-        executor=executor,
-        jobs=jobs,
-        comm_only=comm_only,
-        retry_failed=retry_failed,
-        progress=progress,
-        command=command,
-        plugins=plugins,
-        traces=traces,
-        allow_mixed=allow_mixed,
-        notify=notify,
-    )
+        seeds=seeds, seed_start=seed_start, out_dir=out_dir, executor=executor, jobs=jobs,
+        comm_only=comm_only, retry_failed=retry_failed, progress=progress, command=command,
+        plugins=plugins, traces=traces, allow_mixed=allow_mixed, notify=notify,
+    )  # fmt: skip
 
 
 def run_named_study(
