@@ -25,6 +25,7 @@ from carrynet._version import __version__
 from carrynet.report import figures, tables
 from carrynet.report.claims import CONSISTENT, DIFFERS, MISSING, REPRODUCED, VERDICT_RULE
 from carrynet.report.findings import findings
+from carrynet.report.optimize import build_optimize_report, is_optimize_store
 from carrynet.report.readings import ReadingResult, readings_report
 from carrynet.store.reader import StoreReader
 
@@ -40,6 +41,8 @@ def build_report(out_dir: str | Path, *, progress: Callable[[str], None] | None 
     :class:`carrynet.errors.ConfigError` before anything is written. ``progress`` gets one
     line per figure and table.
     """
+    if is_optimize_store(out_dir):  # carrynet optimize's store has its own report
+        return build_optimize_report(out_dir, progress=progress)
     say = progress or (lambda _m: None)
     t0 = time.perf_counter()
     store = StoreReader(out_dir)
