@@ -140,7 +140,8 @@ def describe_plan(spec: OptimizeSpec, opts: RunOptions) -> list[str]:
 
 
 def _store_binding(spec: OptimizeSpec, opts: RunOptions) -> dict[str, Any]:
-    return binding({"study": "optimize", "spec": spec.to_dict(), "study_name": opts.study_name}, "")
+    options = {"study": "optimize", "study_name": opts.study_name, **spec.to_dict()}
+    return binding(options, "")
 
 
 def open_study(spec: OptimizeSpec, opts: RunOptions) -> Any:
@@ -150,10 +151,10 @@ def open_study(spec: OptimizeSpec, opts: RunOptions) -> Any:
     url = opts.storage_url()
     fresh_default = opts.storage is None and not (out / "optuna.db").exists()
     store = StoreWriter(out)
-    old, mixed = resume_check(store, _store_binding(spec, opts), opts.allow_mixed)
     if not fresh_default:
         storage = tr.open_storage(url)
         tr.check_study(storage, opts.study_name, spec.to_dict(), opts.allow_mixed)
+    old, mixed = resume_check(store, _store_binding(spec, opts), opts.allow_mixed)
     store.create()
     if fresh_default:
         storage = tr.open_storage(url)
