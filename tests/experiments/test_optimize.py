@@ -313,12 +313,14 @@ def test_resume_after_sigkill_no_trial_lost_none_twice(tmp_path):
 def test_two_processes_reach_the_total_exactly(tmp_path):
     out = tmp_path / "opt"
     args = [*CLI, "--seeds", "2", "--trials", "8", "--sampler", "random", "--out", str(out)]
-    ps = [_popen(args), _popen([*args, "--sampler-seed", "1"])]
+    ps = [_popen(args), _popen(args)]
     for p in ps:
         assert p.wait(timeout=400) == 0, p.stderr.read().decode()
     trials = _study(out).trials
     assert [t.state.name for t in trials].count("COMPLETE") == 8
     assert all(t.state.name == "COMPLETE" for t in trials)  # the lock: no surplus trial
+    # each process draws its own stream: no design proposed by both
+    assert len({t.params["sampling.t_fixed_s"] for t in trials}) == 8
 
 
 def _free_port() -> int:

@@ -158,9 +158,14 @@ def open_study(spec: OptimizeSpec, opts: RunOptions) -> Any:
     store.create()
     if fresh_default:
         storage = tr.open_storage(url)
-    sampler = tr.make_sampler(opts.sampler, opts.sampler_seed, opts.trials, bool(spec.constraints))
     directions = [o.direction for o in spec.objectives]
-    study = tr.load_study(storage, opts.study_name, directions, sampler, spec.to_dict())
+    with tr.study_lock(store.root):
+        study = tr.load_study(storage, opts.study_name, directions, None, spec.to_dict())
+        k = tr.join(study)
+    # the k-th process on the study draws its own stream: a resumed or a second process does
+    # not propose the first one's designs again; a fresh single process is seeded as given
+    constrained = bool(spec.constraints)
+    study.sampler = tr.make_sampler(opts.sampler, opts.sampler_seed + k, opts.trials, constrained)
     return study, store, old, mixed
 
 

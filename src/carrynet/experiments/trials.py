@@ -39,6 +39,7 @@ from carrynet.experiments.space import Param
 SAMPLERS = ("tpe", "nsga2", "nsga3", "random")
 SPEC_ATTR = "carrynet_spec"
 WORKER_ATTR = "carrynet_worker"
+PROCESSES_ATTR = "carrynet_processes"
 LOCK_NAME = ".optuna.lock"
 _JOURNAL_SUFFIXES = (".log", ".journal", ".jsonl")
 
@@ -171,6 +172,14 @@ def load_study(
     if SPEC_ATTR not in study.user_attrs:
         study.set_user_attr(SPEC_ATTR, spec)
     return study
+
+
+def join(study: optuna.Study) -> int:
+    """Record this process among the study's (``carrynet_processes``); returns how many came
+    before it (call under :func:`study_lock`)."""
+    procs = list(study.user_attrs.get(PROCESSES_ATTR, []))
+    study.set_user_attr(PROCESSES_ATTR, [*procs, worker()])
+    return len(procs)
 
 
 @contextlib.contextmanager
