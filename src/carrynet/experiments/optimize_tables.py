@@ -187,7 +187,7 @@ def summary_line(verify: pd.DataFrame, reference: str) -> str:
     if doms.empty:
         return (
             f"none of the {n_front} front designs dominates {reference} with 95 % "
-            "confidence on the held-out seeds"
+            "confidence on the held-out seeds" + _partial(verify)
         )
     parts = []
     for num, g in doms.groupby("number", sort=True):
@@ -200,3 +200,34 @@ def summary_line(verify: pd.DataFrame, reference: str) -> str:
         f"{doms['number'].nunique()} of {n_front} front designs dominate {reference} "
         f"with 95 % confidence on the held-out seeds: " + "; ".join(parts)
     )
+
+
+def worse_95(row: Any) -> bool:
+    """The paired interval lies entirely on the bad side of 0."""
+    sign = 1.0 if row.direction == "minimize" else -1.0
+    return min(sign * row.diff_ci95_lo, sign * row.diff_ci95_hi) > 0
+
+
+def _partial(verify: pd.DataFrame) -> str:
+    """``"; 8 are better on J_combined, jain and not worse on J_imb_mean (95 %)"``: the
+    designs better on some objectives and significantly worse on none, by what they win."""
+    groups: dict[tuple[str, ...], list[int]] = {}
+    for num, g in verify.groupby("number", sort=True):
+        rows = list(g.itertuples())
+        better = tuple(r.objective for r in rows if r.better_95)
+        if better and not any(worse_95(r) for r in rows):
+            groups.setdefault(better, []).append(int(num))
+    parts = []
+    for better, nums in sorted(groups.items(), key=lambda kv: -len(kv[1])):
+        g = verify[verify["number"].isin(nums)]
+        rest = [o for o in dict.fromkeys(verify["objective"]) if o not in better]
+        wins = ", ".join(
+            f"{o} {gg['diff_mean'].min():+.4g}..{gg['diff_mean'].max():+.4g}"
+            for o, gg in g[g["objective"].isin(better)].groupby("objective", sort=False)
+        )
+        parts.append(
+            f"{len(nums)} (trials {', '.join(map(str, nums))}) are better on "
+            f"{', '.join(better)} (paired mean differences {wins}) and not significantly "
+            f"worse on {', '.join(rest) or 'any'}"
+        )
+    return ("; " + "; ".join(parts)) if parts else ""
