@@ -360,3 +360,55 @@ def test_dashboard_answers_on_localhost(known):
     finally:
         p.terminate()
         p.wait(timeout=30)
+
+
+def test_report_of_an_optimize_store(known):
+    from carrynet.report.build import build_report
+
+    spec, opts, res = known
+    html = build_report(res.out_dir)
+    md = (res.out_dir / "report.md").read_text()
+    assert html.name == "report.html" and "## Finding" in md and "Pareto front" in md
+    figs = res.out_dir / "report" / "figures"
+    assert (figs / "front_J_rate_mean_ts_s.png").is_file()
+    assert (figs / "importances.png").is_file()
+    # every front design is a row of the report's front table
+    front = pd.read_csv(res.out_dir / "report" / "tables" / "optimize_front.csv")
+    assert sorted(front["trial"]) == sorted(res.pareto["number"])
+
+
+def test_dry_run_prints_the_plan_and_writes_nothing(tmp_path):
+    out = tmp_path / "dry"
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        rc = main(
+            [
+                *CLI,
+                "--trials",
+                "5",
+                "--seeds",
+                "3",
+                "--verify-seeds",
+                "4",
+                "--out",
+                str(out),
+                "--dry-run",
+            ]
+        )
+    text = buf.getvalue()
+    assert rc == 0 and not out.exists()
+    assert "sampling.t_fixed_s: float in [0.03, 0.12]" in text
+    assert "seeds 0..2" in text and "on seeds 3..6" in text
+
+
+def test_constraint_keeps_infeasible_trials_off_the_front(tmp_path):
+    from dataclasses import replace
+
+    from carrynet.experiments.space import parse_constraints
+
+    spec = replace(known_spec(seeds=2), constraints=parse_constraints(["mean_ts_s<=0.08"], True))
+    res = optimize(spec, RunOptions(trials=6, out_dir=tmp_path, jobs=1, sampler="random"))
+    t = res.trials
+    assert (t["feasible"] == (t["mean_ts_s"] <= 0.08)).all()
+    assert len(res.pareto) == int(t["feasible"].sum()) >= 1
+    assert (res.pareto["mean_ts_s"] <= 0.08).all()
