@@ -15,7 +15,6 @@ on K fresh seeds after the training seeds (``verify.parquet``, paired per seed).
 
 from __future__ import annotations
 
-import math
 import os
 import time
 from collections.abc import Callable
@@ -43,9 +42,15 @@ from carrynet.experiments.evaluate import (
     trial_name,
 )
 from carrynet.experiments.executors import describe_executor, make_executor
-from carrynet.experiments.manifest import binding, environment, now, resume_check, session
+from carrynet.experiments.manifest import resume_check
+from carrynet.experiments.optimize_manifest import (
+    finish_manifest,
+    start_manifest,
+    store_binding,
+    verify_seed_start,
+)
 from carrynet.experiments.study import PlannedRun, plan
-from carrynet.store.files import atomic_write_json, atomic_write_parquet, read_json
+from carrynet.store.files import atomic_write_parquet
 from carrynet.store.tables import build_runs_table, build_summary_table
 from carrynet.store.writer import StoreWriter
 
@@ -139,11 +144,6 @@ def describe_plan(spec: OptimizeSpec, opts: RunOptions) -> list[str]:
     return lines
 
 
-def _store_binding(spec: OptimizeSpec, opts: RunOptions) -> dict[str, Any]:
-    options = {"study": "optimize", "study_name": opts.study_name, **spec.to_dict()}
-    return binding(options, "")
-
-
 def open_study(spec: OptimizeSpec, opts: RunOptions) -> Any:
     """Check everything that can be checked without writing (storage, study, store), then
     create the store and open the study. Returns ``(study, store, old manifest, mixed)``."""
@@ -154,7 +154,7 @@ def open_study(spec: OptimizeSpec, opts: RunOptions) -> Any:
     if not fresh_default:
         storage = tr.open_storage(url)
         tr.check_study(storage, opts.study_name, spec.to_dict(), opts.allow_mixed)
-    old, mixed = resume_check(store, _store_binding(spec, opts), opts.allow_mixed)
+    old, mixed = resume_check(store, store_binding(spec, opts), opts.allow_mixed)
     store.create()
     if fresh_default:
         storage = tr.open_storage(url)
@@ -181,7 +181,7 @@ def optimize(
     tr.quiet_optuna()
     study, store, old, mixed = open_study(spec, opts)
     with tr.study_lock(store.root):
-        manifest = _start_manifest(store, spec, opts, old, mixed)
+        manifest = start_manifest(store, spec, opts, old, mixed)
     wall0 = time.perf_counter()
     n_eval = n_fail = 0
     ref_cell = paper_name(spec.scenario) if spec.scenario in PAPER_DESIGNS else None
@@ -241,7 +241,7 @@ def optimize(
         _write_store_tables(store, spec, trials_df, verify_results, front, opts.reference)
         for name, df in out.items():
             atomic_write_parquet(store.root / f"{name}.parquet", df)
-        manifest = _finish_manifest(
+        manifest = finish_manifest(
             store,
             manifest,
             spec,
@@ -287,11 +287,6 @@ def _trial_line(number: int, design: dict[str, Any], res: CellResult, spec: Opti
 
 def _fmt(v: Any) -> str:
     return f"{v:.4g}" if isinstance(v, float) else str(v)
-
-
-def verify_seed_start(spec: OptimizeSpec) -> int:
-    """The first held-out seed: right after the training seeds."""
-    return spec.seed_start + spec.seeds
 
 
 def _verify(
@@ -400,101 +395,3 @@ def _write_store_tables(
     held = [r for r in rows if store.record_path(r.run_id).is_file()]
     runs = build_runs_table(store, held)
     store.write_tables(runs, build_summary_table(runs, exps))
-
-
-def _start_manifest(
-    store: StoreWriter, spec: OptimizeSpec, opts: RunOptions, old: dict[str, Any], mixed: list[str]
-) -> dict[str, Any]:
-    bound = _store_binding(spec, opts)
-    prev = read_json(store.manifest_path) or old or {}
-    manifest = {
-        **environment(opts.command),
-        "study": "optimize",
-        "started": prev.get("started", now()),
-        "finished": None,
-        "status": "running",
-        "scenario": spec.scenario,
-        "seeds": list(range(spec.seed_start, spec.seed_start + spec.seeds)),
-        "spec": spec.to_dict(),
-        "optuna": _optuna_info(opts),
-        "binding": bound,
-        "sessions": [*prev.get("sessions", []), session(bound, mixed)],
-        "mixed": [*prev.get("mixed", []), *mixed],
-        "runs_per_process": prev.get("runs_per_process", []),
-    }
-    store.write_manifest(manifest)
-    return manifest
-
-
-def _optuna_info(opts: RunOptions) -> dict[str, Any]:
-    import optuna
-
-    return {
-        "version": optuna.__version__,
-        "storage": _mask(opts.storage_url()),
-        "study_name": opts.study_name,
-        "sampler": opts.sampler,
-        "sampler_seed": opts.sampler_seed,
-        "trials": opts.trials,
-        "batch": opts.batch,
-        "verify_seeds": opts.verify_seeds,
-        "reference": opts.reference,
-    }
-
-
-def _mask(url: str) -> str:
-    """An RDB URL without its password."""
-    if "://" in url and "@" in url.split("://", 1)[1]:
-        scheme, rest = url.split("://", 1)
-        creds, host = rest.rsplit("@", 1)
-        return f"{scheme}://{creds.split(':', 1)[0]}:***@{host}"
-    return url
-
-
-def _finish_manifest(
-    store: StoreWriter,
-    manifest: dict[str, Any],
-    spec: OptimizeSpec,
-    opts: RunOptions,
-    trials_df: pd.DataFrame,
-    front: pd.DataFrame,
-    verify: pd.DataFrame,
-    n_eval: int,
-    loop_s: float,
-    wall_s: float,
-) -> dict[str, Any]:
-    prev = read_json(store.manifest_path) or manifest
-    states = trials_df["state"].value_counts().to_dict() if len(trials_df) else {}
-    this = {
-        "host": tr.worker()["host"],
-        "pid": tr.worker()["pid"],
-        "trials_evaluated": n_eval,
-        "loop_s": loop_s,
-        "wall_s": wall_s,
-        "trials_per_min": (60.0 * n_eval / loop_s) if loop_s > 0 and n_eval else math.nan,
-        "executor": describe_executor(opts.executor, opts.jobs or os.cpu_count() or 1),
-        "finished": now(),
-    }
-    manifest = {
-        **manifest,
-        "sessions": prev.get("sessions", manifest["sessions"]),
-        "runs_per_process": [*prev.get("runs_per_process", []), this],
-        "finished": now(),
-        "status": "complete",
-        "wall_s": wall_s,
-        "trial_states": {str(k): int(v) for k, v in states.items()},
-        "n_front": len(front),
-        "verify": (
-            {
-                "seeds": list(
-                    range(verify_seed_start(spec), verify_seed_start(spec) + opts.verify_seeds)
-                ),
-                "reference": opts.reference,
-                "finding": tables.summary_line(verify, opts.reference),
-            }
-            if opts.verify_seeds
-            else None
-        ),
-    }
-    atomic_write_json(store.manifest_path, manifest)
-    return manifest
