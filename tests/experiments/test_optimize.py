@@ -412,3 +412,25 @@ def test_constraint_keeps_infeasible_trials_off_the_front(tmp_path):
     assert (t["feasible"] == (t["mean_ts_s"] <= 0.08)).all()
     assert len(res.pareto) == int(t["feasible"].sum()) >= 1
     assert (res.pareto["mean_ts_s"] <= 0.08).all()
+
+
+def test_stale_trial_of_a_dead_process_is_enqueued_again():
+    from carrynet.experiments.trials import WORKER_ATTR, recover_stale, worker
+
+    quiet_optuna()
+    study = optuna.create_study(directions=["minimize"], sampler=optuna.samplers.RandomSampler(0))
+    params = known_spec().params
+    (trial, design), (other, _) = ask_trials(study, params, n_trials=2, batch=2)
+    gone = subprocess.Popen([sys.executable, "-c", "pass"])
+    gone.wait()
+    trial.set_user_attr(WORKER_ATTR, {**worker(), "pid": gone.pid})  # its process is dead
+    other.set_user_attr(WORKER_ATTR, {"host": "elsewhere", "pid": 1})  # alive, elsewhere
+    assert recover_stale(study) == [trial.number]
+    states = [t.state.name for t in study.trials]
+    assert states == ["FAIL", "RUNNING", "WAITING"]
+    assert study.trials[2].user_attrs["retry_of"] == 0
+    # the next ask takes the enqueued design
+    ((retry, again),) = ask_trials(study, params, n_trials=2, batch=5)
+    assert retry.number == 2 and again == design
+    # --reclaim: another host's RUNNING trial too (never this process's own)
+    assert recover_stale(study, reclaim=True) == [other.number]
