@@ -221,13 +221,21 @@ def _partial(verify: pd.DataFrame) -> str:
     for better, nums in sorted(groups.items(), key=lambda kv: -len(kv[1])):
         g = verify[verify["number"].isin(nums)]
         rest = [o for o in dict.fromkeys(verify["objective"]) if o not in better]
-        wins = ", ".join(
-            f"{o} {gg['diff_mean'].min():+.4g}..{gg['diff_mean'].max():+.4g}"
-            for o, gg in g[g["objective"].isin(better)].groupby("objective", sort=False)
-        )
+        wins = ", ".join(_best(gg, o) for o, gg in g.groupby("objective", sort=False))
         parts.append(
             f"{len(nums)} (trials {', '.join(map(str, nums))}) are better on "
-            f"{', '.join(better)} (paired mean differences {wins}) and not significantly "
-            f"worse on {', '.join(rest) or 'any'}"
+            f"{', '.join(better)} and not significantly worse on {', '.join(rest) or 'any'} "
+            f"(paired differences, best design: {wins})"
         )
     return ("; " + "; ".join(parts)) if parts else ""
+
+
+def _best(g: pd.DataFrame, objective: str) -> str:
+    """``"J_combined -0.0134 [-0.0143, -0.0126] (trial 30)"``: the design whose paired
+    difference is best on ``objective``, with its interval."""
+    sign = 1.0 if g["direction"].iloc[0] == "minimize" else -1.0
+    r = g.loc[(sign * g["diff_mean"]).idxmin()]
+    return (
+        f"{objective} {r['diff_mean']:+.3g} [{r['diff_ci95_lo']:+.3g}, {r['diff_ci95_hi']:+.3g}]"
+        f" (trial {int(r['number'])})"
+    )
