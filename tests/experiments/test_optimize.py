@@ -18,6 +18,7 @@ import json
 import os
 import signal
 import socket
+import sqlite3
 import subprocess
 import sys
 import time
@@ -271,38 +272,43 @@ def _study(out: Path) -> optuna.Study:
 
 def test_resume_after_sigkill_no_trial_lost_none_twice(tmp_path):
     out = tmp_path / "opt"
-    args = [*CLI, "--seeds", "3", "--trials", "6", "--sampler", "random", "--out", str(out)]
+    n = 12
+    args = [*CLI, "--seeds", "3", "--trials", str(n), "--sampler", "random", "--out", str(out)]
     p = _popen(args)
     running = None
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline and p.poll() is None:
         if (out / "optuna.db").exists():
-            with contextlib.suppress(Exception):
-                trials = _study(out).trials
-                done = [t for t in trials if t.state.name == "COMPLETE"]
-                run_ = [t for t in trials if t.state.name == "RUNNING"]
+            with contextlib.suppress(sqlite3.Error):  # a cheap look, not Optuna's full load
+                with contextlib.closing(sqlite3.connect(out / "optuna.db", timeout=1)) as db:
+                    states = db.execute("SELECT number, state FROM trials").fetchall()
+                done = [k for k, s in states if s == "COMPLETE"]
+                run_ = [k for k, s in states if s == "RUNNING"]
                 if len(done) >= 2 and run_:
                     os.kill(p.pid, signal.SIGKILL)
-                    running = run_[0].number
+                    running = run_[0]
                     break
-        time.sleep(0.02)
+        time.sleep(0.01)
     p.wait(timeout=60)
     assert running is not None, "the optimisation ended before it could be killed"
     q = _popen(args)
     assert q.wait(timeout=300) == 0, q.stderr.read().decode()
     trials = _study(out).trials
     done = [t for t in trials if t.state.name == "COMPLETE"]
-    assert len(done) == 6  # no trial lost
+    assert len(done) == n  # no trial lost
     killed = trials[running]
     if killed.state.name == "FAIL":  # killed mid-trial: taken back, its design evaluated once
         assert killed.user_attrs["fail_reason"] == "stale"
         retry = [t for t in done if t.user_attrs.get("retry_of") == running]
-        assert len(retry) == 1 and retry[0].params == killed.params
+        if killed.params:
+            assert len(retry) == 1 and retry[0].params == killed.params
+        else:  # killed between the ask and the draw: no design to take back
+            assert retry == []
     designs = [t.params["sampling.t_fixed_s"] for t in done]
-    assert len(set(designs)) == 6  # none evaluated twice
+    assert len(set(designs)) == n  # none evaluated twice
     # no run ran twice: every record the resumed process wrote is one its trials counted
     recs = [json.loads(f.read_text()) for f in (out / "runs").glob("*.json")]
-    assert len(recs) == (4 + 6) * 3
+    assert len(recs) == (4 + n) * 3
     mine = sum(r["pid"] == q.pid for r in recs)
     counted = sum(
         t.user_attrs["n_executed"] for t in done if t.user_attrs["carrynet_worker"]["pid"] == q.pid

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 import pandas as pd
+from optuna.exceptions import UpdateFinishedTrialError
 from optuna.trial import TrialState
 
 from carrynet.errors import ConfigError
@@ -218,7 +219,11 @@ def optimize(
             )
             with tr.study_lock(store.root):
                 for (trial, design), cell in zip(asked, cells, strict=True):
-                    ok = _tell(study, trial, results[cell.name], spec, time.perf_counter() - t0)
+                    try:
+                        ok = _tell(study, trial, results[cell.name], spec, time.perf_counter() - t0)
+                    except UpdateFinishedTrialError:  # taken back meanwhile (--reclaim)
+                        say(f"carrynet: trial {trial.number} was taken back by another process")
+                        continue
                     n_eval += 1
                     n_fail += 0 if ok else 1
                     say(_trial_line(trial.number, design, results[cell.name], spec))

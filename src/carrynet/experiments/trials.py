@@ -206,12 +206,16 @@ def _alive(pid: int) -> bool:
 
 def is_stale(trial: FrozenTrial, reclaim: bool = False) -> bool:
     """A RUNNING trial whose worker is gone: on this host with a dead pid (or any RUNNING
-    trial with ``reclaim``; never this process's own)."""
+    trial with ``reclaim``; never this process's own). A RUNNING trial that records no worker
+    is stale too: processes ask and record under :func:`study_lock`, which the caller holds,
+    so its process died in between (a process outside the lock, on another machine, records
+    its worker within milliseconds of the ask; if it loses that race, its tell is refused and
+    its design is evaluated by whoever takes the retry)."""
     w = trial.user_attrs.get(WORKER_ATTR) or {}
     me = worker()
     if w == me:
         return False
-    if reclaim:
+    if reclaim or not w:
         return True
     return w.get("host") == me["host"] and isinstance(w.get("pid"), int) and not _alive(w["pid"])
 
@@ -228,7 +232,8 @@ def recover_stale(study: optuna.Study, reclaim: bool = False) -> list[int]:
             study._storage.set_trial_state_values(t._trial_id, TrialState.FAIL)
         except RuntimeError:  # finished meanwhile by another process
             continue
-        study.enqueue_trial(dict(t.params), user_attrs={"retry_of": t.number})
+        if t.params:  # killed before its design was drawn: nothing to take back
+            study.enqueue_trial(dict(t.params), user_attrs={"retry_of": t.number})
         out.append(t.number)
     return out
 
