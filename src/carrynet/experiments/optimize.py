@@ -157,8 +157,9 @@ def open_study(spec: OptimizeSpec, opts: RunOptions) -> Any:
         tr.check_study(storage, opts.study_name, spec.to_dict(), opts.allow_mixed)
     old, mixed = resume_check(store, store_binding(spec, opts), opts.allow_mixed)
     store.create()
-    if fresh_default:
-        storage = tr.open_storage(url)
+    if fresh_default:  # two processes creating one new database: one at a time
+        with tr.study_lock(store.root):
+            storage = tr.open_storage(url)
     directions = [o.direction for o in spec.objectives]
     with tr.study_lock(store.root):
         study = tr.load_study(storage, opts.study_name, directions, None, spec.to_dict())

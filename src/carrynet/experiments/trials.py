@@ -24,6 +24,7 @@ import contextlib
 import logging
 import os
 import socket
+import time
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
@@ -42,6 +43,7 @@ WORKER_ATTR = "carrynet_worker"
 PROCESSES_ATTR = "carrynet_processes"
 LOCK_NAME = ".optuna.lock"
 _JOURNAL_SUFFIXES = (".log", ".journal", ".jsonl")
+_OPEN_ATTEMPTS = 4
 
 
 def quiet_optuna() -> None:
@@ -82,15 +84,22 @@ def open_storage(url: str) -> optuna.storages.BaseStorage:
     """The storage at ``url``; one that cannot be opened is a one-line ConfigError."""
     check_storage_url(url)
     path = _journal_path(url)
-    try:
-        if path is not None:
-            from optuna.storages.journal import JournalFileBackend
+    for attempt in range(_OPEN_ATTEMPTS):
+        try:
+            if path is not None:
+                from optuna.storages.journal import JournalFileBackend
 
-            return optuna.storages.JournalStorage(JournalFileBackend(path))
-        return optuna.storages.RDBStorage(url, engine_kwargs=_engine_kwargs(url))
-    except Exception as exc:  # noqa: BLE001 - SQLAlchemy, drivers, OS: all one line
-        msg = (str(exc).splitlines() or [type(exc).__name__])[0]
-        raise ConfigError(f"--storage {url}: cannot be opened ({msg[:200]})") from None
+                return optuna.storages.JournalStorage(JournalFileBackend(path))
+            return optuna.storages.RDBStorage(url, engine_kwargs=_engine_kwargs(url))
+        except Exception as exc:  # noqa: BLE001 - SQLAlchemy, drivers, OS: all one line
+            msg = (str(exc).splitlines() or [type(exc).__name__])[0]
+            # another process is creating the same new database's tables: wait, then read them
+            racing = "alembic_version" in msg or "already exists" in msg
+            if racing and attempt + 1 < _OPEN_ATTEMPTS:
+                time.sleep(1.0 + attempt)
+                continue
+            raise ConfigError(f"--storage {url}: cannot be opened ({msg[:200]})") from None
+    raise AssertionError("unreachable")  # pragma: no cover
 
 
 def _engine_kwargs(url: str) -> dict[str, Any]:
