@@ -52,15 +52,20 @@ def plan(
     *,
     comm_only: bool,
     overrides: dict[str, Any] | None = None,
+    seed_start: int = 0,
 ) -> list[PlannedRun]:
-    """Every (experiment, cell, seed) with its resolved configuration; seeds ``0..R-1`` are
-    shared by all cells (common random numbers). A configuration error raises ConfigError.
+    """Every (experiment, cell, seed) with its resolved configuration; seeds ``S..S+R-1``
+    (``S = seed_start``) are shared by all cells (common random numbers). A configuration
+    error raises ConfigError.
 
     Each configuration (a cell and ``overrides``) is resolved once, for seed 0; a seed's
     configuration is that one with its ``seed`` (:func:`seed_configs`), and a configuration
     shared by several experiments is resolved once for all."""
     if seeds < 1:
         raise ConfigError(f"--seeds must be at least 1, got {seeds}")
+    if seed_start < 0:
+        raise ConfigError(f"--seed-start must be at least 0, got {seed_start}")
+    seed_list = range(seed_start, seed_start + seeds)
     rows = []
     resolved: dict[str, tuple[list[dict[str, Any]], list[str], str, int]] = {}
     for exp in experiments:
@@ -68,35 +73,40 @@ def plan(
             key = repr((cell.scenario, cell.profile, cell.n_robots, cell.overrides, overrides))
             if key not in resolved:
                 try:
-                    resolved[key] = _resolve_cell(cell, seeds, comm_only, overrides)
+                    resolved[key] = _resolve_cell(cell, seed_list, comm_only, overrides)
                 except ConfigError as exc:
                     raise ConfigError(f"{exp.name} {cell.name}: {exc}") from None
             cfgs, rids, profile, n = resolved[key]
             rows += [
-                PlannedRun(exp.name, cell, seed, rids[seed], profile, n, cfgs[seed])
-                for seed in range(seeds)
+                PlannedRun(exp.name, cell, seed, rids[i], profile, n, cfgs[i])
+                for i, seed in enumerate(seed_list)
             ]
     return rows
 
 
 def seed_configs(
-    cell: Cell, seeds: int, overrides: dict[str, Any] | None, first: RunConfig | None = None
+    cell: Cell,
+    seeds: int | range,
+    overrides: dict[str, Any] | None,
+    first: RunConfig | None = None,
 ) -> list[dict[str, Any]]:
-    """The configuration dicts (:meth:`RunConfig.to_dict`) of ``cell`` for seeds
-    ``0..seeds-1``: resolved once, each seed's a shallow copy with its ``seed`` (the sections
-    are shared, and never changed). A cell or ``overrides`` that sets the seed itself is
-    resolved for every seed. ``first``: the cell's configuration for seed 0, if known."""
+    """The configuration dicts (:meth:`RunConfig.to_dict`) of ``cell`` for ``seeds`` (a
+    range, or ``R`` for ``0..R-1``): resolved once, each seed's a shallow copy with its
+    ``seed`` (the sections are shared, and never changed). A cell or ``overrides`` that sets
+    the seed itself is resolved for every seed. ``first``: the cell's configuration for the
+    first seed, if known."""
+    seed_list = range(seeds) if isinstance(seeds, int) else seeds
     if any(k == "seed" for k, _ in cell.overrides) or "seed" in (overrides or {}):
-        return [cell.config(seed, overrides).to_dict() for seed in range(seeds)]
-    base = (first or cell.config(0, overrides)).to_dict()
-    return [{**base, "seed": seed} for seed in range(seeds)]
+        return [cell.config(seed, overrides).to_dict() for seed in seed_list]
+    base = (first or cell.config(seed_list[0], overrides)).to_dict()
+    return [{**base, "seed": seed} for seed in seed_list]
 
 
 def _resolve_cell(
-    cell: Cell, seeds: int, comm_only: bool, overrides: dict[str, Any] | None
+    cell: Cell, seeds: range, comm_only: bool, overrides: dict[str, Any] | None
 ) -> tuple[list[dict[str, Any]], list[str], str, int]:
-    """``(configs by seed, run ids by seed, profile, team size)`` of one cell."""
-    first = cell.config(0, overrides)
+    """``(configs, run ids, profile, team size)`` of one cell, in the order of ``seeds``."""
+    first = cell.config(seeds[0], overrides)
     check_comm_only(first, comm_only)
     cfgs = seed_configs(cell, seeds, overrides, first)
     return cfgs, [run_key(c, comm_only) for c in cfgs], first.channel.profile, first.n_robots
@@ -105,11 +115,11 @@ def _resolve_cell(
 TRACE_POLICIES = ("all", "first", "none")
 
 
-def keeps_trace(policy: str, config: dict[str, Any]) -> bool:
+def keeps_trace(policy: str, config: dict[str, Any], first_seed: int = 0) -> bool:
     """Whether a run keeps its full trace under ``policy`` (see :func:`run_study`)."""
     if policy not in TRACE_POLICIES:
         raise ConfigError(f"--traces={policy!r} is not one of {', '.join(TRACE_POLICIES)}")
-    return policy == "all" or (policy == "first" and config.get("seed") == 0)
+    return policy == "all" or (policy == "first" and config.get("seed") == first_seed)
 
 
 # ---- the dry run: what a study would do, without doing it ------------------------------------

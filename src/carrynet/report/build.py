@@ -20,6 +20,7 @@ from typing import Any
 from carrynet._version import __version__
 from carrynet.report import page
 from carrynet.report.layouts import ReportContext, layout_for, title_for
+from carrynet.report.optimize import build_optimize_report, is_optimize_store
 from carrynet.report.paper_layout import HEADLINE_TABLES, KEY_FIGURES
 from carrynet.store.files import atomic_write_text
 from carrynet.store.reader import StoreReader
@@ -32,6 +33,8 @@ def build_report(out_dir: str | Path, *, progress: Callable[[str], None] | None 
     :class:`carrynet.errors.ConfigError` before anything is written. ``progress`` gets one
     line per figure and table.
     """
+    if is_optimize_store(out_dir):  # carrynet optimize's store has its own report
+        return build_optimize_report(out_dir, progress=progress)
     say = progress or (lambda _m: None)
     store = StoreReader(out_dir)
     store.summary  # noqa: B018 - fail now, in one line, when the store has no summary
