@@ -54,6 +54,7 @@ COMM_METRICS = (
     "C_comm_time_avg",
     "C_delay_time_avg",
     "mean_delay_time_avg_s",
+    "every_packet_late",
 )
 #: The metrics only a run with the plant has (:func:`carrynet.metrics.control_metrics`).
 PLANT_METRICS = (
