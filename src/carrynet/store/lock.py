@@ -211,7 +211,8 @@ def locked_store(arg: str, *, command: str = "command", notify: str = "notify") 
     """Decorator: the function runs holding :class:`StoreLock` on its argument ``arg`` (the
     store directory), with the holder's ``command`` and ``notify`` taken from its arguments
     of those names when it has them; an OS error in it is said in words with the path
-    (:func:`carrynet.store.oserrors.store_errors`)."""
+    (:func:`carrynet.store.oserrors.store_errors`). A ``dry_run`` writes nothing, so it
+    takes no lock (and creates no directory)."""
 
     def deco(fn: F) -> F:
         sig = inspect.signature(fn)
@@ -222,7 +223,7 @@ def locked_store(arg: str, *, command: str = "command", notify: str = "notify") 
             bound.apply_defaults()
             params = bound.arguments
             root = params.get(arg)
-            if root is None:
+            if root is None or params.get("dry_run"):
                 return fn(*args, **kwargs)
             with store_errors(), StoreLock(root, params.get(command), params.get(notify)):
                 return fn(*args, **kwargs)
