@@ -1,6 +1,7 @@
 """The calibration fit (``carrynet.analysis.calibrate``) and its round trip on the parametric
 model itself: simulate with known phase parameters, fit, recover them."""
 
+import json
 import math
 
 import numpy as np
@@ -15,8 +16,10 @@ from carrynet.analysis.calibrate import (
 )
 from carrynet.analysis.distribution import exp_uniform_cdf
 from carrynet.api import run, run_config
+from carrynet.cli import main
 from carrynet.errors import ConfigError
 from carrynet.experiments.calibration import (
+    calibration_target,
     fit_logs,
     model_offset_s,
     phase_stats,
@@ -118,11 +121,18 @@ def test_model_offset_leaves_exactly_the_drawn_base_delay():
     assert np.max(np.abs(log.delay_s - model_offset_s(cfg, log) - base)) < 1e-15
 
 
-def test_calibrate_refuses_a_random_access_mac():
+def test_csma_is_calibrated_in_its_deterministic_form():
+    """CSMA's backoff is random: only its form without backoff and collision (p_busy = p_coll
+    = 0) is calibrated, where the offset is 0 and the residual is the whole delay."""
     cfg = scenario_config("Baseline")
     log = run_config(cfg.replace(seed=0), comm_only=True).log
-    with pytest.raises(ConfigError, match="mac.name='csma' cannot be calibrated"):
+    with pytest.raises(ConfigError, match="calibrate its calibration form"):
         model_offset_s(cfg, log)
+    form = calibration_target(cfg)
+    assert (form.mac.params.p_busy, form.mac.params.p_coll) == (0.0, 0.0)
+    assert np.all(model_offset_s(form, log) == 0.0)
+    with pytest.raises(ConfigError, match="mac.name='tdma_negotiated' cannot be calibrated"):
+        calibration_target(cfg.with_overrides({"mac.name": "tdma_negotiated"}))
 
 
 def test_round_trip_on_the_parametric_model(tmp_path):
@@ -151,3 +161,30 @@ def test_round_trip_on_the_parametric_model(tmp_path):
     got = phase_stats(cal, [run_config(cal.replace(seed=s), comm_only=True).log for s in held])
     assert (abs(got["loss"] - ref["loss"]) < 0.02).all()
     assert (abs(got["mean_delay_s"] / ref["mean_delay_s"] - 1) < 0.10).all()
+
+
+def test_cli_calibrate_against_the_model_itself_then_run_it(tmp_path, capsys):
+    """``carrynet calibrate --against parametric`` writes a [channel] file that ``carrynet run
+    --config`` reads, with the round trip in its header; usage errors exit 2 in one line."""
+    out = tmp_path / "s0.toml"
+    rc = main(["calibrate", "S0", "--seeds", "2", "--check", "1", "--against", "parametric",
+               "--out", str(out), "--json", str(tmp_path / "c.json"), "-q"])  # fmt: skip
+    assert rc == 0, capsys.readouterr().err
+    text = out.read_text()
+    assert "# round trip on held-out seeds 2-2" in text and "[[channel.phases]]" in text
+    res = json.loads((tmp_path / "c.json").read_text())
+    assert [p["name"] for p in res["phases"]] == ["good", "congested", "recovery"]
+    assert res["fit_seeds"] == [0, 1] and res["check_seeds"] == [2]
+    assert "round trip on held-out seeds" in capsys.readouterr().out  # the tables
+    assert main(["run", "S0", "--config", str(out), "--comm-only", "--json", "-"]) == 0
+    assert json.loads(capsys.readouterr().out)["profile"] == "custom"
+    for argv, msg in (
+        (["--seeds", "0"], "--seeds must be at least 1"),
+        (["--against", "omnet"], "--against 'omnet' is not one of"),
+        (["--method", "median"], "--method 'median' is not one of"),
+    ):
+        assert main(["calibrate", "S0", "--out", str(out), *argv]) == 2
+        err = capsys.readouterr().err.strip()
+        assert msg in err and len(err.splitlines()) == 1
+    rc = main(["calibrate", "S0", "--set", "mac.name=tdma_negotiated", "--out", str(out)])
+    assert rc == 2 and "cannot be calibrated" in capsys.readouterr().err

@@ -24,7 +24,7 @@ from typing import Annotated, Any
 import typer
 
 from carrynet._version import __version__
-from carrynet.cli import analyze, report, run, study, verify
+from carrynet.cli import analyze, calibrate, report, run, study, verify
 from carrynet.cli.common import say
 from carrynet.errors import CarrynetError, ConfigError, SimulationError
 from carrynet.plugins import load_entry_points
@@ -65,6 +65,7 @@ study.register(app)
 report.register(app)
 analyze.register(app)
 verify.register(app)
+calibrate.register(app)
 
 # Exceptions that are the user's to fix or a run's to report: (type, message prefix, status).
 _ERRORS: tuple[tuple[type[BaseException], str, int], ...] = (

@@ -13,37 +13,57 @@ deterministic given the packet: :data:`CALIBRATABLE_MACS` names them (add one wi
 
 from __future__ import annotations
 
+import dataclasses
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pandas as pd
 import tomli_w
 
 from carrynet.analysis.calibrate import ChannelFit, fit_channel
+from carrynet.api import run_config
 from carrynet.config import RunConfig
+from carrynet.cosim import Plants
 from carrynet.errors import ConfigError
 from carrynet.net.episode import prepare
 from carrynet.net.mac.tdma import to_ns
 from carrynet.net.packets import DROPPED, ERASED, LATE, PacketLog, TxContext
 
-#: MACs whose ``access`` and ``post`` terms are deterministic given the packet (so the fit can
-#: subtract them); a random access (CSMA's backoff) is not.
-CALIBRATABLE_MACS: set[str] = {"tdma"}
+#: How each calibratable MAC's parametric form is made deterministic given the packet, so that
+#: the fit can subtract its ``access`` and ``post`` terms: the settings the calibrated
+#: configuration runs with. TDMA's slot wait and ``D_q`` already are (none); CSMA's backoff and
+#: collision are random, so its calibrated form turns them off (``p_busy = p_coll = 0``: no
+#: backoff, no drop) and the fitted channel carries all of the observed access delay and loss.
+CALIBRATION_FORMS: dict[str, dict[str, float]] = {
+    "tdma": {},
+    "csma": {"mac.params.p_busy": 0.0, "mac.params.p_coll": 0.0},
+}
 
 
-def register_calibratable(mac_name: str) -> None:
+def register_calibratable(mac_name: str, settings: dict[str, float] | None = None) -> None:
     """Declare that MAC ``mac_name``'s ``transmit`` is deterministic given the packet (and the
-    run's MAC draws), so :func:`model_offset_s` may subtract it."""
-    CALIBRATABLE_MACS.add(mac_name)
+    run's MAC draws) once ``settings`` (dotted ``mac.params.*`` keys) are applied, so that
+    :func:`model_offset_s` may subtract it."""
+    CALIBRATION_FORMS[mac_name] = dict(settings or {})
 
 
 def check_calibratable(cfg: RunConfig) -> None:
-    """A one-line :class:`ConfigError` when ``cfg``'s MAC has a random access delay."""
-    if cfg.mac.name not in CALIBRATABLE_MACS:
+    """A one-line :class:`ConfigError` when ``cfg``'s MAC has no calibration form."""
+    if cfg.mac.name not in CALIBRATION_FORMS:
         raise ConfigError(
             f"mac.name={cfg.mac.name!r} cannot be calibrated: its access delay is random in "
-            f"the parametric model (calibratable: {', '.join(sorted(CALIBRATABLE_MACS))})"
+            f"the parametric model (calibratable: {', '.join(sorted(CALIBRATION_FORMS))}; "
+            "see carrynet.experiments.calibration.register_calibratable)"
         )
+
+
+def calibration_target(cfg: RunConfig) -> RunConfig:
+    """``cfg`` in its MAC's calibration form (:data:`CALIBRATION_FORMS`)."""
+    check_calibratable(cfg)
+    return cfg.with_overrides(CALIBRATION_FORMS[cfg.mac.name])
 
 
 def period_at_s(log: PacketLog, t_s: np.ndarray) -> np.ndarray:
@@ -56,8 +76,14 @@ def period_at_s(log: PacketLog, t_s: np.ndarray) -> np.ndarray:
 def model_offset_s(cfg: RunConfig, log: PacketLog) -> np.ndarray:
     """``access + post`` of each packet of ``log`` as ``cfg``'s MAC gives it in the
     parametric model (TDMA: ``D_sched + D_q`` at the period in force), ``(P,)`` s; nan where
-    the MAC drops the packet."""
+    the MAC drops the packet. ``cfg`` must be in its calibration form
+    (:func:`calibration_target`), where these terms are deterministic."""
     check_calibratable(cfg)
+    if cfg.with_overrides(CALIBRATION_FORMS[cfg.mac.name]) != cfg:
+        raise ConfigError(
+            f"mac.name={cfg.mac.name!r}: calibrate its calibration form "
+            f"({', '.join(f'{k}={v}' for k, v in CALIBRATION_FORMS[cfg.mac.name].items())})"
+        )
     ep = prepare(cfg)
     impl, consts, draws = ep.mac.impl, ep.mac.consts, ep.mac.draws
     period = period_at_s(log, log.gen_time_s)
@@ -137,26 +163,31 @@ def fit_logs(
     return fit_channel(obs.gen_time_s, obs.residual_s, obs.lost, phase_windows(cfg), method)
 
 
-def profile_table(fit: ChannelFit) -> dict:
-    """The calibrated ``[channel]`` table (``profile = "custom"``, ``p_loss``, phases), the
-    layout ``carrynet run --config`` reads."""
+def profile_table(fit: ChannelFit, mac_name: str = "tdma") -> dict:
+    """The calibrated ``[channel]`` table (``profile = "custom"``, ``p_loss``, phases) and the
+    ``[mac.params]`` of the MAC's calibration form, if any: the layout ``carrynet run
+    --config`` reads."""
     phases = [
         {"name": ph.name, "start_s": ph.start_s, "jitter_lo_s": ph.jitter_lo_s,
          "jitter_hi_s": ph.jitter_hi_s, "exp_mean_s": ph.exp_mean_s,
          "extra_loss": ph.extra_loss}
         for ph in fit.phases
     ]  # fmt: skip
-    return {"channel": {"profile": "custom", "p_loss": fit.p_loss, "phases": phases}}
+    out: dict = {"channel": {"profile": "custom", "p_loss": fit.p_loss, "phases": phases}}
+    form = CALIBRATION_FORMS.get(mac_name, {})
+    if form:
+        out["mac"] = {"name": mac_name, "params": {k.split(".")[-1]: v for k, v in form.items()}}
+    return out
 
 
-def profile_toml(fit: ChannelFit, header: list[str]) -> str:
+def profile_toml(fit: ChannelFit, header: list[str], mac_name: str = "tdma") -> str:
     """:func:`profile_table` as TOML, after ``header`` as ``#`` comment lines (what it was
     fitted on, the per-phase sample sizes)."""
     lines = [f"# {h}" for h in header]
     for f in fit.fits:
         lines.append(f"# {f.name} [{f.start_s:g}, {f.end_s:g}) s: {f.n_pairs} pairs, "
                      f"{f.n_lost} lost, {f.delay.n} delays, fit {f.delay.method}")  # fmt: skip
-    return "\n".join(lines) + "\n" + tomli_w.dumps(profile_table(fit))
+    return "\n".join(lines) + "\n" + tomli_w.dumps(profile_table(fit, mac_name))
 
 
 def phase_stats(cfg: RunConfig, logs: list[PacketLog]) -> pd.DataFrame:
@@ -184,3 +215,102 @@ def phase_stats(cfg: RunConfig, logs: list[PacketLog]) -> pd.DataFrame:
             "p95_delay_s": float(np.percentile(dr, 95)) if dr.size else np.nan,
         })  # fmt: skip
     return pd.DataFrame(rows)
+
+
+def ns3_profile(profile: str) -> str:
+    """The ns-3 counterpart of a parametric profile: ``nominal`` -> ``nominal-ns3``."""
+    return f"{profile}-ns3"
+
+
+def ns3_source(target: RunConfig, overrides: dict[str, Any] | None = None) -> RunConfig:
+    """The ns-3 counterpart of the parametric configuration ``target``: the same scenario and
+    settings under ``network.simulator = "ns3"`` and the profile's ns-3 counterpart
+    (``overrides`` applied again last, so that ``network.ns3.*`` settings given by the user
+    hold)."""
+    ns3 = {"network.simulator": "ns3", "channel.profile": ns3_profile(target.channel.profile)}
+    return target.with_overrides({**ns3, **(overrides or {})})
+
+
+def run_logs(
+    cfg: RunConfig,
+    seeds: list[int],
+    comm_only: bool,
+    notify: Callable[[str], None] | None = None,
+) -> list[tuple[RunConfig, PacketLog]]:
+    """Run ``cfg`` at each seed (one process, plants reused): ``(run config, packet log)``."""
+    plants = None if comm_only else Plants()
+    out = []
+    for s in seeds:
+        run_cfg = cfg.replace(seed=s)
+        t0 = time.perf_counter()
+        res = run_config(run_cfg, comm_only=comm_only, plants=plants)
+        if notify is not None:
+            notify(f"{cfg.scenario} seed {s}: {time.perf_counter() - t0:.1f} s")
+        out.append((run_cfg, res.log))
+    return out
+
+
+def calibrated_config(target: RunConfig, fit: ChannelFit) -> RunConfig:
+    """``target`` with the fitted channel: its phases and ``p_loss``."""
+    cfg = target.with_phases(fit.phases)
+    return cfg.replace(channel=dataclasses.replace(cfg.channel, p_loss=fit.p_loss))
+
+
+#: The round trip's tolerances: loss (absolute) and mean delay (relative), per phase.
+LOSS_TOL = 0.02
+MEAN_DELAY_RTOL = 0.10
+
+
+def compare_phases(
+    windows_cfg: RunConfig, reference: list[PacketLog], candidate: list[PacketLog]
+) -> pd.DataFrame:
+    """Per phase window of ``windows_cfg``: :func:`phase_stats` of ``reference`` (columns
+    ``*_ref``) and ``candidate`` (``*_cal``), the loss difference and the mean delay's relative
+    difference, and whether each is within :data:`LOSS_TOL` / :data:`MEAN_DELAY_RTOL`."""
+    ref = phase_stats(windows_cfg, reference).set_index("phase")
+    cal = phase_stats(windows_cfg, candidate).set_index("phase")
+    out = ref[["start_s", "end_s"]].copy()
+    for col in ("pairs", "loss", "erased", "mean_delay_s", "p95_delay_s"):
+        out[f"{col}_ref"], out[f"{col}_cal"] = ref[col], cal[col]
+    out["loss_diff"] = cal["loss"] - ref["loss"]
+    out["mean_delay_rel"] = cal["mean_delay_s"] / ref["mean_delay_s"] - 1.0
+    out["loss_ok"] = out["loss_diff"].abs() <= LOSS_TOL
+    out["mean_delay_ok"] = out["mean_delay_rel"].abs() <= MEAN_DELAY_RTOL
+    return out.reset_index()
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """A calibration: the fit, the calibrated configuration, and (when held-out seeds were
+    run) the round trip of :func:`compare_phases`, source against calibrated."""
+
+    fit: ChannelFit
+    config: RunConfig
+    fit_seeds: tuple[int, ...]
+    check_seeds: tuple[int, ...]
+    round_trip: pd.DataFrame | None
+
+
+def calibrate(
+    source: RunConfig,
+    target: RunConfig,
+    seeds: list[int],
+    check_seeds: list[int] = (),
+    *,
+    comm_only: bool = True,
+    method: str = "mle",
+    notify: Callable[[str], None] | None = None,
+) -> Calibration:
+    """Run ``source`` (ns-3) at ``seeds``, fit ``target``'s (the parametric counterpart's)
+    phases to it, and, at the held-out ``check_seeds``, run both ``source`` and the calibrated
+    ``target`` and compare them per phase. ``target`` is taken in its MAC's calibration form
+    (:func:`calibration_target`)."""
+    target = calibration_target(target)
+    fit = fit_logs(target, run_logs(source, list(seeds), comm_only, notify), method)
+    cal = calibrated_config(target, fit)
+    trip = None
+    if check_seeds:
+        ref = [log for _, log in run_logs(source, list(check_seeds), comm_only, notify)]
+        got = [log for _, log in run_logs(cal, list(check_seeds), comm_only, notify)]
+        trip = compare_phases(target, ref, got)
+    return Calibration(fit, cal, tuple(seeds), tuple(check_seeds), trip)
