@@ -153,7 +153,7 @@ def test_round_trip_on_the_parametric_model(tmp_path):
         assert abs(f.delay.jitter_lo_s - ph.jitter_lo_s) < 0.25 * sd
         assert abs(f.delay.jitter_hi_s - ph.jitter_hi_s) < 0.25 * sd
     path = tmp_path / "cal.toml"
-    path.write_text(profile_toml(fit, ["S0 parametric, seeds 0-1"]))
+    path.write_text(profile_toml(fit, cfg, ["S0 parametric, seeds 0-1"]))
     cal = scenario_config("S0", config_file=path)
     assert cal.channel.phases == fit.phases and cal.channel.p_loss == fit.p_loss
     held = (2, 3)
@@ -188,3 +188,22 @@ def test_cli_calibrate_against_the_model_itself_then_run_it(tmp_path, capsys):
         assert msg in err and len(err.splitlines()) == 1
     rc = main(["calibrate", "S0", "--set", "mac.name=tdma_negotiated", "--out", str(out)])
     assert rc == 2 and "cannot be calibrated" in capsys.readouterr().err
+
+
+def test_queue_model_none_leaves_only_the_slot_wait():
+    """``channel.queue_model = "none"``: D = D_sched + D_base. S0 (T_s = 60 ms, N = 4, T_f =
+    17 ms, leader 0): packet j at 60 j ms waits for the next multiple of 17 ms, so packet 1
+    (60 ms) leaves at 68 ms: D_sched = 8 ms; the paper's D_q at rho = 17/60 would add
+    0.2833 * 17 / 0.7167 = 6.72 ms. The controller's feed-forward keeps the paper's law."""
+    from carrynet.net.sampling import feedforward_period_s
+
+    cfg = scenario_config("S0", overrides={"channel.queue_model": "none"})
+    log = run_config(cfg, comm_only=True).log
+    off = model_offset_s(cfg, log)
+    assert math.isclose(off[1], 0.008, abs_tol=1e-12) and off[0] == 0.0
+    paper = model_offset_s(scenario_config("S0"), log)
+    assert math.isclose(paper[1] - off[1], (17 / 60) * 0.017 / (1 - 17 / 60), rel_tol=1e-9)
+    base = log.delay_s - off  # D_base >= j0 of its phase, and no D_q anywhere
+    assert np.all(base[log.status != 3] >= 0.0)
+    args = (0.017, 0.06, 0.012, 0.001)
+    assert feedforward_period_s(*args, 2) == feedforward_period_s(*args, 0)

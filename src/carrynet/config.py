@@ -134,7 +134,9 @@ class ChannelConfig(_PartSection):
     phases: tuple[Phase, ...] | None = None
     p_loss: float = _f(0.05, 0.0, 1.0)
     d_max_s: float = _f(0.15, 0.0, None, lo_open=True)
-    queue_model: str = _f("paper", choices=("paper", "md1"))
+    queue_model: str = _f(
+        "paper", choices=("paper", "md1", "none"), doc="none: no D_q (a calibrated channel)"
+    )
     loss_model: str = _f("bernoulli", doc="registered loss model: bernoulli, ...")
     loss_params: Any = None
 
@@ -221,6 +223,9 @@ class MetricsConfig(_Section):
     ss_fraction: float = _f(0.3, 0.0, 0.99, doc="transient discarded before V_ss")
     switch_window_s: float = _f(
         1.0, 0.0, None, lo_open=True, doc="window after a direction switch of J_imb_switch_area"
+    )
+    per_phase: bool = _f(
+        False, doc="also the network's metrics per channel phase, as <metric>@<phase>"
     )
 
 

@@ -35,6 +35,7 @@ from carrynet.metrics import (
     control_metrics,
     force_imbalance,
     lyapunov,
+    phase_comm_metrics,
     reading_comm_metrics,
     stability_metrics,
     switch_lags_s,
@@ -397,6 +398,8 @@ def summarize(cfg: RunConfig, res: CoSimResult) -> dict[str, Any]:
         out["sim_time_s"] = cfg.horizon_s
     # the alternative readings (docs/model.md §5, "Readings"), after the default metrics
     out.update(reading_comm_metrics(res.log, cfg, out))
+    if cfg.metrics.per_phase:  # the network's metrics per channel phase (<metric>@<phase>)
+        out.update(phase_comm_metrics(res.log, cfg))
     if res.trace is not None:
         pos_err, vel_err = received_state_errors(res)
         out.update(stability_metrics(res.trace.time_s, pos_err, vel_err, cfg, "_received"))

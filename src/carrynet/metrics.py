@@ -7,6 +7,8 @@ counts as no violation there.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from carrynet.config import RunConfig
@@ -346,3 +348,33 @@ def stability_metrics(
         f"V_ss_max{suffix}": float(np.max(v[ss])),
         f"V_peak_slope{suffix}": slope,
     }
+
+
+#: The network metrics that ``metrics.per_phase`` adds per channel phase.
+PHASE_METRICS = ("loss_rate", "mean_delay_s", "p95_delay_s", "mean_ts_s", "mean_dhat_s", "J_D",
+                 "J_rate", "C_comm", "J_combined")  # fmt: skip
+
+
+def phase_windows_s(cfg: RunConfig) -> list[tuple[str, float, float]]:
+    """``(name, start_s, end_s)`` of each channel phase (by generation time) inside the
+    evaluation window; a phase outside it is left out."""
+    t0, t1 = cfg.window_s
+    ph = cfg.channel.phases
+    out = []
+    for k, p in enumerate(ph):
+        end = ph[k + 1].start_s if k + 1 < len(ph) else cfg.horizon_s
+        a, b = max(t0, p.start_s), min(t1, end)
+        if b > a:
+            out.append((p.name or f"phase{k}", float(a), float(b)))
+    return out
+
+
+def phase_comm_metrics(log: PacketLog, cfg: RunConfig) -> dict[str, float]:
+    """``<metric>@<phase>`` for each metric of :data:`PHASE_METRICS`: :func:`comm_metrics`
+    with the evaluation window set to the phase's part of it (:func:`phase_windows_s`)."""
+    out: dict[str, float] = {}
+    for name, a, b in phase_windows_s(cfg):
+        m = dataclasses.replace(cfg.metrics, window_start_s=a, window_end_s=b)
+        sub = comm_metrics(log, dataclasses.replace(cfg, metrics=m))
+        out.update({f"{key}@{name}": sub[key] for key in PHASE_METRICS})
+    return out

@@ -31,7 +31,9 @@ def to_ns(t_s: float) -> int:
 
 def queue_delay_s(frame_s: float, period_s: float, queue_model: str) -> float:
     """``D_q`` at a fixed period: ``rho T_f / (1 - rho)`` (``paper``) or half of it (``md1``),
-    ``rho = min(0.95, T_f / T_s)``."""
+    ``rho = min(0.95, T_f / T_s)``; 0 for ``none``."""
+    if queue_model == "none":
+        return 0.0
     rho = min(RHO_CAP, frame_s / period_s)
     d = rho * frame_s / (1.0 - rho)
     return d if queue_model == "paper" else 0.5 * d

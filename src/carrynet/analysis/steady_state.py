@@ -41,7 +41,7 @@ def feedforward_period_s(cfg: RunConfig) -> float:
     p = cfg.sampling.params
     wq = max(p.eps_s, p.target_s - p.b_floor_s)
     tf = cfg.frame_s
-    rho = wq / (tf + wq) if cfg.channel.queue_model == "paper" else 2 * wq / (tf + 2 * wq)
+    rho = 2 * wq / (tf + 2 * wq) if cfg.channel.queue_model == "md1" else wq / (tf + wq)
     return tf / rho
 
 

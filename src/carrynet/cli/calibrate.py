@@ -42,6 +42,7 @@ from carrynet.experiments.calibration import (
     ns3_source,
     profile_toml,
 )
+from carrynet.net.channel import QUEUE_MODELS as QUEUE_LAWS
 from carrynet.scenarios import scenario_config
 
 #: What the fit is run against: ns-3 (the point), or the parametric model itself (the method's
@@ -54,7 +55,8 @@ def _header(cal: Calibration, what: str) -> list[str]:
     lines = [
         "carrynet calibrate: a parametric channel fitted phase by phase (docs/ns3-validation.md)",
         what,
-        f"fit on seeds {fs[0]}-{fs[-1]} (method {cal.fit.fits[0].delay.method})",
+        f"fit on seeds {fs[0]}-{fs[-1]} (method {cal.fit.fits[0].delay.method}, queue term "
+        f"{cal.target.channel.queue_model})",
     ]
     if cal.round_trip is not None:
         lines.append(
@@ -160,6 +162,15 @@ def calibrate_cmd(
     method: Annotated[
         str, typer.Option("--method", help="Delay fit: mle (default) or moments.")
     ] = "mle",
+    queue_model: Annotated[
+        str | None,
+        typer.Option(
+            "--queue-model",
+            help="The calibrated model's queue term D_q: none (default against ns3: ns-3's "
+            "queueing is in its delays), paper or md1 (default against parametric: the "
+            "target's own).",
+        ),
+    ] = None,
     plant: Annotated[
         bool, typer.Option("--plant", help="Run with the plant (default: communication only).")
     ] = False,
@@ -181,6 +192,10 @@ def calibrate_cmd(
         raise ConfigError(f"--against {against!r} is not one of {', '.join(SOURCES)}")
     if method not in METHODS:
         raise ConfigError(f"--method {method!r} is not one of {', '.join(METHODS)}")
+    if queue_model is not None and queue_model not in QUEUE_LAWS:
+        raise ConfigError(f"--queue-model {queue_model!r} is not one of {', '.join(QUEUE_LAWS)}")
+    if queue_model is None and against == "ns3":
+        queue_model = "none"
     check_output_file(out, "--out")
     check_output_file(json_out, "--json", dash_ok=True)
     overrides = parse_sets(sets)
@@ -189,13 +204,13 @@ def calibrate_cmd(
     check_calibratable(target)
     source = target if against == "parametric" else ns3_source(target, overrides)
     cal = calibrate(source, target, list(range(seeds)), list(range(seeds, seeds + check)),
-                    comm_only=not plant, method=method,
+                    comm_only=not plant, method=method, queue_model=queue_model,
                     notify=None if quiet else lambda m: say(f"carrynet: {m}"))  # fmt: skip
     what = (f"{scenario} at N={target.n_robots}, target profile {target.channel.profile!r}, "
             f"fitted on {against}" + (" (profile " + repr(source.channel.profile) + ")"
                                       if against == "ns3" else "")
             + (", with the plant" if plant else ", communication only"))  # fmt: skip
-    out.write_text(profile_toml(cal.fit, _header(cal, what), target.mac.name))
+    out.write_text(profile_toml(cal.fit, cal.target, _header(cal, what)))
     if json_out is not None:
         _json(cal, json_out)
     if json_out != "-":

@@ -30,7 +30,7 @@ from carrynet.cosim import Plants
 from carrynet.errors import ConfigError
 from carrynet.net.episode import prepare
 from carrynet.net.mac.tdma import to_ns
-from carrynet.net.packets import DROPPED, ERASED, LATE, PacketLog, TxContext
+from carrynet.net.packets import DROPPED, ERASED, LATE, SENDER, PacketLog, TxContext
 
 #: How each calibratable MAC's parametric form is made deterministic given the packet, so that
 #: the fit can subtract its ``access`` and ``post`` terms: the settings the calibrated
@@ -117,28 +117,29 @@ class Observations:
                               for f in ("gen_time_s", "delay_s", "lost", "offset_s")))  # fmt: skip
 
 
-def receiver_outcomes(log: PacketLog) -> tuple[np.ndarray, np.ndarray]:
-    """``(status, delay_s)`` per (packet, receiver), ``(P, R)``: the log's per-receiver
-    matrices when it has them (``rx_status``, ``rx_delay_s``), else its one fate per packet
-    as one column (the parametric model: every receiver shares it)."""
-    st = getattr(log, "rx_status", None)
-    if st is not None:
-        return np.asarray(st), np.asarray(log.rx_delay_s, dtype=np.float64)
-    return log.status[:, None], log.delay_s[:, None]
+def receiver_outcomes(log: PacketLog) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(status, delay_s, pair)`` per (packet, receiver), ``(P, R)``: the log's per-receiver
+    outcomes when it has them (``rx_status``, ``rx_delay_s``; ``pair`` is False at the
+    packet's own sender), else its one fate per packet as one column (the parametric model:
+    every receiver shares it, so one column weighs each packet as the ``N - 1`` would)."""
+    if log.per_receiver:
+        st = np.asarray(log.rx_status)
+        return st, np.asarray(log.rx_delay_s, dtype=np.float64), st != SENDER
+    st = log.status[:, None]
+    return st, log.delay_s[:, None], np.ones(st.shape, dtype=bool)
 
 
 def observations(cfg: RunConfig, log: PacketLog) -> Observations:
     """The pairs of one run's log with the model offset of ``cfg``'s MAC (``cfg`` is the
     parametric configuration the calibrated profile runs under; same team, frame and seed as
     the run). A pair is lost when erased or dropped; a late one is received."""
-    st, d = receiver_outcomes(log)
+    st, d, pair = receiver_outcomes(log)
     offset = model_offset_s(cfg, log)
-    n_rx = st.shape[1]
-    gen = np.repeat(log.gen_time_s, n_rx).reshape(st.shape)
-    off = np.repeat(offset, n_rx).reshape(st.shape)
+    gen = np.broadcast_to(log.gen_time_s[:, None], st.shape)
+    off = np.broadcast_to(offset[:, None], st.shape)
     lost = (st == ERASED) | (st == DROPPED)
     delay = np.where(lost, np.nan, d)
-    return Observations(gen.ravel(), delay.ravel(), lost.ravel(), off.ravel())
+    return Observations(gen[pair], delay[pair], lost[pair], off[pair])
 
 
 def phase_windows(cfg: RunConfig) -> list[tuple[str, float, float]]:
@@ -163,31 +164,34 @@ def fit_logs(
     return fit_channel(obs.gen_time_s, obs.residual_s, obs.lost, phase_windows(cfg), method)
 
 
-def profile_table(fit: ChannelFit, mac_name: str = "tdma") -> dict:
-    """The calibrated ``[channel]`` table (``profile = "custom"``, ``p_loss``, phases) and the
-    ``[mac.params]`` of the MAC's calibration form, if any: the layout ``carrynet run
-    --config`` reads."""
+def profile_table(fit: ChannelFit, target: RunConfig) -> dict:
+    """The calibrated ``[channel]`` table (``profile = "custom"``, ``p_loss``, the queue law
+    of ``target``, the phases) and the ``[mac]`` of ``target``'s MAC's calibration form, if
+    any: the layout ``carrynet run --config`` reads."""
     phases = [
         {"name": ph.name, "start_s": ph.start_s, "jitter_lo_s": ph.jitter_lo_s,
          "jitter_hi_s": ph.jitter_hi_s, "exp_mean_s": ph.exp_mean_s,
          "extra_loss": ph.extra_loss}
         for ph in fit.phases
     ]  # fmt: skip
-    out: dict = {"channel": {"profile": "custom", "p_loss": fit.p_loss, "phases": phases}}
-    form = CALIBRATION_FORMS.get(mac_name, {})
+    channel = {"profile": "custom", "p_loss": fit.p_loss,
+               "queue_model": target.channel.queue_model, "phases": phases}  # fmt: skip
+    out: dict = {"channel": channel}
+    mac = target.mac.name
+    form = CALIBRATION_FORMS.get(mac, {})
     if form:
-        out["mac"] = {"name": mac_name, "params": {k.split(".")[-1]: v for k, v in form.items()}}
+        out["mac"] = {"name": mac, "params": {k.split(".")[-1]: v for k, v in form.items()}}
     return out
 
 
-def profile_toml(fit: ChannelFit, header: list[str], mac_name: str = "tdma") -> str:
+def profile_toml(fit: ChannelFit, target: RunConfig, header: list[str]) -> str:
     """:func:`profile_table` as TOML, after ``header`` as ``#`` comment lines (what it was
     fitted on, the per-phase sample sizes)."""
     lines = [f"# {h}" for h in header]
     for f in fit.fits:
         lines.append(f"# {f.name} [{f.start_s:g}, {f.end_s:g}) s: {f.n_pairs} pairs, "
                      f"{f.n_lost} lost, {f.delay.n} delays, fit {f.delay.method}")  # fmt: skip
-    return "\n".join(lines) + "\n" + tomli_w.dumps(profile_table(fit, mac_name))
+    return "\n".join(lines) + "\n" + tomli_w.dumps(profile_table(fit, target))
 
 
 def phase_stats(cfg: RunConfig, logs: list[PacketLog]) -> pd.DataFrame:
@@ -199,10 +203,10 @@ def phase_stats(cfg: RunConfig, logs: list[PacketLog]) -> pd.DataFrame:
     per = [receiver_outcomes(log) + (log.gen_time_s,) for log in logs]
     for name, t0, t1 in windows:
         st_all, d_all = [], []
-        for st, d, gen in per:
-            sel = (gen >= t0) & (gen < t1)
-            st_all.append(st[sel].ravel())
-            d_all.append(d[sel].ravel())
+        for st, d, pair, gen in per:
+            sel = ((gen >= t0) & (gen < t1))[:, None] & pair
+            st_all.append(st[sel])
+            d_all.append(d[sel])
         st = np.concatenate(st_all)
         d = np.concatenate(d_all)
         rx = (st != ERASED) & (st != DROPPED)
@@ -281,11 +285,13 @@ def compare_phases(
 
 @dataclass(frozen=True)
 class Calibration:
-    """A calibration: the fit, the calibrated configuration, and (when held-out seeds were
+    """A calibration: the fit, the calibrated configuration, the target it was fitted for
+    (in its calibration form), and (when held-out seeds were
     run) the round trip of :func:`compare_phases`, source against calibrated."""
 
     fit: ChannelFit
     config: RunConfig
+    target: RunConfig
     fit_seeds: tuple[int, ...]
     check_seeds: tuple[int, ...]
     round_trip: pd.DataFrame | None
@@ -299,13 +305,17 @@ def calibrate(
     *,
     comm_only: bool = True,
     method: str = "mle",
+    queue_model: str | None = None,
     notify: Callable[[str], None] | None = None,
 ) -> Calibration:
     """Run ``source`` (ns-3) at ``seeds``, fit ``target``'s (the parametric counterpart's)
     phases to it, and, at the held-out ``check_seeds``, run both ``source`` and the calibrated
     ``target`` and compare them per phase. ``target`` is taken in its MAC's calibration form
-    (:func:`calibration_target`)."""
+    (:func:`calibration_target`) and with ``queue_model`` (``channel.queue_model``) when
+    given: ``none`` leaves ``D_base`` to carry every delay beyond the slot wait."""
     target = calibration_target(target)
+    if queue_model is not None:
+        target = target.with_overrides({"channel.queue_model": queue_model})
     fit = fit_logs(target, run_logs(source, list(seeds), comm_only, notify), method)
     cal = calibrated_config(target, fit)
     trip = None
@@ -313,4 +323,4 @@ def calibrate(
         ref = [log for _, log in run_logs(source, list(check_seeds), comm_only, notify)]
         got = [log for _, log in run_logs(cal, list(check_seeds), comm_only, notify)]
         trip = compare_phases(target, ref, got)
-    return Calibration(fit, cal, tuple(seeds), tuple(check_seeds), trip)
+    return Calibration(fit, cal, target, tuple(seeds), tuple(check_seeds), trip)

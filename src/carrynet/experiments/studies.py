@@ -19,6 +19,10 @@ that differences are paired), as data:
   leader (``leadership.handover`` = shared, per_robot, reset) against S1 (comm-only);
 - ``event``: plant-aware, event-triggered sampling (``sampling.policy = "event_triggered"``)
   against FF+PI (S1) and the fixed period (S0), with the plant.
+- ``ns3``: S0, S1, S2 and Baseline under the paper's parametric profiles and under their ns-3
+  counterparts (``nominal-ns3``, ``harsh-ns3``), with the network's metrics per channel phase
+  (``metrics.per_phase``: loss, delay, ``J_combined``, ``T_s`` as ``<metric>@<phase>``;
+  comm-only; ``docs/ns3-validation.md``).
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ from dataclasses import dataclass
 
 from carrynet.config import HANDOVER_MODES
 from carrynet.errors import ConfigError
+from carrynet.experiments.calibration import ns3_profile
 from carrynet.experiments.definitions import Cell, Experiment, grid_experiment
 
 BURSTS = (1.0, 2.0, 5.0, 10.0)
@@ -136,6 +141,29 @@ def _event() -> list[Experiment]:
     return [Experiment("event", "event-triggered sampling against FF+PI and fixed", cells)]
 
 
+#: The scenarios and profiles of the ns-3 validation, and the ns-3 counterpart of a profile.
+NS3_SCENARIOS = ("S0", "S1", "S2", "Baseline")
+NS3_PROFILES = ("nominal", "harsh")
+SIMULATORS = ("parametric", "ns3")
+
+
+def _ns3() -> list[Experiment]:
+    out = []
+    for sc in NS3_SCENARIOS:
+        cells = []
+        for profile in NS3_PROFILES:
+            for sim in SIMULATORS:
+                prof = profile if sim == "parametric" else ns3_profile(profile)
+                ov = (("metrics.per_phase", True),) + (
+                    (("network.simulator", "ns3"),) if sim == "ns3" else ()
+                )
+                cells.append(Cell(f"{profile}/{sim}", sc, prof, overrides=ov,
+                                  ref_cell=f"{profile}/parametric"))  # fmt: skip
+        out.append(Experiment(f"ns3_{sc}", f"{sc}: parametric channel against ns-3",
+                              tuple(cells)))  # fmt: skip
+    return out
+
+
 STUDIES: dict[str, Study] = {
     s.name: s
     for s in (
@@ -152,6 +180,9 @@ STUDIES: dict[str, Study] = {
             False,
         ),  # fmt: skip
         Study("event", "event-triggered sampling vs FF+PI and fixed (plant)", _event, True),
+        Study(
+            "ns3", "the parametric channel against ns-3, per phase (S0-S2, Baseline)", _ns3, False
+        ),  # fmt: skip
     )
 }
 

@@ -18,7 +18,7 @@ from numba import njit
 from carrynet.profiles import Phase
 
 #: Queueing-delay laws: the paper's printed form and the textbook M/D/1 mean wait.
-QUEUE_MODELS = {"paper": 0, "md1": 1}
+QUEUE_MODELS = {"paper": 0, "md1": 1, "none": 2}
 RHO_CAP = 0.95
 
 
@@ -28,7 +28,10 @@ def utilisation(frame_s: float, period_s: float) -> float:
 
 
 def queue_delay_s(frame_s: float, period_s: float, model: int) -> float:
-    """``D_q``: paper ``rho T_f / (1 - rho)``; textbook M/D/1 ``rho T_f / (2 (1 - rho))``."""
+    """``D_q``: paper ``rho T_f / (1 - rho)``; textbook M/D/1 ``rho T_f / (2 (1 - rho))``;
+    ``none`` (2): 0, for a channel whose ``D_base`` carries the queueing (a calibrated one)."""
+    if model == 2:
+        return 0.0
     rho = min(RHO_CAP, frame_s / period_s)
     if model == 0:
         return rho * frame_s / (1.0 - rho)

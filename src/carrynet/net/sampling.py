@@ -51,9 +51,11 @@ def feedforward_period_s(
     frame_s: float, target_s: float, b_floor_s: float, eps_s: float, queue_model: int
 ) -> float:
     """``T_ff = T_f / rho*`` where ``rho*`` inverts the queueing law at
-    ``W_q* = max(eps, L* - B_floor)``: paper ``rho* = W/(T_f + W)``, M/D/1 ``2W/(T_f + 2W)``."""
+    ``W_q* = max(eps, L* - B_floor)``: paper ``rho* = W/(T_f + W)``, M/D/1 ``2W/(T_f + 2W)``;
+    with no queue term (``none``) the controller keeps the paper's law, its own model of the
+    network (as under ns-3, whose queue is not a formula)."""
     wq = max(eps_s, target_s - b_floor_s)
-    rho = wq / (frame_s + wq) if queue_model == 0 else 2.0 * wq / (frame_s + 2.0 * wq)
+    rho = 2.0 * wq / (frame_s + 2.0 * wq) if queue_model == 1 else wq / (frame_s + wq)
     return frame_s / rho
 
 

@@ -7,6 +7,7 @@ import math
 
 import pandas as pd
 
+from carrynet.report.ns3 import ns3_findings
 from carrynet.store.reader import StoreReader
 
 
@@ -175,4 +176,4 @@ def findings(store: StoreReader) -> list[tuple[str, str]]:
         text = fn(s)
         if text:
             out.append((name, text))
-    return out
+    return out + ns3_findings(store)  # one per comparison, reading the packet logs too

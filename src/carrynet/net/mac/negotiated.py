@@ -108,7 +108,8 @@ def handovers(params: NegotiatedParams, cfg: RunConfig, leaders: np.ndarray) -> 
 
 
 class NegotiatedConsts(NamedTuple):
-    """The TDMA constants, the epoch grid and the mode (``drop`` 1: drop while acquiring)."""
+    """The TDMA constants (``queue_model`` a code of ``QUEUE_MODELS``), the epoch grid and the
+    mode (``drop`` 1: drop while acquiring)."""
 
     queue_model: int
     clock: int

@@ -111,8 +111,8 @@ def slot_send(t_ns, t_from_ns, sender, n_robots, slot_ns, frame_ns, clock, guard
 
 
 class TdmaConsts(NamedTuple):
-    """queue_model: 0 the paper's ``rho T_f / (1 - rho)``, 1 the textbook M/D/1 wait;
-    clock: 1 when the clock error is on; guard_ns: ``T_g`` in ns."""
+    """queue_model: 0 the paper's ``rho T_f / (1 - rho)``, 1 the textbook M/D/1 wait, 2 none
+    (``QUEUE_MODELS``); clock: 1 when the clock error is on; guard_ns: ``T_g`` in ns."""
 
     queue_model: int
     clock: int

@@ -24,6 +24,7 @@ from carrynet.report.figures.bars import (
 )
 from carrynet.report.figures.common import COMM_ONLY, FigureSpec, NotAvailable, render, save
 from carrynet.report.figures.distributions import fig_delay_phase, fig_imb_box
+from carrynet.report.figures.ns3 import fig_ns3_cdf, fig_ns3_phases, fig_ns3_ts
 from carrynet.report.figures.rotation import fig_fairness_n, fig_fairness_stints, fig_t_rot
 from carrynet.report.figures.studies import (
     fig_burst,
@@ -78,6 +79,21 @@ STUDY_FIGURES: tuple[FigureSpec, ...] = (
         "Event-triggered sampling against FF+PI and fixed",
         "carrynet study event",
         fig_event,
+    ),  # fmt: skip
+    FigureSpec(
+        "study_ns3_cdf",
+        "Delay CDFs: parametric model against ns-3, per phase",
+        "carrynet study ns3",
+        fig_ns3_cdf,
+    ),  # fmt: skip
+    FigureSpec(
+        "study_ns3_phases",
+        "Per phase: parametric model against ns-3",
+        "carrynet study ns3",
+        fig_ns3_phases,
+    ),  # fmt: skip
+    FigureSpec(
+        "study_ns3_ts", "T_s(t): parametric model against ns-3", "carrynet study ns3", fig_ns3_ts
     ),  # fmt: skip
 )
 

@@ -1,0 +1,124 @@
+"""Benchmark of ns-3 as the network: a 200 s S1 episode with the plant under ns-3, as a ratio to
+the same episode with the parametric channel, measured in the same run.
+
+Run: ``python bench/ns3.py [--n 4 12] [--repeat 1] [--horizon-s 200] [--profile]``.
+
+- start: the process start ns-3 costs, measured apart: ``carrynet.net.ns3.runtime.load()``
+  (the ``ns3`` import, in which cling compiles ns-3's headers, and carrynet's C++ helper), paid
+  once per worker process;
+- floor, for each team size N: ``run_config(S1 at N, plants=...)`` with the parametric channel
+  (the compiled network kernel, then the plant open loop; compilation excluded by a warm-up);
+- ns-3: the same configuration with ``network.simulator = "ns3"`` and profile
+  ``nominal-ns3`` (the ns-3 loop in windows with the plant: mobility every 100 ms; the
+  plant and compiled parts warmed up by a first episode), and the same comm-only (fixed
+  positions), which separates the plant's share;
+- ``--profile``: cProfile of one ns-3 episode at the first N, its time split into ns-3's own
+  simulation (the helper's ``RunUntil``), the receptions handed back to Python, the plant, and
+  the rest of the loop.
+
+Every time is the best of ``--repeat`` rounds, wall and process CPU time (the CPU time is
+what the ratio uses: the machine is shared, and ns-3 runs in this process). Target: ns-3 at
+most 10x the parametric episode at N = 4.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import pstats
+import time
+from collections.abc import Callable
+
+from carrynet.api import run_config
+from carrynet.config import RunConfig
+from carrynet.cosim import Plants
+from carrynet.net.ns3 import runtime
+from carrynet.scenarios import scenario_config
+
+
+def timed(repeat: int, fn: Callable[[], object]) -> tuple[float, float]:
+    """Best ``(wall_s, cpu_s)`` of ``repeat`` calls of ``fn``."""
+    best = (float("inf"), float("inf"))
+    for _ in range(repeat):
+        w0, c0 = time.perf_counter(), time.process_time()
+        fn()
+        best = min(best, (time.perf_counter() - w0, time.process_time() - c0))
+    return best
+
+
+def configs(n: int, horizon_s: float) -> tuple[RunConfig, RunConfig]:
+    """The parametric S1 at team size ``n`` and its ns-3 counterpart."""
+    over = {"mission.n_segments": int(round(horizon_s / 10.0))}
+    param = scenario_config("S1", n_robots=n, overrides=over)
+    ns3 = scenario_config("S1", n_robots=n, profile="nominal-ns3",
+                          overrides={**over, "network.simulator": "ns3"})  # fmt: skip
+    return param, ns3
+
+
+#: How a profiled episode's time is split: (part, substrings of the profiled function names).
+PARTS = (
+    ("ns-3 simulation (RunUntil)", ("RunUntil",)),
+    ("receptions to Python", ("_receive", "CopyReceptions", "_push_arrival", "NReceptions")),
+    ("plant (MuJoCo)", ("physics/", "mujoco")),
+)
+
+
+def profile_split(cfg: RunConfig, plants: Plants) -> list[tuple[str, float]]:
+    """cProfile one ns-3 episode; the own (tottime) seconds of each part of :data:`PARTS`,
+    the rest, and the total."""
+    prof = cProfile.Profile()
+    prof.enable()
+    run_config(cfg, plants=plants)
+    prof.disable()
+    st = pstats.Stats(prof)
+    shares = dict.fromkeys([p for p, _ in PARTS], 0.0)
+    total = rest = 0.0
+    for (file, _, name), (_, _, tt, _, _) in st.stats.items():
+        total += tt
+        key = f"{file}:{name}"
+        for part, needles in PARTS:
+            if any(s in key for s in needles):
+                shares[part] += tt
+                break
+        else:
+            rest += tt
+    return [*shares.items(), ("rest of the loop (generation, events, metrics)", rest),
+            ("total (profiled)", total)]  # fmt: skip
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, nargs="+", default=[4, 12])
+    ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--horizon-s", type=float, default=200.0)
+    ap.add_argument("--profile", action="store_true")
+    args = ap.parse_args()
+
+    w0, c0 = time.perf_counter(), time.process_time()
+    runtime.load()
+    start = (time.perf_counter() - w0, time.process_time() - c0)
+    print(f"start (ns-3 import + helper, once per process): {start[0]:.1f} s wall, "
+          f"{start[1]:.1f} s CPU")  # fmt: skip
+    plants = Plants()
+    rows = []
+    for n in args.n:
+        param, ns3 = configs(n, args.horizon_s)
+        run_config(param, plants=plants)  # warm-up: compiled kernel and plant
+        run_config(ns3.replace(mission=param.mission), comm_only=True)  # warm-up of the loop
+        floor = timed(args.repeat, lambda p=param: run_config(p, plants=plants))
+        with_plant = timed(args.repeat, lambda c=ns3: run_config(c, plants=plants))
+        comm = timed(args.repeat, lambda c=ns3: run_config(c, comm_only=True))
+        rows.append((n, floor, with_plant, comm))
+        print(f"N={n:2d}: parametric {floor[1]:7.2f} s CPU ({floor[0]:.2f} wall) | ns-3 "
+              f"{with_plant[1]:7.2f} s CPU ({with_plant[0]:.2f} wall) = "
+              f"{with_plant[1] / floor[1]:5.1f}x | ns-3 comm-only {comm[1]:7.2f} s CPU = "
+              f"{comm[1] / floor[1]:5.1f}x", flush=True)  # fmt: skip
+    if args.profile:
+        n = args.n[0]
+        print(f"profile of one ns-3 episode at N={n} (own time, s):")
+        for part, sec in profile_split(configs(n, args.horizon_s)[1], plants):
+            print(f"  {part:48s} {sec:8.2f}")
+
+
+if __name__ == "__main__":
+    main()
