@@ -10,8 +10,8 @@ Run: ``python bench/ns3.py [--n 4 12] [--repeat 1] [--horizon-s 200] [--profile]
   (the compiled network kernel, then the plant open loop; compilation excluded by a warm-up);
 - ns-3: the same configuration with ``network.simulator = "ns3"`` and profile
   ``nominal-ns3`` (the ns-3 loop in windows with the plant: mobility every 100 ms; the
-  plant and compiled parts warmed up by a first episode), and the same comm-only (fixed
-  positions), which separates the plant's share;
+  plant and compiled parts warmed up by a 10 s episode), and with ``--comm-only`` the same
+  without the plant (fixed positions), which separates the plant's share;
 - ``--profile``: cProfile of one ns-3 episode at the first N, its time split into ns-3's own
   simulation (the helper's ``RunUntil``), the receptions handed back to Python, the plant, and
   the rest of the loop.
@@ -92,6 +92,7 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--horizon-s", type=float, default=200.0)
     ap.add_argument("--profile", action="store_true")
+    ap.add_argument("--comm-only", action="store_true", help="also ns-3 without the plant")
     args = ap.parse_args()
 
     w0, c0 = time.perf_counter(), time.process_time()
@@ -100,19 +101,20 @@ def main() -> None:
     print(f"start (ns-3 import + helper, once per process): {start[0]:.1f} s wall, "
           f"{start[1]:.1f} s CPU")  # fmt: skip
     plants = Plants()
-    rows = []
     for n in args.n:
         param, ns3 = configs(n, args.horizon_s)
         run_config(param, plants=plants)  # warm-up: compiled kernel and plant
-        run_config(ns3.replace(mission=param.mission), comm_only=True)  # warm-up of the loop
+        short = configs(n, 10.0)[1]  # warm-up of the ns-3 loop and the closed-loop plant
+        run_config(short, plants=plants)
         floor = timed(args.repeat, lambda p=param: run_config(p, plants=plants))
         with_plant = timed(args.repeat, lambda c=ns3: run_config(c, plants=plants))
-        comm = timed(args.repeat, lambda c=ns3: run_config(c, comm_only=True))
-        rows.append((n, floor, with_plant, comm))
-        print(f"N={n:2d}: parametric {floor[1]:7.2f} s CPU ({floor[0]:.2f} wall) | ns-3 "
-              f"{with_plant[1]:7.2f} s CPU ({with_plant[0]:.2f} wall) = "
-              f"{with_plant[1] / floor[1]:5.1f}x | ns-3 comm-only {comm[1]:7.2f} s CPU = "
-              f"{comm[1] / floor[1]:5.1f}x", flush=True)  # fmt: skip
+        line = (f"N={n:2d}: parametric {floor[1]:7.2f} s CPU ({floor[0]:.2f} wall) | ns-3 "
+                f"{with_plant[1]:7.2f} s CPU ({with_plant[0]:.2f} wall) = "
+                f"{with_plant[1] / floor[1]:5.1f}x")  # fmt: skip
+        if args.comm_only:
+            comm = timed(args.repeat, lambda c=ns3: run_config(c, comm_only=True))
+            line += f" | ns-3 comm-only {comm[1]:7.2f} s CPU = {comm[1] / floor[1]:5.1f}x"
+        print(line, flush=True)
     if args.profile:
         n = args.n[0]
         print(f"profile of one ns-3 episode at N={n} (own time, s):")

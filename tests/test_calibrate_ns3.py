@@ -1,0 +1,35 @@
+"""The calibration round trip against ns-3, reduced for CI: S0 over a 20 s mission (the good
+phase only), fitted on one seed, checked on a held-out one. The full form (5 + 2 seeds, 200 s)
+is ``carrynet calibrate S0 --seeds 5 --check 2`` (docs/ns3-validation.md)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from carrynet.cli import main
+from carrynet.net.ns3 import runtime
+
+pytestmark = pytest.mark.skipif(not runtime.installed(), reason='needs pip install -e ".[ns3]"')
+
+
+def test_calibrated_parametric_model_matches_ns3_on_a_held_out_seed(tmp_path, capsys):
+    out, js = tmp_path / "s0.toml", tmp_path / "s0.json"
+    rc = main(["calibrate", "S0", "--seeds", "1", "--check", "1", "--set",
+               "mission.n_segments=2", "--out", str(out), "--json", str(js), "-q"])  # fmt: skip
+    assert rc == 0, capsys.readouterr().err
+    res = json.loads(js.read_text())
+    (trip,) = res["round_trip"]  # 20 s: the good phase [0, 20) only
+    assert trip["phase"] == "good" and trip["pairs_ref"] == trip["pairs_cal"]
+    # against ns-3 the calibrated model has no D_q (ns-3's queueing is in its delays)
+    assert 'queue_model = "none"' in out.read_text()
+    assert trip["loss_ok"] and abs(trip["loss_diff"]) <= 0.02
+    assert trip["mean_delay_ok"] and abs(trip["mean_delay_rel"]) <= 0.10
+    # the fitted law starts at the 802.11a frame: a 64-byte UDP broadcast at 6 Mbit/s is a
+    # 128-byte MPDU (MAC header 24 + LLC/SNAP 8 + IP 20 + UDP 8 + 64 + FCS 4), so
+    # ceil((16 + 8 * 128 + 6) / 24) = 44 OFDM symbols of 4 us = 176 us, plus 16 us preamble and
+    # 4 us SIGNAL = 196 us on the air, after the DIFS of 16 + 2 * 9 = 34 us: 230 us (and a few
+    # ns of propagation) above the slot start
+    (ph,) = res["phases"]
+    assert 229e-6 < ph["jitter_lo_s"] < 231e-6
