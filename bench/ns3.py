@@ -26,14 +26,20 @@ from __future__ import annotations
 import argparse
 import cProfile
 import pstats
+import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 from carrynet.api import run_config
 from carrynet.config import RunConfig
 from carrynet.cosim import Plants
 from carrynet.net.ns3 import runtime
 from carrynet.scenarios import scenario_config
+
+# ``python bench/ns3.py`` puts bench/ first on the path, where this file would shadow the ns3
+# package that ns-3's bindings import (at runtime.load()): drop it
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).parent.resolve()]
 
 
 def timed(repeat: int, fn: Callable[[], object]) -> tuple[float, float]:

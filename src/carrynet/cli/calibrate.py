@@ -43,6 +43,7 @@ from carrynet.experiments.calibration import (
     profile_toml,
 )
 from carrynet.net.channel import QUEUE_MODELS as QUEUE_LAWS
+from carrynet.net.episode import check_comm_only
 from carrynet.scenarios import scenario_config
 
 #: What the fit is run against: ns-3 (the point), or the parametric model itself (the method's
@@ -203,6 +204,7 @@ def calibrate_cmd(
                              config_file=config)  # fmt: skip
     check_calibratable(target)
     source = target if against == "parametric" else ns3_source(target, overrides)
+    check_comm_only(source, not plant)  # ns-3 installed, its options, the MAC: before any work
     cal = calibrate(source, target, list(range(seeds)), list(range(seeds, seeds + check)),
                     comm_only=not plant, method=method, queue_model=queue_model,
                     notify=None if quiet else lambda m: say(f"carrynet: {m}"))  # fmt: skip
