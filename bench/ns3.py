@@ -1,7 +1,8 @@
 """Benchmark of ns-3 as the network: a 200 s S1 episode with the plant under ns-3, as a ratio to
 the same episode with the parametric channel, measured in the same run.
 
-Run: ``python bench/ns3.py [--n 4 12] [--repeat 1] [--horizon-s 200] [--profile]``.
+Run: ``python bench/ns3.py [--n 4 12] [--repeat 1] [--horizon-s 200] [--profile]
+[--profile-n 4] [--profile-horizon-s T]`` (``--n`` with no size: the profile only).
 
 - start: the process start ns-3 costs, measured apart: ``carrynet.net.ns3.runtime.load()``
   (the ``ns3`` import, in which cling compiles ns-3's headers, and carrynet's C++ helper), paid
@@ -94,10 +95,13 @@ def profile_split(cfg: RunConfig, plants: Plants) -> list[tuple[str, float]]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--n", type=int, nargs="+", default=[4, 12])
+    ap.add_argument("--n", type=int, nargs="*", default=[4, 12], help="team sizes (none: none)")
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--horizon-s", type=float, default=200.0)
     ap.add_argument("--profile", action="store_true")
+    ap.add_argument("--profile-n", type=int, default=4, help="team size of the profiled episode")
+    ap.add_argument("--profile-horizon-s", type=float, default=None,
+                    help="its mission (default --horizon-s)")  # fmt: skip
     ap.add_argument("--comm-only", action="store_true", help="also ns-3 without the plant")
     args = ap.parse_args()
 
@@ -122,9 +126,12 @@ def main() -> None:
             line += f" | ns-3 comm-only {comm[1]:7.2f} s CPU = {comm[1] / floor[1]:5.1f}x"
         print(line, flush=True)
     if args.profile:
-        n = args.n[0]
-        print(f"profile of one ns-3 episode at N={n} (own time, s):")
-        for part, sec in profile_split(configs(n, args.horizon_s)[1], plants):
+        n, horizon = args.profile_n, args.profile_horizon_s or args.horizon_s
+        cfg = configs(n, horizon)[1]
+        if not args.n:  # nothing measured before: warm the plant and the loop up first
+            run_config(configs(n, 10.0)[1], plants=plants)
+        print(f"profile of one ns-3 episode at N={n}, {horizon:g} s (own time, s):")
+        for part, sec in profile_split(cfg, plants):
             print(f"  {part:48s} {sec:8.2f}")
 
 

@@ -21,7 +21,9 @@ def test_calibrated_parametric_model_matches_ns3_on_a_held_out_seed(tmp_path, ca
     assert rc == 0, capsys.readouterr().err
     res = json.loads(js.read_text())
     (trip,) = res["round_trip"]  # 20 s: the good phase [0, 20) only
-    assert trip["phase"] == "good" and trip["pairs_ref"] == trip["pairs_cal"]
+    # 20 s at T_s = 60 ms: 334 packets; ns-3 counts each at its 3 followers, the calibrated
+    # model's one fate once (the same loss and delay statistics)
+    assert trip["phase"] == "good" and (trip["pairs_ref"], trip["pairs_cal"]) == (1002, 334)
     # against ns-3 the calibrated model has no D_q (ns-3's queueing is in its delays)
     assert 'queue_model = "none"' in out.read_text()
     assert trip["loss_ok"] and abs(trip["loss_diff"]) <= 0.02
