@@ -62,9 +62,11 @@ def configs(n: int, horizon_s: float) -> tuple[RunConfig, RunConfig]:
     return param, ns3
 
 
+#: The functions of most own time that the profile lists.
+TOP = 15
 #: How a profiled episode's time is split: (part, substrings of the profiled function names).
 PARTS = (
-    ("ns-3 simulation (RunUntil)", ("RunUntil",)),
+    ("ns-3 simulation (RunUntil)", ("RunUntil", "_run_ns3")),
     ("receptions to Python", ("_receive", "CopyReceptions", "_push_arrival", "NReceptions")),
     ("plant (MuJoCo)", ("physics/", "mujoco")),
 )
@@ -89,6 +91,9 @@ def profile_split(cfg: RunConfig, plants: Plants) -> list[tuple[str, float]]:
                 break
         else:
             rest += tt
+    top = sorted(st.stats.items(), key=lambda kv: -kv[1][2])[:TOP]
+    for (file, line, name), (_, nc, tt, ct, _) in top:
+        print(f"    {tt:8.2f} s own {ct:8.2f} s cum {nc:9d} calls  {Path(file).name}:{line} {name}")
     return [*shares.items(), ("rest of the loop (generation, events, metrics)", rest),
             ("total (profiled)", total)]  # fmt: skip
 
