@@ -14,7 +14,13 @@ from carrynet.experiments.definitions import Cell, Experiment
 from carrynet.experiments.executors import execute_run
 from carrynet.experiments.study import plan
 from carrynet.report.figures.ns3 import fig_ns3_cdf, fig_ns3_phases, fig_ns3_ts, received_delays_s
-from carrynet.report.ns3 import comparison, joint_loss_share, ns3_findings, queue_delay_s
+from carrynet.report.ns3 import (
+    comparison,
+    joint_loss_share,
+    joint_losses,
+    ns3_findings,
+    queue_delay_s,
+)
 from carrynet.store.reader import StoreReader
 from carrynet.store.tables import build_runs_table, build_summary_table
 from carrynet.store.writer import StoreWriter
@@ -59,9 +65,21 @@ def test_the_finding_states_each_phase_against_the_summary(tmp_path):
     assert "D_q alone is 6.72/6.72/6.72 ms" in text
     assert math.isclose(queue_delay_s(0.017, 0.06, "paper"), 0.017 * 17 / 43, rel_tol=1e-12)
     assert ns3_findings(store) == [("ns3", text)]  # harsh has no cells here: one comparison
-    # the stand-in's logs have one fate per packet: every loss is joint
+    # the stand-in's logs have one fate per packet and no per-robot columns: nothing to count
     share, n = joint_loss_share(store, "ns3_S0", "nominal/ns3")
-    assert n > 0 and share == 1.0
+    assert n == 0 and math.isnan(share) and "every follower" not in text
+
+
+def test_joint_losses_by_hand():
+    # robot 0 sends; packet 0 lost at both followers (2 joint pairs), packet 1 lost at robot 2
+    # only (1 pair, not joint), packet 2 received late and in time (0): 3 lost, 2 joint
+    pk = pd.DataFrame({
+        "r0_status": ["sender"] * 3,
+        "r1_status": ["erased", "delivered", "late"],
+        "r2_status": ["erased", "erased", "delivered"],
+    })  # fmt: skip
+    assert joint_losses(pk) == (2, 3)
+    assert joint_losses(pk[["r0_status"]].rename(columns={"r0_status": "status"})) == (0, 0)
 
 
 def test_received_delays_per_receiver_and_shared():

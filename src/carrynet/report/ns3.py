@@ -66,24 +66,29 @@ def queue_term_s(store: StoreReader, experiment: str, cell: str, period_s: float
     return queue_delay_s(frame_s, period_s, str(config_get(cfg, "queue_model")))
 
 
+def joint_losses(pk: pd.DataFrame) -> tuple[int, int]:
+    """``(joint, lost)`` of one packet log with per-robot columns ``r{i}_status``: the lost
+    (packet, follower) pairs, and those of them whose packet every follower lost; ``(0, 0)``
+    without per-robot columns."""
+    cols = [c for c in pk.columns if c.startswith("r") and c.endswith("_status")]
+    if not cols:
+        return 0, 0
+    st = pk[cols].astype(str).to_numpy()
+    follower = st != "sender"
+    n_lost = (follower & ~np.isin(st, RECEIVED)).sum(axis=1)
+    all_lost = n_lost == follower.sum(axis=1)
+    return int(n_lost[all_lost].sum()), int(n_lost.sum())
+
+
 def joint_loss_share(store: StoreReader, experiment: str, cell: str) -> tuple[float, int]:
     """Of the (packet, follower) pairs ns-3 lost in ``cell`` (all seeds), the share whose packet
     every follower lost, and the number of lost pairs; ``(nan, 0)`` without per-receiver logs."""
     lost_pairs = joint = 0
     for rid in store.select(experiment, cell=cell)["run_id"]:
         pk = store.packets(str(rid))
-        if pk is None:
-            continue
-        cols = [c for c in pk.columns if c.startswith("r") and c.endswith("_status")]
-        if not cols:
-            continue
-        st = pk[cols].astype(str).to_numpy()
-        follower = st != "sender"
-        lost = follower & ~np.isin(st, RECEIVED)
-        n_lost = lost.sum(axis=1)
-        all_lost = n_lost == follower.sum(axis=1)
-        lost_pairs += int(n_lost.sum())
-        joint += int(n_lost[all_lost].sum())
+        if pk is not None:
+            j, n = joint_losses(pk)
+            joint, lost_pairs = joint + j, lost_pairs + n
     return (joint / lost_pairs if lost_pairs else math.nan), lost_pairs
 
 
