@@ -24,7 +24,7 @@ import typer
 
 from carrynet import interrupts
 from carrynet._version import __version__
-from carrynet.cli import analyze, checkpart, optimize, report, run, study, verify
+from carrynet.cli import analyze, calibrate, checkpart, optimize, report, run, study, verify
 from carrynet.cli.common import say
 from carrynet.errors import CarrynetError, ConfigError, SimulationError
 from carrynet.plugins import blame, enable_entry_points
@@ -71,6 +71,7 @@ analyze.register(app)
 verify.register(app)
 checkpart.register(app)
 optimize.register(app)
+calibrate.register(app)
 
 # Exceptions that are the user's to fix or a run's to report: (type, message prefix, status).
 _ERRORS: tuple[tuple[type[BaseException], str, int], ...] = (
