@@ -120,12 +120,13 @@ def run_study(
     pool: Executor | None = None,
     dry_run: bool = False,
     will_adopt: frozenset[str] = frozenset(),
+    seed_start: int = 0,
 ) -> StudyResult:
     """Run ``experiments`` x seeds into the store at ``out_dir`` and write its tables.
 
-    ``traces``: which runs keep their full 10 ms trace — ``"all"``, ``"first"`` (seed 0 of
-    each configuration, the default: what the report draws single runs from) or ``"none"``.
-    Every run keeps its packet log and its binned series, which the figures need.
+    ``traces``: which runs keep their full 10 ms trace — ``"all"``, ``"first"`` (seed
+    ``seed_start`` of each configuration, the default: what the report draws single runs
+    from) or ``"none"``. Every run keeps its packet log and its binned series (the figures').
 
     Runs already complete in the store, whose record and files verify, are skipped
     (``retry_failed`` reruns failed ones); a run whose record or files do not verify is set
@@ -147,12 +148,14 @@ def run_study(
     """
     check_call("run_study", overrides, comm_only)
     keeps_trace(traces, {})  # an unknown policy is refused before anything is written
-    rows = plan(experiments, seeds, comm_only=comm_only, overrides=overrides)
+    rows = plan(experiments, seeds, comm_only=comm_only, overrides=overrides,
+                seed_start=seed_start)  # fmt: skip
     store = StoreWriter(out_dir)
     bound = binding(
         {
             "experiments": sorted(e.name for e in experiments),
             "seeds": seeds,
+            **({"seed_start": seed_start} if seed_start else {}),  # old stores' binding stays
             "comm_only": comm_only,
             "overrides": overrides or {},
             "plugins": plugin_identities(plugins),  # their content, not their paths
@@ -175,7 +178,7 @@ def run_study(
     n_reused = 0
     if adopt_from is not None:
         n_reused = sum(store.adopt_run(adopt_from, rid) for rid in unique)
-    keep = {rid: keeps_trace(traces, cfg) for rid, cfg in unique.items()}
+    keep = {rid: keeps_trace(traces, cfg, seed_start) for rid, cfg in unique.items()}
     quarantine = Quarantine(store)
     # each record is checked once, here (its files hashed); the tables take them as they are
     records: dict[str, dict[str, Any]] = {}
@@ -192,7 +195,7 @@ def run_study(
         "started": now(),
         "finished": None,
         "status": "running",
-        "seeds": list(range(seeds)),
+        "seeds": list(range(seed_start, seed_start + seeds)),
         "executor": describe_executor(executor, jobs_n),
         "jobs": jobs_n,
         "comm_only": comm_only,
@@ -343,25 +346,26 @@ def reproduce(
     with_readings: bool = True,
     reading_list: tuple[Reading, ...] | None = None,
     dry_run: bool = False,
+    seed_start: int = 0,
 ) -> StudyResult:
-    """Run the paper's experiments (all, or those in ``only``) for seeds ``0..seeds-1``, then
+    """Run the paper's experiments (all, or those in ``only``) for seeds ``S..S+R-1``, then
     the override readings (``with_readings``; :func:`run_readings`).
 
     >>> res = reproduce("results", seeds=2, comm_only=True, only=["main"])  # doctest: +SKIP
     >>> res.summary.query("metric == 'J_combined'")  # doctest: +SKIP
 
-    ``horizon_s`` shortens the mission (``mission.n_segments = horizon_s / 10``).
-    ``reading_list``: the readings to consider (default: the registered ones,
-    :func:`carrynet.store.readings.readings`). The report is built separately, from the
-    store: ``carrynet.report.build.build_report(res.out_dir)``. ``dry_run``: the plan of
-    the study and of each reading, nothing run (:func:`run_study`).
+    ``S = seed_start``, ``R = seeds``; ``horizon_s`` shortens the mission (``mission.n_segments
+    = horizon_s / 10``). ``reading_list``: the readings to consider (default: the registered
+    ones, :func:`carrynet.store.readings.readings`). The report is built separately, from the
+    store: ``carrynet.report.build.build_report(res.out_dir)``. ``dry_run``: the plan of the
+    study and of each reading, nothing run (:func:`run_study`).
     """
     experiments = select_experiments(only)
     options: dict[str, Any] = {
         "seeds": seeds, "executor": executor, "jobs": jobs, "comm_only": comm_only,
         "retry_failed": retry_failed, "progress": progress, "command": command,
         "plugins": plugins, "traces": traces, "allow_mixed": allow_mixed, "notify": notify,
-        "dry_run": dry_run,
+        "dry_run": dry_run, "seed_start": seed_start,
     }  # fmt: skip
     # one executor (one Dask cluster) for the study and its readings, started when needed
     with SharedExecutor(executor, jobs) as pool:
@@ -427,6 +431,7 @@ def sweep(
     allow_mixed: bool = False,
     notify: Callable[[str], None] | None = None,
     dry_run: bool = False,
+    seed_start: int = 0,
 ) -> StudyResult:
     """Full cartesian ``grid`` (dotted key -> values) over ``scenario``, experiment "sweep";
     ``overrides`` apply to every cell, under the grid values.
@@ -448,20 +453,11 @@ def sweep(
             "profile": profile,
             "n_robots": n_robots,
         },
-        seeds=seeds,
-        out_dir=out_dir,
-        executor=executor,
-        jobs=jobs,
-        comm_only=comm_only,
-        retry_failed=retry_failed,
-        progress=progress,
-        command=command,
-        plugins=plugins,
-        traces=traces,
-        allow_mixed=allow_mixed,
-        notify=notify,
+        seeds=seeds, seed_start=seed_start, out_dir=out_dir, executor=executor, jobs=jobs,
+        comm_only=comm_only, retry_failed=retry_failed, progress=progress, command=command,
+        plugins=plugins, traces=traces, allow_mixed=allow_mixed, notify=notify,
         dry_run=dry_run,
-    )
+    )  # fmt: skip
 
 
 def run_named_study(
