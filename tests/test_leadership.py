@@ -169,10 +169,9 @@ def test_schedule_policies_report_their_stints():
         assert comm_metrics(simulate_network(cfg), cfg)["leader_stints"] == want
 
 
-def test_the_gym_environments_that_need_a_schedule_refuse_a_dynamic_policy():
+def test_the_leadership_environment_refuses_a_dynamic_policy():
+    # there the agent chooses the leaders; SamplingPeriod-v0's vector form now runs a dynamic
+    # policy (one process per core, carrynet.gym.parallel, tests/test_gym_compiled.py)
     ov = {"leadership.policy": "airtime_deficit"}
     with pytest.raises(ValueError, match="decides during the run"):
         gym.make(cg.LEADERSHIP_ID, overrides=ov)
-    with pytest.raises(ValueError, match="decides during the run"):
-        gym.make_vec(cg.SAMPLING_ID, num_envs=2, vectorization_mode="vector_entry_point",
-                     overrides=ov)  # fmt: skip

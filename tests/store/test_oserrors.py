@@ -41,19 +41,21 @@ def test_a_full_disk_mid_study_is_one_line_and_the_study_resumes(tmp_path, monke
     ref = tmp_path / "ref"
     assert main([*SWEEP, "--out", str(ref)]) == 0
     out = tmp_path / "full"
-    real_fsync, calls = os.fsync, {"n": 0}
+    real_replace, calls = os.replace, {"n": 0}
 
-    def fsync_filling_up(fd):  # the disk fills mid-way through run 2: its second file
+    def replace_filling_up(src, dst):  # the disk fills mid-way through run 2: its second file
+        # (a run's own files are not fsynced, so the fault is injected where every file of
+        # the store is put in place: the rename of its temporary file)
         if any((out / "runs").glob("*.json")):
             calls["n"] += 1
             if calls["n"] > 1:
                 raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
-        return real_fsync(fd)
+        return real_replace(src, dst)
 
     capsys.readouterr()
-    monkeypatch.setattr(os, "fsync", fsync_filling_up)
+    monkeypatch.setattr(os, "replace", replace_filling_up)
     assert main([*SWEEP, "--out", str(out)]) == 1
-    monkeypatch.setattr(os, "fsync", real_fsync)
+    monkeypatch.setattr(os, "replace", real_replace)
     err = capsys.readouterr().err.strip().splitlines()[-1]
     assert re.fullmatch(
         rf"carrynet: error: {re.escape(str(out))}/(traces|series|packets|runs)/\S+: no space "
