@@ -28,7 +28,10 @@ def test_queue_delay_paper_and_md1(fn):
     # saturated: rho = 0.95: paper 0.95 x 0.06 / 0.05 = 1.14 s; M/D/1 0.57 s
     assert fn(0.06, 0.05, 0) == pytest.approx(1.14)
     assert fn(0.06, 0.05, 1) == pytest.approx(0.57)
-    assert channel.QUEUE_MODELS == {"paper": 0, "md1": 1}
+    # "none": no queue term (the calibrated form of a channel whose queue ns-3 measures)
+    assert fn(0.016, 0.064, 2) == 0.0
+    assert fn(0.06, 0.05, 2) == 0.0
+    assert channel.QUEUE_MODELS == {"paper": 0, "md1": 1, "none": 2}
 
 
 @pytest.mark.parametrize("fn", [channel.phase_index, channel.phase_index_nb])

@@ -112,11 +112,11 @@ def _rows_backed(layout: Layout, path: Path, records: dict[str, RunCheck], rep) 
     """Every ok row of runs.parquet has a verified ok record."""
     runs = pq.read_table(path, columns=["run_id", "status"]).to_pandas()
     ok_ids = runs.loc[runs["status"] == "ok", "run_id"].astype(str).unique()
-    missing = [
+    missing = sorted(  # the first named is the smallest run id, whatever the table's order
         rid
         for rid in ok_ids
         if not (rid in records and records[rid].ok and records[rid].record["status"] == "ok")
-    ]
+    )
     if missing:
         rep.problems.append(
             Problem(
