@@ -12,7 +12,6 @@ Validation is strict: an unknown key, a wrong type or an out-of-range value rais
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -21,7 +20,7 @@ import tomli_w
 from carrynet import parts
 from carrynet.errors import ConfigError
 from carrynet.limits import check_sizes
-from carrynet.ns3config import NS3_PROFILE_WINDOWS, NS3_PROFILES, NetworkConfig
+from carrynet.ns3config import NS3_PROFILES, NetworkConfig, check_network
 from carrynet.params import Params, check_value, coerce, did_you_mean
 from carrynet.params import param as _f
 from carrynet.profiles import PROFILES, Phase, profile_phases
@@ -297,43 +296,8 @@ class RunConfig:
 
     def check_network(self) -> None:
         """Refuse, before any work, a simulator that disagrees with the channel profile or the
-        MAC, or ns-3 when it is not installed (docs/ns3.md). Called with the run's other
-        checks once the configuration is complete (``check_comm_only``), not on every
-        intermediate configuration. ConfigError."""
-        profile, ns3 = self.channel.profile, self.network.simulator == "ns3"
-        if not ns3 and profile in NS3_PROFILES:
-            raise ConfigError(
-                f"channel.profile={profile!r} is an ns-3 profile: set network.simulator=ns3 "
-                f"(or use the parametric {NS3_PROFILE_WINDOWS[profile]!r})"
-            )
-        if not ns3:
-            return
-        if getattr(self.mac.part.impl, "ns3_release", None) is None:
-            raise ConfigError(
-                f"mac.name={self.mac.name!r} has no ns-3 form (network.simulator=ns3 runs MACs "
-                "with an ns3_release, e.g. tdma, csma)"
-            )
-        if not self.network.ns3.phases and profile not in NS3_PROFILES:
-            raise ConfigError(
-                f"channel.profile={profile!r} has no ns-3 load phases: use "
-                f"{' or '.join(sorted(NS3_PROFILES))}, or give [[network.ns3.phases]]"
-            )
-        most = max(p.interferers for p in self.ns3_phases)
-        positions = self.network.ns3.interferer_positions_m
-        if positions and len(positions) < most:
-            raise ConfigError(
-                f"network.ns3.interferer_positions_m has {len(positions)} positions but a "
-                f"load phase activates {most} interferers"
-            )
-        if self.sim.trace_dt_s > self.network.ns3.mobility_dt_s:
-            raise ConfigError(
-                f"sim.trace_dt_s={self.sim.trace_dt_s} exceeds network.ns3.mobility_dt_s="
-                f"{self.network.ns3.mobility_dt_s}: the plant moves the radios once per trace step"
-            )
-        if importlib.util.find_spec("ns3") is None:
-            raise ConfigError(
-                'network.simulator=ns3 needs ns-3, which is not installed: pip install -e ".[ns3]"'
-            )
+        MAC, or ns-3 when it is not installed (:func:`carrynet.ns3config.check_network`)."""
+        check_network(self)
 
     @property
     def ns3_phases(self) -> tuple:

@@ -11,6 +11,7 @@ paper's phase windows, which the per-phase tables split by).
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -230,3 +231,45 @@ def _register_windows(name: str) -> None:
 NS3_PROFILES["corridor-ns3"] = (_p(0.0, 3, 4.5, "constant"),)
 for _name in NS3_PROFILES:
     _register_windows(_name)
+
+
+def check_network(cfg: Any) -> None:
+    """Refuse, before any work, a simulator that disagrees with the channel profile or the
+    MAC, or ns-3 when it is not installed (docs/ns3.md); ``cfg`` a
+    :class:`carrynet.config.RunConfig`. Called with the run's other
+    checks once the configuration is complete (``check_comm_only``), not on every
+    intermediate configuration. ConfigError."""
+    profile, ns3 = cfg.channel.profile, cfg.network.simulator == "ns3"
+    if not ns3 and profile in NS3_PROFILES:
+        raise ConfigError(
+            f"channel.profile={profile!r} is an ns-3 profile: set network.simulator=ns3 "
+            f"(or use the parametric {NS3_PROFILE_WINDOWS[profile]!r})"
+        )
+    if not ns3:
+        return
+    if getattr(cfg.mac.part.impl, "ns3_release", None) is None:
+        raise ConfigError(
+            f"mac.name={cfg.mac.name!r} has no ns-3 form (network.simulator=ns3 runs MACs "
+            "with an ns3_release, e.g. tdma, csma)"
+        )
+    if not cfg.network.ns3.phases and profile not in NS3_PROFILES:
+        raise ConfigError(
+            f"channel.profile={profile!r} has no ns-3 load phases: use "
+            f"{' or '.join(sorted(NS3_PROFILES))}, or give [[network.ns3.phases]]"
+        )
+    most = max(p.interferers for p in cfg.ns3_phases)
+    positions = cfg.network.ns3.interferer_positions_m
+    if positions and len(positions) < most:
+        raise ConfigError(
+            f"network.ns3.interferer_positions_m has {len(positions)} positions but a "
+            f"load phase activates {most} interferers"
+        )
+    if cfg.sim.trace_dt_s > cfg.network.ns3.mobility_dt_s:
+        raise ConfigError(
+            f"sim.trace_dt_s={cfg.sim.trace_dt_s} exceeds network.ns3.mobility_dt_s="
+            f"{cfg.network.ns3.mobility_dt_s}: the plant moves the radios once per trace step"
+        )
+    if importlib.util.find_spec("ns3") is None:
+        raise ConfigError(
+            'network.simulator=ns3 needs ns-3, which is not installed: pip install -e ".[ns3]"'
+        )

@@ -20,7 +20,8 @@ from carrynet.errors import ConfigError
 from carrynet.experiments.definitions import Experiment
 from carrynet.scenarios import SCENARIOS
 from carrynet.store.files import json_clean, read_json
-from carrynet.store.layout import Layout
+from carrynet.store.integrity import sha256_file
+from carrynet.store.layout import RUNS_TABLE, SUMMARY_TABLE, Layout
 from carrynet.store.manifest_shape import check_manifest
 
 if TYPE_CHECKING:
@@ -174,3 +175,21 @@ def resume_check(
             "another --out, or --allow-mixed to mix them (recorded in the manifest)"
         )
     return old, diffs
+
+
+def unchanged_tables(store: Layout, old: dict[str, Any]) -> tuple[Any, Any, dict[str, str]] | None:
+    """The tables of the store's last complete session, when they are still what it wrote
+    (their sha256 as its manifest records them), as ``(runs, summary, sha256 by file)``;
+    None otherwise. For a resume that runs nothing, with the same plan (the binding)."""
+    import pandas as pd
+
+    want = old.get("tables")
+    if old.get("status") != "complete" or not isinstance(want, dict):
+        return None
+    paths = {RUNS_TABLE: store.runs_path, SUMMARY_TABLE: store.summary_path}
+    if set(want) != set(paths):
+        return None
+    for name, path in paths.items():
+        if not path.is_file() or sha256_file(path) != want[name]:
+            return None
+    return pd.read_parquet(store.runs_path), pd.read_parquet(store.summary_path), dict(want)

@@ -48,6 +48,7 @@ from carrynet.experiments.manifest import (
     plan_sha256,
     resume_check,
     session,
+    unchanged_tables,
 )
 from carrynet.experiments.planning import (  # noqa: F401  (re-exported: imported from here)
     TRACE_POLICIES,
@@ -62,8 +63,8 @@ from carrynet.experiments.planning import (  # noqa: F401  (re-exported: importe
 from carrynet.experiments.readings import plans as reading_plans
 from carrynet.experiments.studies import get_study
 from carrynet.plugins import identities as plugin_identities
-from carrynet.store.integrity import Quarantine, sha256_file
-from carrynet.store.layout import RUNS_TABLE, SUMMARY_TABLE, Layout
+from carrynet.store.integrity import Quarantine
+from carrynet.store.layout import Layout
 from carrynet.store.lock import locked_store
 from carrynet.store.readings import Reading
 from carrynet.store.tables import build_runs_table, build_summary_table, row_record
@@ -237,24 +238,6 @@ def run_study(
     )
     store.write_manifest(manifest)
     return StudyResult(store.root, runs, summary, manifest)
-
-
-def unchanged_tables(
-    store: StoreWriter, old: dict[str, Any]
-) -> tuple[pd.DataFrame, pd.DataFrame, dict[str, str]] | None:
-    """The tables of the store's last complete session, when they are still what it wrote
-    (their sha256 as its manifest records them), as ``(runs, summary, sha256 by file)``;
-    None otherwise. For a resume that runs nothing, with the same plan (the binding)."""
-    want = old.get("tables")
-    if old.get("status") != "complete" or not isinstance(want, dict):
-        return None
-    paths = {RUNS_TABLE: store.runs_path, SUMMARY_TABLE: store.summary_path}
-    if set(want) != set(paths):
-        return None
-    for name, path in paths.items():
-        if not path.is_file() or sha256_file(path) != want[name]:
-            return None
-    return pd.read_parquet(store.runs_path), pd.read_parquet(store.summary_path), dict(want)
 
 
 def _counts(experiments: list[Experiment], rows: list, n_unique: int, n_todo: int) -> dict:
