@@ -83,7 +83,6 @@ def comm_metrics(log: PacketLog, cfg: RunConfig) -> dict[str, float | int | list
     """Packet counts, loss, delay statistics, ``J_D``, ``J_rate``, ``C_comm`` parts,
     ``J_combined``, airtime fairness and the leadership stints over the evaluation window."""
     t0, t1 = cfg.window_s
-    m = cfg.metrics
     sel = _in_window(log, t0, t1)
     st = log.status[sel]
     n_total = int(st.size)
@@ -99,10 +98,27 @@ def comm_metrics(log: PacketLog, cfg: RunConfig) -> dict[str, float | int | list
         )
     }
     n_lost = counts["erased"] + counts["late"] + counts["dropped"]
-    d = log.delay_s[sel][st != DROPPED]
+    loss_rate = n_lost / n_total if n_total else float("nan")
+    return {
+        "packets_attempted": n_total,
+        "packets_delivered": counts["delivered"],
+        "packets_erased": counts["erased"],
+        "packets_late": counts["late"],
+        "packets_dropped": counts["dropped"],
+        **_cost_terms(log, cfg, sel, loss_rate, log.delay_s[sel][st != DROPPED]),
+    }
+
+
+def _cost_terms(
+    log: PacketLog, cfg: RunConfig, sel: np.ndarray, loss_rate: float, d: np.ndarray
+) -> dict:
+    """The summary from ``loss_rate`` on (delays, D_hat, the costs, airtime fairness), given
+    the loss rate and the delays ``d`` ``(K,)`` s it is taken over (per packet or per
+    (packet, receiver) pair) of the ``sel`` packets."""
+    t0, t1 = cfg.window_s
+    m = cfg.metrics
     mean_d = float(np.mean(d)) if d.size else float("nan")
     p95_d = float(np.percentile(d, 95)) if d.size else float("nan")
-    loss_rate = n_lost / n_total if n_total else float("nan")
     # D_hat is nan where the controller has no estimate yet (before the first arrival, and
     # after a handover to a leader without one): no violation, 0 in the mean
     dhat = np.nan_to_num(log.dhat_s, nan=0.0)
@@ -115,11 +131,6 @@ def comm_metrics(log: PacketLog, cfg: RunConfig) -> dict[str, float | int | list
     c_delay = m.beta * mean_d
     air = cfg.mac.part.impl.airtime_s(cfg.mac.params, cfg, log, sel)
     return {
-        "packets_attempted": n_total,
-        "packets_delivered": counts["delivered"],
-        "packets_erased": counts["erased"],
-        "packets_late": counts["late"],
-        "packets_dropped": counts["dropped"],
         "loss_rate": loss_rate,
         "mean_delay_s": mean_d,
         "p95_delay_s": p95_d,
@@ -153,24 +164,11 @@ def _per_receiver_metrics(log: PacketLog, cfg: RunConfig, sel: np.ndarray) -> di
     that arrived (late ones included, as the parametric path includes late packets). The
     ``packets_*`` counts stay per packet (:func:`carrynet.net.ns3.loop.summarize_receivers`);
     ``receptions_*`` count the pairs."""
-    t0, t1 = cfg.window_s
-    m = cfg.metrics
     st = log.status[sel]
     rx_st, rx_d = receiver_outcomes(log, sel)
     n_pairs = int(rx_st.size)
     n_lost = int(np.sum(rx_st != DELIVERED))
-    d = rx_d[np.isfinite(rx_d)]
-    mean_d = float(np.mean(d)) if d.size else float("nan")
-    p95_d = float(np.percentile(d, 95)) if d.size else float("nan")
     loss_rate = n_lost / n_pairs if n_pairs else float("nan")
-    dhat = np.nan_to_num(log.dhat_s, nan=0.0)
-    viol = np.fmax(0.0, log.dhat_s - m.d_star_s) ** 2
-    j_d = m.w_d * step_mean(log.dhat_time_s, viol, t0, t1)
-    j_rate = m.w_rate * step_mean(
-        log.ts_time_s, cfg.frame_s / log.ts_s, t0, t1, before=cfg.frame_s / log.ts_s[0]
-    )
-    c_loss, c_delay = m.alpha * loss_rate, m.beta * mean_d
-    air = cfg.mac.part.impl.airtime_s(cfg.mac.params, cfg, log, sel)
     return {
         "packets_attempted": int(st.size),
         "packets_delivered": int(np.sum(st == DELIVERED)),
@@ -181,22 +179,7 @@ def _per_receiver_metrics(log: PacketLog, cfg: RunConfig, sel: np.ndarray) -> di
         "receptions_delivered": int(np.sum(rx_st == DELIVERED)),
         "receptions_erased": int(np.sum(rx_st == ERASED)),
         "receptions_late": int(np.sum(rx_st == LATE)),
-        "loss_rate": loss_rate,
-        "mean_delay_s": mean_d,
-        "p95_delay_s": p95_d,
-        "mean_ts_s": step_mean(log.ts_time_s, log.ts_s, t0, t1, before=log.ts_s[0]),
-        "mean_dhat_s": step_mean(log.dhat_time_s, dhat, t0, t1),
-        "J_D": j_d,
-        "J_rate": j_rate,
-        "C_loss": c_loss,
-        "C_delay": c_delay,
-        "C_comm": c_loss + c_delay,
-        "J_combined": j_d + j_rate + c_loss + c_delay,
-        "airtime_s": air.tolist(),
-        "jain": jain(air),
-        "gini": gini(air),
-        "cov": cov(air),
-        "leader_stints": leader_stints(log.leaders, log.t_rot_s, t0, t1),
+        **_cost_terms(log, cfg, sel, loss_rate, rx_d[np.isfinite(rx_d)]),
     }
 
 
