@@ -117,13 +117,30 @@ def test_sigterm_during_a_study_with_jobs_1_is_143(tmp_path):
 
 
 def test_sigint_during_the_import_is_one_line(tmp_path):
-    proc = _start(["--version"], tmp_path)
+    # --version answers at once now; a run imports the simulator (numba, MuJoCo) for seconds
+    proc = _start(["run", "S0", "--comm-only"], tmp_path)
     time.sleep(0.3)  # the import takes seconds
     os.killpg(proc.pid, signal.SIGINT)
     status, err, _ = _end(proc)
     if status == 0:  # pragma: no cover - a fast machine finished first
         pytest.skip("the import ended before the signal")
     _assert_interrupted(status, err, 130)
+
+
+def test_sigint_during_a_report_is_one_line_and_leaves_no_report(tmp_path):
+    out = tmp_path / "store"
+    assert main([*SMALL, "--jobs", "1", "--out", str(out)]) == 0  # a store, no report yet
+    proc = _start(["report", str(out)], tmp_path)
+    # mid-report: its first figure or table is written (or, on a slow start, after 3 s)
+    _wait_for(lambda: (out / "report").is_dir(), 3.0)
+    os.killpg(proc.pid, signal.SIGINT)
+    status, err, _ = _end(proc)
+    if status == 0:  # pragma: no cover - a fast machine finished first
+        pytest.skip("the report ended before the signal")
+    _assert_interrupted(status, err, 130)
+    assert not (out / "report.html").exists()  # written last, whole or not at all
+    assert not list(out.rglob("*.tmp"))
+    assert verify_store(out).clean  # the report never touches the runs
 
 
 def test_keyboard_interrupt_inside_a_command_is_said(monkeypatch, capsys):
