@@ -273,3 +273,8 @@ def check_network(cfg: Any) -> None:
         raise ConfigError(
             'network.simulator=ns3 needs ns-3, which is not installed: pip install -e ".[ns3]"'
         )
+
+
+def ns3_profile(profile: str) -> str:
+    """The ns-3 counterpart of a parametric profile: ``nominal`` -> ``nominal-ns3``."""
+    return f"{profile}-ns3"

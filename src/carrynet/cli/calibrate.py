@@ -11,13 +11,12 @@ import json
 import math
 import sys
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 from rich.console import Console
 from rich.table import Table
 
-from carrynet.analysis.calibrate import METHODS
 from carrynet.cli.common import (
     ConfigOpt,
     JsonOpt,
@@ -33,18 +32,9 @@ from carrynet.cli.common import (
     use_plugins,
 )
 from carrynet.errors import ConfigError
-from carrynet.experiments.calibration import (
-    LOSS_TOL,
-    MEAN_DELAY_RTOL,
-    Calibration,
-    calibrate,
-    check_calibratable,
-    ns3_source,
-    profile_toml,
-)
-from carrynet.net.channel import QUEUE_MODELS as QUEUE_LAWS
-from carrynet.net.episode import check_comm_only
-from carrynet.scenarios import scenario_config
+
+if TYPE_CHECKING:  # the simulator and the fit are imported when the command runs
+    from carrynet.experiments.calibration import Calibration
 
 #: What the fit is run against: ns-3 (the point), or the parametric model itself (the method's
 #: own round trip: it must recover the profile it ran).
@@ -52,6 +42,8 @@ SOURCES = ("ns3", "parametric")
 
 
 def _header(cal: Calibration, what: str) -> list[str]:
+    from carrynet.experiments.calibration import LOSS_TOL, MEAN_DELAY_RTOL
+
     fs, cs = cal.fit_seeds, cal.check_seeds
     lines = [
         "carrynet calibrate: a parametric channel fitted phase by phase (docs/ns3-validation.md)",
@@ -189,6 +181,17 @@ def calibrate_cmd(
         raise ConfigError(f"--seeds must be at least 1, got {seeds}")
     if check < 0:
         raise ConfigError(f"--check must be 0 or more, got {check}")
+    from carrynet.analysis.calibrate import METHODS
+    from carrynet.experiments.calibration import (
+        calibrate,
+        check_calibratable,
+        ns3_source,
+        profile_toml,
+    )
+    from carrynet.net.channel import QUEUE_MODELS as QUEUE_LAWS
+    from carrynet.net.episode import check_comm_only
+    from carrynet.scenarios import scenario_config
+
     if against not in SOURCES:
         raise ConfigError(f"--against {against!r} is not one of {', '.join(SOURCES)}")
     if method not in METHODS:

@@ -9,8 +9,6 @@ from typing import Annotated
 import typer
 
 from carrynet.errors import ConfigError
-from carrynet.net.checkpart import check_part, find_part, parts_of
-from carrynet.plugins import label, load_plugin
 
 
 def check_part_cmd(
@@ -25,6 +23,9 @@ def check_part_cmd(
 
     Example: carrynet check-part examples/slotted_aloha.py slotted_aloha
     """
+    from carrynet.net.checkpart import check_part, find_part, parts_of
+    from carrynet.plugins import label, load_plugin
+
     load_plugin(plugin)  # the cheap rules run as it registers its parts
     found = [find_part(name)] if name else parts_of(f"plugin {label(plugin)} (")
     if not found:

@@ -35,12 +35,7 @@ from carrynet.cli.study import (
     _report,
 )
 from carrynet.errors import ConfigError
-from carrynet.experiments.evaluate import OptimizeSpec
-from carrynet.experiments.optimize import RunOptions, check_options, describe_plan, optimize
-from carrynet.experiments.space import parse_constraints, parse_objectives, parse_params
-from carrynet.experiments.study import horizon_overrides
-from carrynet.experiments.trials import SAMPLERS
-from carrynet.scenarios import get_scenario
+from carrynet.experiments.space import SAMPLERS
 
 
 def optimize_command(
@@ -160,6 +155,13 @@ def optimize_command(
     if seed_start < 0:
         raise ConfigError(f"--seed-start must be at least 0, got {seed_start}")
     loaded = use_plugins(plugins)
+    # the optimiser (Optuna) and the simulator are imported when the command runs
+    from carrynet.experiments.evaluate import OptimizeSpec
+    from carrynet.experiments.optimize import RunOptions, check_options, describe_plan, optimize
+    from carrynet.experiments.space import parse_constraints, parse_objectives, parse_params
+    from carrynet.experiments.study import horizon_overrides
+    from carrynet.scenarios import get_scenario
+
     get_scenario(scenario)
     overrides = {**parse_sets(sets), **horizon_overrides(horizon_s)}
     spec = OptimizeSpec(

@@ -31,6 +31,7 @@ from carrynet.errors import ConfigError
 from carrynet.net.episode import prepare
 from carrynet.net.mac.tdma import to_ns
 from carrynet.net.packets import DROPPED, ERASED, LATE, SENDER, PacketLog, TxContext
+from carrynet.ns3config import ns3_profile  # noqa: F401  (re-exported)
 
 #: How each calibratable MAC's parametric form is made deterministic given the packet, so that
 #: the fit can subtract its ``access`` and ``post`` terms: the settings the calibrated
@@ -219,11 +220,6 @@ def phase_stats(cfg: RunConfig, logs: list[PacketLog]) -> pd.DataFrame:
             "p95_delay_s": float(np.percentile(dr, 95)) if dr.size else np.nan,
         })  # fmt: skip
     return pd.DataFrame(rows)
-
-
-def ns3_profile(profile: str) -> str:
-    """The ns-3 counterpart of a parametric profile: ``nominal`` -> ``nominal-ns3``."""
-    return f"{profile}-ns3"
 
 
 def ns3_source(target: RunConfig, overrides: dict[str, Any] | None = None) -> RunConfig:

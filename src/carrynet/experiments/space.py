@@ -29,6 +29,9 @@ from carrynet.userinput import parse_value
 
 #: The metrics of every run's summary (:func:`carrynet.metrics.comm_metrics` and the readings'
 #: comm metrics), by name; what an objective or a constraint can name.
+#: The Optuna samplers ``--sampler`` names (:mod:`carrynet.experiments.trials`).
+SAMPLERS = ("tpe", "nsga2", "nsga3", "random")
+
 COMM_METRICS = (
     "J_combined",
     "J_D",

@@ -32,9 +32,9 @@ from dataclasses import dataclass
 
 from carrynet.config import HANDOVER_MODES
 from carrynet.errors import ConfigError
-from carrynet.experiments.calibration import ns3_profile
 from carrynet.experiments.definitions import Cell, Experiment, grid_experiment
 from carrynet.names import check_name
+from carrynet.ns3config import ns3_profile
 
 BURSTS = (1.0, 2.0, 5.0, 10.0)
 HANDOVER_FRAMES = (0, 1, 2, 5)

@@ -35,9 +35,8 @@ from filelock import FileLock
 from optuna.trial import FrozenTrial, Trial, TrialState
 
 from carrynet.errors import ConfigError
-from carrynet.experiments.space import Param
+from carrynet.experiments.space import SAMPLERS, Param
 
-SAMPLERS = ("tpe", "nsga2", "nsga3", "random")
 SPEC_ATTR = "carrynet_spec"
 WORKER_ATTR = "carrynet_worker"
 PROCESSES_ATTR = "carrynet_processes"

@@ -16,8 +16,33 @@ The store sits between the simulation and the experiments: it imports neither
 :mod:`carrynet.api` nor :mod:`carrynet.experiments` (a run's configuration is a plain dict).
 """
 
-from carrynet.store.layout import Layout, run_key
-from carrynet.store.reader import StoreReader
-from carrynet.store.writer import StoreWriter
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from carrynet.store.layout import Layout, run_key
+    from carrynet.store.reader import StoreReader
+    from carrynet.store.writer import StoreWriter
+
+#: public name -> the module that defines it, imported on first use (PEP 562): a command that
+#: needs only a light module of the store (``paths``, ``lock``) does not import pandas
+_LAZY = {
+    "Layout": "carrynet.store.layout",
+    "run_key": "carrynet.store.layout",
+    "StoreReader": "carrynet.store.reader",
+    "StoreWriter": "carrynet.store.writer",
+}
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
 
 __all__ = ["Layout", "StoreReader", "StoreWriter", "run_key"]
