@@ -24,7 +24,7 @@ from gymnasium.vector.utils import batch_space
 from carrynet.gym import kernel
 from carrynet.gym.base import MAX_SEED
 from carrynet.gym.ledger import PARTS, metric_constants
-from carrynet.gym.options import SamplingOptions, align_periods_s, sampling_options
+from carrynet.gym.options import SamplingOptions, align_periods_s, sampling_options, vector_seeds
 from carrynet.gym.sampling_env import action_space, observation_space
 from carrynet.net.compiled import loss_cfunc, mac_cfunc, pack
 from carrynet.net.episode import Episode, prepare
@@ -154,14 +154,7 @@ class SamplingPeriodVecEnv(VectorEnv):
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
         """Start every environment (seed ``seed + i``, or ``seed[i]``)."""
         n = self.num_envs
-        if seed is None:
-            seeds: list[int | None] = [None] * n
-        elif isinstance(seed, int):
-            seeds = [seed + i for i in range(n)]
-        else:
-            seeds = list(seed)
-            if len(seeds) != n:
-                raise ValueError(f"seed: expected {n} seeds, got {len(seeds)}")
+        seeds = vector_seeds(seed, n)
         self._reset_rows(np.arange(n), seeds)
         return self._obs.copy(), self._info(np.ones(n, dtype=bool))
 

@@ -223,3 +223,16 @@ def period_of(action: Any, opts: SamplingOptions) -> tuple[float, bool]:
     p = float(a.reshape(()))
     period = align_period_s(p, opts.cfg.frame.slot_s, s.t_min_s, s.t_max_s)
     return period, not s.t_min_s <= p <= s.t_max_s
+
+
+def vector_seeds(seed: int | list[int | None] | None, n: int) -> list[int | None]:
+    """The reset seed of each of ``n`` environments: ``seed + i``, or ``seed[i]`` (ValueError
+    unless ``n`` of them), or None for all."""
+    if seed is None:
+        return [None] * n
+    if isinstance(seed, int):
+        return [seed + i for i in range(n)]
+    seeds = list(seed)
+    if len(seeds) != n:
+        raise ValueError(f"seed: expected {n} seeds, got {len(seeds)}")
+    return seeds

@@ -29,7 +29,7 @@ from gymnasium.vector.utils import batch_space, concatenate, create_empty_array,
 
 from carrynet.gym.batched import SamplingPeriodVecEnv
 from carrynet.gym.leadership_env import LeadershipEnv
-from carrynet.gym.options import resolve_config
+from carrynet.gym.options import resolve_config, vector_seeds
 from carrynet.gym.sampling_env import SamplingPeriodEnv
 from carrynet.net.leadership import is_dynamic
 
@@ -131,14 +131,7 @@ class ParallelVecEnv(VectorEnv):
               options: dict[str, Any] | None = None):  # fmt: skip
         """Reset every environment (seed ``seed + i``, or ``seed[i]``)."""
         n = self.num_envs
-        if seed is None:
-            seeds: list[int | None] = [None] * n
-        elif isinstance(seed, int):
-            seeds = [seed + i for i in range(n)]
-        else:
-            seeds = list(seed)
-            if len(seeds) != n:
-                raise ValueError(f"seed: expected {n} seeds, got {len(seeds)}")
+        seeds = vector_seeds(seed, n)
         results = self._call("reset", [(s, options) for s in self._shares(seeds)])
         infos: dict[str, Any] = {}
         for i, (_, info) in enumerate(results):
