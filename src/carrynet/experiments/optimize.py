@@ -188,16 +188,12 @@ def optimize(
     n_eval = n_fail = 0
     ref_cell = paper_name(spec.scenario) if spec.scenario in PAPER_DESIGNS else None
     with make_executor(opts.executor, opts.jobs) as ex:
-        refs, _ = evaluate(
-            [spec.paper_cell(s, None) for s in PAPER_DESIGNS],
-            spec,
-            store,
-            ex,
-            experiment=TRIALS_EXPERIMENT,
-            seed_start=spec.seed_start,
-            seeds=spec.seeds,
-            notify=say,
-        )
+
+        def run_cells(cells: list) -> tuple:  # on the study's common seeds, into its store
+            return evaluate(cells, spec, store, ex, experiment=TRIALS_EXPERIMENT,
+                            seed_start=spec.seed_start, seeds=spec.seeds, notify=say)  # fmt: skip
+
+        refs, _ = run_cells([spec.paper_cell(s, None) for s in PAPER_DESIGNS])
         loop0 = time.perf_counter()
         while n_fail < opts.trials:
             with tr.study_lock(store.root):
@@ -208,16 +204,7 @@ def optimize(
                 break
             cells = [spec.design_cell(trial_name(t.number), d, ref_cell) for t, d in asked]
             t0 = time.perf_counter()
-            results, _ = evaluate(
-                cells,
-                spec,
-                store,
-                ex,
-                experiment=TRIALS_EXPERIMENT,
-                seed_start=spec.seed_start,
-                seeds=spec.seeds,
-                notify=say,
-            )
+            results, _ = run_cells(cells)
             with tr.study_lock(store.root):
                 for (trial, design), cell in zip(asked, cells, strict=True):
                     try:
