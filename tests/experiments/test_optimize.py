@@ -32,6 +32,7 @@ import pytest
 from carrynet.cli import main
 from carrynet.experiments.evaluate import OptimizeSpec
 from carrynet.experiments.optimize import RunOptions, optimize
+from carrynet.experiments.options import StudyOptions
 from carrynet.experiments.pareto import dominates_95, non_dominated, paired_verdict
 from carrynet.experiments.space import (
     COMM_METRICS,
@@ -44,6 +45,8 @@ from carrynet.scenarios import scenario_config
 from carrynet.store.files import read_json
 
 SHORT = {"mission.n_segments": 2}  # --horizon-s 20
+#: one worker, in this process (the study options every optimisation here runs with)
+ONE_JOB = StudyOptions(jobs=1)
 CLI = [
     "optimize",
     "--scenario",
@@ -73,7 +76,14 @@ def known_spec(seeds: int = 2) -> OptimizeSpec:
 def known(tmp_path_factory):
     out = tmp_path_factory.mktemp("known")
     spec = known_spec()
-    opts = RunOptions(trials=6, out_dir=out, jobs=1, sampler="tpe", sampler_seed=3, verify_seeds=3)
+    opts = RunOptions(
+        trials=6,
+        out_dir=out,
+        study=ONE_JOB,
+        sampler="tpe",
+        sampler_seed=3,
+        verify_seeds=3,
+    )
     return spec, opts, optimize(spec, opts)
 
 
@@ -165,7 +175,8 @@ def test_non_dominated_by_hand():
 def test_same_command_same_trials_and_front(tmp_path, known):
     spec, opts, res = known
     again = optimize(
-        known_spec(), RunOptions(trials=6, out_dir=tmp_path, jobs=1, sampler="tpe", sampler_seed=3)
+        known_spec(),
+        RunOptions(trials=6, out_dir=tmp_path, study=ONE_JOB, sampler="tpe", sampler_seed=3),
     )
     cols = ["number", "param.sampling.t_fixed_s", "J_rate", "mean_ts_s"]
     pd.testing.assert_frame_equal(again.trials[cols], res.trials[cols])
@@ -413,7 +424,7 @@ def test_constraint_keeps_infeasible_trials_off_the_front(tmp_path):
     from carrynet.experiments.space import parse_constraints
 
     spec = replace(known_spec(seeds=2), constraints=parse_constraints(["mean_ts_s<=0.08"], True))
-    res = optimize(spec, RunOptions(trials=6, out_dir=tmp_path, jobs=1, sampler="random"))
+    res = optimize(spec, RunOptions(trials=6, out_dir=tmp_path, study=ONE_JOB, sampler="random"))
     t = res.trials
     assert (t["feasible"] == (t["mean_ts_s"] <= 0.08)).all()
     assert len(res.pareto) == int(t["feasible"].sum()) >= 1

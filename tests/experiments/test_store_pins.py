@@ -34,10 +34,20 @@ COMMANDS: dict[str, list[str]] = {
     "sweep": ["sweep", "--scenario", "S0", "--grid", "channel.p_loss=0.02,0.2",
               "--set", "sampling.t_fixed_s=0.08", *QUICK[:-1]],
     "study": ["study", "handover_state", *QUICK],
+    "optimize": ["optimize", "--scenario", "S0", "--param", "sampling.t_fixed_s=0.04:0.12",
+                 "--objective", "loss_rate:min", "--objective", "mean_ts_s:max", "--trials", "3",
+                 "--seeds", "2", "--verify-seeds", "2", "--sampler", "random",
+                 "--sampler-seed", "1", "--comm-only", "--horizon-s", "10", "--jobs", "1",
+                 "--no-report"],
 }  # fmt: skip
+#: the tables compared (those a store holds; the optimisation's after runs and summary)
+TABLES = ("summary", "runs", "trials", "pareto", "references", "verify")
 #: manifest keys whose value depends on the clock, the machine or the path
 VOLATILE = {"started", "finished", "wall_s", "platform", "python", "carrynet_version",
-            "mujoco_version", "argv", "out", "tables"}  # fmt: skip
+            "mujoco_version", "argv", "out", "tables", "storage", "host", "pid", "loop_s",
+            "trials_per_min", "version"}  # fmt: skip
+#: table columns that depend on the clock or the machine
+VOLATILE_COLUMNS = ["wall_s", "host", "pid", "datetime_start", "datetime_complete"]
 
 
 def _clean(v: Any) -> Any:
@@ -54,7 +64,7 @@ def _table(path: Path) -> dict[str, list[Any]]:
     df = pd.read_parquet(path)
     if "metric" in df.columns:
         df = df[df["metric"] != "wall_s"]
-    df = df.drop(columns=[c for c in ("wall_s",) if c in df.columns])
+    df = df.drop(columns=[c for c in VOLATILE_COLUMNS if c in df.columns])
     out: dict[str, list[Any]] = {"dtypes": [f"{c}:{t}" for c, t in df.dtypes.items()]}
     for c in df.columns:
         out[c] = [
@@ -72,8 +82,11 @@ def fingerprint(root: Path) -> dict[str, Any]:
         name = store.relative_to(root).as_posix()
         out[name] = {
             "manifest": _clean(json.loads(m.read_text())),
-            "summary": _table(store / "summary.parquet"),
-            "runs": _table(store / "runs.parquet"),
+            **{
+                t: _table(store / f"{t}.parquet")
+                for t in TABLES
+                if (store / f"{t}.parquet").exists()
+            },
         }
     return out
 
@@ -92,14 +105,20 @@ def test_store_identical_to_the_pinned_one(kind, tmp_path):
         assert got[store]["manifest"] == want[store]["manifest"], store
         # and in the same order, nested keys too (the file's bytes, but for the volatile values)
         assert json.dumps(got[store]["manifest"]) == json.dumps(want[store]["manifest"]), store
-        for table in ("summary", "runs"):
-            assert got[store][table] == want[store][table], (store, table)
+        assert [t for t in got[store] if t != "manifest"] == [
+            t for t in want[store] if t != "manifest"
+        ]
+        for table in TABLES:
+            assert got[store].get(table) == want[store].get(table), (store, table)
 
 
-if __name__ == "__main__":  # regenerate the fixture
+if __name__ == "__main__":  # regenerate the fixture (all, or the kinds named)
     import tempfile
 
+    kinds = sys.argv[1:] or list(COMMANDS)
+    pins = json.loads(FIXTURE.read_text()) if FIXTURE.exists() else {}
     with tempfile.TemporaryDirectory() as tmp:
-        pins = {kind: make(kind, Path(tmp) / kind) for kind in COMMANDS}
+        pins |= {kind: make(kind, Path(tmp) / kind) for kind in kinds}
+    pins = {k: pins[k] for k in COMMANDS if k in pins}
     FIXTURE.write_text(json.dumps(pins, indent=0, sort_keys=False) + "\n")
     print(f"wrote {FIXTURE} ({FIXTURE.stat().st_size} bytes)", file=sys.stderr)

@@ -8,7 +8,6 @@ storage and the study. Progress (one line per trial) goes to stderr.
 
 from __future__ import annotations
 
-import sys
 import time
 from pathlib import Path
 from typing import Annotated
@@ -18,12 +17,10 @@ import typer
 from carrynet.cli.common import (
     CommOnlyOpt,
     PluginOpt,
-    check_executor,
     check_output_dir,
     decimal_int,
     parse_sets,
     say,
-    use_plugins,
 )
 from carrynet.cli.study import (
     ExecutorOpt,
@@ -34,7 +31,7 @@ from carrynet.cli.study import (
     SeedStartOpt,
     _report,
 )
-from carrynet.errors import ConfigError
+from carrynet.cli.study_options import study_options
 from carrynet.experiments.space import SAMPLERS
 
 
@@ -150,34 +147,24 @@ def optimize_command(
         --trials 100 --seeds 5 --verify-seeds 10 --out opt
     """
     wall0 = time.perf_counter()
-    if seeds < 1:
-        raise ConfigError(f"--seeds must be at least 1, got {seeds}")
-    if seed_start < 0:
-        raise ConfigError(f"--seed-start must be at least 0, got {seed_start}")
-    loaded = use_plugins(plugins)
+    study = study_options(ctx, with_options=False, notify=say)  # plugins loaded, executor checked
     # the optimiser (Optuna) and the simulator are imported when the command runs
     from carrynet.experiments.evaluate import OptimizeSpec
     from carrynet.experiments.optimize import RunOptions, check_options, describe_plan, optimize
     from carrynet.experiments.space import parse_constraints, parse_objectives, parse_params
-    from carrynet.experiments.study import horizon_overrides
     from carrynet.scenarios import get_scenario
 
     get_scenario(scenario)
-    overrides = {**parse_sets(sets), **horizon_overrides(horizon_s)}
-    spec = OptimizeSpec(
-        scenario=scenario,
-        params=parse_params(
-            params, scenario, profile=profile, n_robots=robots, overrides=overrides
-        ),
-        objectives=parse_objectives(objectives, comm_only),
-        constraints=parse_constraints(constraints, comm_only),
-        seeds=seeds,
-        seed_start=seed_start,
+    overrides = {**parse_sets(sets), **study.horizon_overrides}
+    spec = OptimizeSpec.of(
+        study,
+        scenario,
+        parse_params(params, scenario, profile=profile, n_robots=robots, overrides=overrides),
+        parse_objectives(objectives, comm_only),
+        parse_constraints(constraints, comm_only),
         profile=profile,
         n_robots=robots,
-        comm_only=comm_only,
         overrides=overrides,
-        plugins=tuple(loaded),
     )
     opts = RunOptions(
         trials=trials,
@@ -186,19 +173,15 @@ def optimize_command(
         study_name=study_name,
         sampler=sampler,
         sampler_seed=sampler_seed,
-        executor=executor,
-        jobs=jobs,
         batch=batch,
         verify_seeds=verify_seeds,
         reference=reference,
-        allow_mixed=allow_mixed,
         reclaim=reclaim,
-        command={"argv": list(sys.argv), "command": ctx.command_path},
+        study=study,
     )
     check_options(opts)
-    check_executor(executor, jobs)
     check_output_dir(out, "--out")
-    if dry_run:
+    if study.dry_run:
         for line in describe_plan(spec, opts):
             typer.echo(line)
         return

@@ -8,7 +8,6 @@ Exit status: 0 when every run succeeded, 1 when a run failed (after writing ever
 
 from __future__ import annotations
 
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -20,7 +19,6 @@ from rich.console import Console
 from carrynet.cli.common import (
     CommOnlyOpt,
     PluginOpt,
-    check_executor,
     check_output_dir,
     decimal_int,
     err,
@@ -28,8 +26,8 @@ from carrynet.cli.common import (
     finite_float,
     parse_sets,
     say,
-    use_plugins,
 )
+from carrynet.cli.study_options import study_options
 from carrynet.errors import ConfigError
 from carrynet.experiments.definitions import DEFAULT_SEEDS, EXPERIMENT_NAMES
 from carrynet.experiments.studies import STUDIES, get_study
@@ -219,20 +217,6 @@ def _report(out_dir: Path) -> Path:
         fail(f"carrynet: report failed: {type(exc).__name__}: {exc}")
 
 
-def _command(ctx: typer.Context) -> dict[str, Any]:
-    """The command as run: ``argv`` of this process and the parsed options."""
-    opts = {k: (str(v) if isinstance(v, Path) else v) for k, v in ctx.params.items()}
-    return {"argv": list(sys.argv), "command": ctx.command_path, "options": opts}
-
-
-# the options reproduce and sweep share, named as the study functions take them: _run reads
-# them from ctx.params, so the commands declare them but do not pass them on
-_STUDY_OPTIONS = (
-    "seeds", "executor", "jobs", "comm_only", "horizon_s", "retry_failed", "traces",
-    "allow_mixed", "dry_run", "seed_start",
-)  # fmt: skip
-
-
 def _run(
     ctx: typer.Context,
     study: Callable[..., StudyResult],
@@ -241,24 +225,21 @@ def _run(
     with_report: bool = False,
     **kwargs: Any,
 ) -> None:
-    """``study(*args, **kwargs)`` with the command's shared options (:data:`_STUDY_OPTIONS`,
-    read from ``ctx``), a progress bar on stderr and the command recorded in the manifest;
-    then the report when ``with_report`` and the closing line (exit 1 when a run failed).
-    The executor, ``--jobs`` and the result directory ``out`` are checked first: a mistake
-    there is refused before anything is created."""
+    """``study(*args, options, **kwargs)`` with the command's study options, built once
+    (:func:`~carrynet.cli.study_options.study_options`: the shared options read from
+    ``ctx``), a progress bar on stderr and the command recorded in the manifest; then the
+    report when ``with_report`` and the closing line (exit 1 when a run failed). The
+    executor, ``--jobs`` and the result directory ``out`` are checked first: a mistake there
+    is refused before anything is created."""
     wall0 = time.perf_counter()
-    options = {k: ctx.params[k] for k in _STUDY_OPTIONS if k in ctx.params}
-    options["plugins"] = use_plugins(ctx.params.get("plugins"))
-    check_executor(options["executor"], options["jobs"])
+    progress = None if ctx.params.get("dry_run") else RichProgress(err)
+    options = study_options(ctx, progress=progress, notify=say)
     check_output_dir(out, "--out")
-    if options["dry_run"]:
-        res = study(*args, **options, **kwargs, command=_command(ctx), notify=say)
+    res = study(*args, options, **kwargs)
+    if options.dry_run:
         for r in (res, *res.readings.values()):
             typer.echo(r.manifest["plan"].line())
         return
-    res = study(
-        *args, **options, **kwargs, progress=RichProgress(err), command=_command(ctx), notify=say
-    )
     report = _report(res.out_dir) if with_report else None
     _finish(res, wall0, report)
 

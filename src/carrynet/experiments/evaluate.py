@@ -21,6 +21,7 @@ import pandas as pd
 from carrynet.errors import ConfigError
 from carrynet.experiments.definitions import Cell, Experiment
 from carrynet.experiments.executors import Executor, execute_run
+from carrynet.experiments.options import StudyOptions
 from carrynet.experiments.space import Constraint, Objective, Param
 from carrynet.experiments.study import PlannedRun, keeps_trace, plan
 from carrynet.store.files import json_clean
@@ -52,6 +53,28 @@ class OptimizeSpec:
     comm_only: bool = False
     overrides: dict[str, Any] = field(default_factory=dict)
     plugins: tuple[str, ...] = ()
+
+    @classmethod
+    def of(
+        cls,
+        study: StudyOptions,
+        scenario: str,
+        params: tuple[Param, ...],
+        objectives: tuple[Objective, ...],
+        constraints: tuple[Constraint, ...] = (),
+        *,
+        profile: str = "nominal",
+        n_robots: int = 4,
+        overrides: dict[str, Any] | None = None,
+    ) -> OptimizeSpec:
+        """The spec with the seeds, ``comm_only`` (None: False) and plugins of the ``study``
+        options; ``overrides`` (``--set`` and the horizon) under every design."""
+        return cls(
+            scenario, tuple(params), tuple(objectives), tuple(constraints),
+            seeds=study.seeds, seed_start=study.seed_start, profile=profile,
+            n_robots=n_robots, comm_only=bool(study.comm_only),
+            overrides=dict(overrides or {}), plugins=study.plugins,
+        )  # fmt: skip
 
     def to_dict(self) -> dict[str, Any]:
         """What the study and the store are bound to (JSON)."""

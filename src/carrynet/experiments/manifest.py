@@ -1,8 +1,9 @@
-"""What a study records about itself in ``manifest.json`` besides its counts: versions,
-platform and command line, the experiments with their cells and references, the scenarios with
-their descriptions (the report's scenario table reads them), timestamps, and the binding: what
-made the store, which a study resuming it must match (:func:`binding_differences`,
-:func:`resume_check`)."""
+"""What a study records about itself in ``manifest.json``: :func:`study_manifest` builds it
+(:func:`completed` adds what is known at the end): versions, platform and command line, the
+options, the experiments with their cells and references, the scenarios with their
+descriptions (the report's scenario table reads them), the run counts, timestamps, and the
+binding (:func:`study_binding`): what made the store, which a study resuming it must match
+(:func:`binding_differences`, :func:`resume_check`)."""
 
 from __future__ import annotations
 
@@ -10,14 +11,18 @@ import datetime as _dt
 import hashlib
 import importlib.metadata
 import json
+import os
 import platform
 import sys
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from carrynet._version import __version__
 from carrynet.errors import ConfigError
 from carrynet.experiments.definitions import Experiment
+from carrynet.experiments.executors import describe_executor
+from carrynet.plugins import identities as plugin_identities
 from carrynet.scenarios import SCENARIOS
 from carrynet.store.files import json_clean, read_json
 from carrynet.store.integrity import sha256_file
@@ -25,7 +30,9 @@ from carrynet.store.layout import RUNS_TABLE, SUMMARY_TABLE, Layout
 from carrynet.store.manifest_shape import check_manifest
 
 if TYPE_CHECKING:
+    from carrynet.experiments.options import StudyOptions
     from carrynet.experiments.planning import PlannedRun
+    from carrynet.store.integrity import Quarantine
 
 
 def environment(command: list[str] | dict[str, Any] | None) -> dict[str, Any]:
@@ -55,6 +62,104 @@ def describe_scenarios(experiments: list[Experiment]) -> dict[str, str]:
     """The description of every scenario the study runs, for the manifest (and the report)."""
     names = dict.fromkeys(c.scenario for e in experiments for c in e.cells)
     return {n: SCENARIOS[n].description for n in names if n in SCENARIOS}
+
+
+def study_binding(
+    experiments: list[Experiment],
+    opts: StudyOptions,
+    overrides: dict[str, Any],
+    extra: dict[str, Any],
+    rows: Sequence[PlannedRun],
+) -> dict[str, Any]:
+    """The binding (:func:`binding`) of a study of ``experiments`` with ``opts`` (its
+    ``comm_only`` resolved), ``overrides`` under every cell and the study's own ``extra``
+    (its name, horizon, grid...), planned as ``rows``."""
+    options = {
+        "experiments": sorted(e.name for e in experiments),
+        "seeds": opts.seeds,
+        **({"seed_start": opts.seed_start} if opts.seed_start else {}),  # old stores' stays
+        "comm_only": opts.comm_only,
+        "overrides": overrides,
+        "plugins": plugin_identities(opts.plugins),  # their content, not their paths
+        **extra,
+    }
+    return binding(options, plan_sha256(rows))
+
+
+@dataclass(frozen=True)
+class RunCounts:
+    """A study's runs: ``rows`` (experiment x cell x seed), ``unique`` (distinct runs),
+    ``todo`` (to run now), ``reused`` (taken from another store, among the distinct ones)."""
+
+    rows: int
+    unique: int
+    todo: int
+    reused: int
+
+
+def study_manifest(
+    experiments: list[Experiment],
+    opts: StudyOptions,
+    *,
+    overrides: dict[str, Any],
+    extra: dict[str, Any],
+    counts: RunCounts,
+    bound: dict[str, Any],
+    old: dict[str, Any],
+    mixed: list[str],
+    quarantine: Quarantine,
+) -> dict[str, Any]:
+    """``manifest.json`` of a study as it starts (status running): the environment and
+    ``opts.command``, the options, the experiments and scenarios, the run ``counts``, the
+    study's ``extra``, the binding ``bound`` with the sessions and mixes of the store's
+    previous manifest ``old``, and the files ``quarantine`` set aside. The key order is the
+    file's."""
+    jobs_n = opts.jobs or os.cpu_count() or 1
+    return {
+        **environment(opts.command),
+        "started": now(),
+        "finished": None,
+        "status": "running",
+        "seeds": list(opts.seed_list),
+        "executor": describe_executor(opts.executor, jobs_n),
+        "jobs": jobs_n,
+        "comm_only": opts.comm_only,
+        "overrides": overrides,
+        "plugins": list(opts.plugins),
+        "traces": opts.traces,
+        "experiments": describe_experiments(experiments),
+        "scenarios": describe_scenarios(experiments),
+        "n_rows": counts.rows,
+        "n_unique_runs": counts.unique,
+        "n_resumed": counts.unique - counts.todo,  # in the store, or reused (n_reused of them)
+        "n_executed": counts.todo,
+        "n_reused": counts.reused,
+        **extra,
+        "binding": bound,
+        "sessions": [*old.get("sessions", []), session(bound, mixed)],
+        "mixed": [*old.get("mixed", []), *mixed],
+        "quarantined": {
+            "dir": quarantine.dir.relative_to(quarantine.layout.root).as_posix()
+            if quarantine.dir
+            else None,
+            "files": [m["path"] for m in quarantine.moved],
+        },
+    }
+
+
+def completed(
+    manifest: dict[str, Any], wall_s: float, runs: Any, tables_sha256: dict[str, str]
+) -> dict[str, Any]:
+    """``manifest`` (of :func:`study_manifest`) as the study ends: finished, complete, its
+    wall time, failed rows of ``runs`` (the runs table) and the tables' sha256."""
+    return {
+        **manifest,
+        "finished": now(),
+        "status": "complete",
+        "wall_s": wall_s,
+        "n_failed": int((runs["status"] != "ok").sum()),
+        "tables": tables_sha256,
+    }
 
 
 def now() -> str:

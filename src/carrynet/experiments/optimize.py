@@ -50,6 +50,7 @@ from carrynet.experiments.optimize_manifest import (
     store_binding,
     verify_seed_start,
 )
+from carrynet.experiments.options import StudyOptions
 from carrynet.experiments.study import PlannedRun, plan
 from carrynet.store.files import atomic_write_parquet
 from carrynet.store.tables import build_runs_table, build_summary_table
@@ -75,7 +76,10 @@ class OptimizeResult:
 
 @dataclass(frozen=True)
 class RunOptions:
-    """How an optimisation runs (nothing here changes a result)."""
+    """How an optimisation runs (nothing here changes a result): its own settings and the
+    study options it shares with every study (``study``:
+    :class:`~carrynet.experiments.options.StudyOptions`; its executor, ``jobs``,
+    ``allow_mixed`` and ``command`` are read from there)."""
 
     trials: int
     out_dir: Path
@@ -83,14 +87,27 @@ class RunOptions:
     study_name: str = "carrynet"
     sampler: str = "tpe"
     sampler_seed: int = 0
-    executor: str = "local"
-    jobs: int | None = None
     batch: int = 1
     verify_seeds: int = 0
     reference: str = "S2"
-    allow_mixed: bool = False
     reclaim: bool = False
-    command: Any = None
+    study: StudyOptions = field(default_factory=StudyOptions)
+
+    @property
+    def executor(self) -> str:
+        return self.study.executor
+
+    @property
+    def jobs(self) -> int | None:
+        return self.study.jobs
+
+    @property
+    def allow_mixed(self) -> bool:
+        return self.study.allow_mixed
+
+    @property
+    def command(self) -> Any:
+        return self.study.command
 
     def storage_url(self) -> str:
         return self.storage or tr.default_storage(self.out_dir)

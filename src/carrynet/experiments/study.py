@@ -16,40 +16,27 @@ version or other options is refused unless ``allow_mixed``.
 
 from __future__ import annotations
 
-import os
+import contextlib
 import time
-from collections.abc import Callable
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import pandas as pd
 
 from carrynet.api import check_call
-from carrynet.experiments.definitions import (
-    DEFAULT_SEEDS,
-    Experiment,
-    grid_experiment,
-    select_experiments,
-)
-from carrynet.experiments.executors import (
-    Executor,
-    SharedExecutor,
-    describe_executor,
-    execute_run,
-    make_executor,
-)
+from carrynet.experiments.definitions import Experiment, grid_experiment, select_experiments
+from carrynet.experiments.executors import Executor, SharedExecutor, execute_run, make_executor
 from carrynet.experiments.manifest import (
-    binding,
-    describe_experiments,
-    describe_scenarios,
-    environment,
-    now,
-    plan_sha256,
+    RunCounts,
+    completed,
     resume_check,
-    session,
+    study_binding,
+    study_manifest,
     unchanged_tables,
 )
+from carrynet.experiments.options import Progress, StudyOptions
 from carrynet.experiments.planning import (  # noqa: F401  (re-exported: imported from here)
     TRACE_POLICIES,
     PlannedRun,
@@ -62,24 +49,13 @@ from carrynet.experiments.planning import (  # noqa: F401  (re-exported: importe
 )
 from carrynet.experiments.readings import plans as reading_plans
 from carrynet.experiments.studies import get_study
-from carrynet.plugins import identities as plugin_identities
 from carrynet.store.integrity import Quarantine
 from carrynet.store.layout import Layout
-from carrynet.store.lock import locked_store
+from carrynet.store.lock import StoreLock
+from carrynet.store.oserrors import store_errors
 from carrynet.store.readings import Reading
 from carrynet.store.tables import build_runs_table, build_summary_table, row_record
 from carrynet.store.writer import StoreWriter, satisfies
-
-
-class Progress(Protocol):
-    """What a study reports while it runs (the CLI draws a rich progress bar)."""
-
-    def start(self, total: int, already_done: int, *, label: str = "runs", reused: int = 0
-              ) -> None: ...  # fmt: skip
-
-    def advance(self, ok: bool) -> None: ...
-
-    def stop(self) -> None: ...
 
 
 @dataclass
@@ -99,35 +75,48 @@ class StudyResult:
         return int((self.runs["status"] != "ok").sum()) if len(self.runs) else 0
 
 
-@locked_store("out_dir")  # one writer per store (carrynet.store.lock)
+@contextlib.contextmanager
+def _writing(out_dir: str | Path, opts: StudyOptions) -> Iterator[None]:
+    """Hold the store's lock (:class:`~carrynet.store.lock.StoreLock`: one writer per store,
+    re-entrant) with the holder's command, an OS error said in words with its path; a dry
+    run writes nothing and takes no lock."""
+    if opts.dry_run:
+        yield
+        return
+    with store_errors(), StoreLock(out_dir, opts.command, opts.notify):
+        yield
+
+
+@dataclass
+class _Pending:
+    """What a study found in its store: its distinct runs (run id -> configuration), which
+    keep their trace, the records that stand (by run id, what their row needs), the runs to
+    do, those adopted from another store and the files set aside."""
+
+    unique: dict[str, dict[str, Any]]
+    keep: dict[str, bool]
+    records: dict[str, dict[str, Any]]
+    todo: list[str]
+    n_reused: int
+    quarantine: Quarantine
+
+
 def run_study(
     experiments: list[Experiment],
-    *,
-    seeds: int = DEFAULT_SEEDS,
     out_dir: str | Path = "results",
-    executor: str = "local",
-    jobs: int | None = None,
-    comm_only: bool = False,
+    options: StudyOptions | None = None,
+    *,
     overrides: dict[str, Any] | None = None,
-    retry_failed: bool = False,
-    progress: Progress | None = None,
-    command: list[str] | dict[str, Any] | None = None,
     manifest_extra: dict[str, Any] | None = None,
-    plugins: tuple[str, ...] = (),
-    traces: str = "first",
-    allow_mixed: bool = False,
-    notify: Callable[[str], None] | None = None,
     adopt_from: Layout | None = None,
     pool: Executor | None = None,
-    dry_run: bool = False,
     will_adopt: frozenset[str] = frozenset(),
-    seed_start: int = 0,
 ) -> StudyResult:
     """Run ``experiments`` x seeds into the store at ``out_dir`` and write its tables.
 
-    ``traces``: which runs keep their full 10 ms trace — ``"all"``, ``"first"`` (seed
-    ``seed_start`` of each configuration, the default: what the report draws single runs
-    from) or ``"none"``. Every run keeps its packet log and its binned series (the figures').
+    ``options`` (:class:`~carrynet.experiments.options.StudyOptions`; ``comm_only`` None is
+    False) say how; ``options.horizon_s`` and ``overrides`` apply under every cell;
+    ``manifest_extra``: the study's own entries of the manifest and its binding.
 
     Runs already complete in the store, whose record and files verify, are skipped
     (``retry_failed`` reruns failed ones); a run whose record or files do not verify is set
@@ -137,9 +126,7 @@ def run_study(
     A store made by another carrynet or MuJoCo version or with other options that change
     results (``manifest.json``'s binding) is refused with a ConfigError naming what differs,
     unless ``allow_mixed``, which records the mix in the manifest's ``sessions`` and
-    ``mixed``. ``plugins`` (modules or files, :mod:`carrynet.plugins`) are loaded in every
-    worker before its runs; load them in this process first, so that the configurations
-    resolve. ``adopt_from``: another store whose verified runs of this plan are taken (hard
+    ``mixed``. ``adopt_from``: another store whose verified runs of this plan are taken (hard
     links, :meth:`StoreWriter.adopt_run`) instead of run again, once the store is checked.
     ``pool``: an executor to run on and leave open (one for every stage of a command,
     :class:`~carrynet.experiments.executors.SharedExecutor`); else one made for this study.
@@ -147,30 +134,56 @@ def run_study(
     manifest holds ``plan``, a :class:`~carrynet.experiments.planning.PlanSummary`, and
     ``run_ids``; ``will_adopt``: the run ids a dry run counts as reused (the main study's).
     """
-    check_call("run_study", overrides, comm_only)
-    keeps_trace(traces, {})  # an unknown policy is refused before anything is written
-    rows = plan(experiments, seeds, comm_only=comm_only, overrides=overrides,
-                seed_start=seed_start)  # fmt: skip
-    store = StoreWriter(out_dir)
-    bound = binding(
-        {
-            "experiments": sorted(e.name for e in experiments),
-            "seeds": seeds,
-            **({"seed_start": seed_start} if seed_start else {}),  # old stores' binding stays
-            "comm_only": comm_only,
-            "overrides": overrides or {},
-            "plugins": plugin_identities(plugins),  # their content, not their paths
-            **(manifest_extra or {}),
-        },
-        plan_sha256(rows),
-    )
-    old, mixed = resume_check(store, bound, allow_mixed)
-    if dry_run:
-        summary = dry_run_summary(store, experiments, rows, comm_only, retry_failed, traces,
-                                  jobs, adopt_from, manifest_extra, will_adopt)  # fmt: skip
-        ids = frozenset(r.run_id for r in rows)
-        return StudyResult(store.root, pd.DataFrame(), pd.DataFrame(),
-                           {"plan": summary, "run_ids": ids})  # fmt: skip
+    opts = StudyOptions.of(options).with_comm_only(False)
+    check_call("run_study", overrides, opts.comm_only)
+    overrides = {**opts.horizon_overrides, **(overrides or {})}
+    extra = manifest_extra or {}
+    with _writing(out_dir, opts):
+        rows = plan(experiments, opts.seeds, comm_only=opts.comm_only, overrides=overrides,
+                    seed_start=opts.seed_start)  # fmt: skip
+        store = StoreWriter(out_dir)
+        bound = study_binding(experiments, opts, overrides, extra, rows)
+        old, mixed = resume_check(store, bound, opts.allow_mixed)
+        if opts.dry_run:
+            return _dry_run(store, experiments, rows, opts, adopt_from, extra, will_adopt)
+        pending = _look_in_store(store, rows, opts, adopt_from)
+        counts = RunCounts(len(rows), len(pending.unique), len(pending.todo), pending.n_reused)
+        manifest = study_manifest(
+            experiments, opts, overrides=overrides, extra=extra, counts=counts, bound=bound,
+            old=old, mixed=mixed, quarantine=pending.quarantine,
+        )  # fmt: skip
+        store.write_manifest(manifest)
+        wall0 = time.perf_counter()
+        label = str(extra.get("study", "runs")).replace(":", " ")
+        lost = _run_pending(store, pending, opts, pool, label)
+        runs, summary, tables_sha256 = _tables(store, experiments, rows, pending, lost, old)
+        manifest = completed(manifest, time.perf_counter() - wall0, runs, tables_sha256)
+        store.write_manifest(manifest)
+    return StudyResult(store.root, runs, summary, manifest)
+
+
+def _dry_run(
+    store: StoreWriter,
+    experiments: list[Experiment],
+    rows: list[PlannedRun],
+    opts: StudyOptions,
+    adopt_from: Layout | None,
+    extra: dict[str, Any],
+    will_adopt: frozenset[str],
+) -> StudyResult:
+    """The plan of a study, nothing run or written: the manifest holds ``plan`` (a
+    :class:`PlanSummary`) and ``run_ids``."""
+    summary = dry_run_summary(store, experiments, rows, opts.comm_only, opts.retry_failed,
+                              opts.traces, opts.jobs, adopt_from, extra, will_adopt)  # fmt: skip
+    manifest = {"plan": summary, "run_ids": frozenset(r.run_id for r in rows)}
+    return StudyResult(store.root, pd.DataFrame(), pd.DataFrame(), manifest)
+
+
+def _look_in_store(
+    store: StoreWriter, rows: list[PlannedRun], opts: StudyOptions, adopt_from: Layout | None
+) -> _Pending:
+    """Create the store, adopt the runs of ``adopt_from``, check each record once (its files
+    hashed; one that does not verify is set aside) and list the runs still to do."""
     store.create()
     store.clean_temp()
     unique: dict[str, dict[str, Any]] = {}
@@ -179,77 +192,55 @@ def run_study(
     n_reused = 0
     if adopt_from is not None:
         n_reused = sum(store.adopt_run(adopt_from, rid) for rid in unique)
-    keep = {rid: keeps_trace(traces, cfg, seed_start) for rid, cfg in unique.items()}
+    keep = {rid: keeps_trace(opts.traces, cfg, opts.seed_start) for rid, cfg in unique.items()}
     quarantine = Quarantine(store)
-    # each record is checked once, here (its files hashed); the tables take them as they are
     records: dict[str, dict[str, Any]] = {}
     todo = []
     for rid in unique:
-        rec = store.verified(rid, quarantine=quarantine, notify=notify)
-        if rec is None or not satisfies(rec, retry_failed=retry_failed, need_trace=keep[rid]):
+        rec = store.verified(rid, quarantine=quarantine, notify=opts.notify)
+        if rec is None or not satisfies(rec, retry_failed=opts.retry_failed, need_trace=keep[rid]):
             todo.append(rid)
         else:
             records[rid] = row_record(rec)  # what its row needs, not the whole record
-    jobs_n = jobs or os.cpu_count() or 1
-    manifest = {
-        **environment(command),
-        "started": now(),
-        "finished": None,
-        "status": "running",
-        "seeds": list(range(seed_start, seed_start + seeds)),
-        "executor": describe_executor(executor, jobs_n),
-        "jobs": jobs_n,
-        "comm_only": comm_only,
-        "overrides": overrides or {},
-        "plugins": list(plugins),
-        "traces": traces,
-        **_counts(experiments, rows, len(unique), len(todo)),
-        "n_reused": n_reused,
-        **(manifest_extra or {}),
-        "binding": bound,
-        "sessions": [*old.get("sessions", []), session(bound, mixed)],
-        "mixed": [*old.get("mixed", []), *mixed],
-        "quarantined": {
-            "dir": quarantine.dir.relative_to(store.root).as_posix() if quarantine.dir else None,
-            "files": [m["path"] for m in quarantine.moved],
-        },
-    }
-    store.write_manifest(manifest)
-    wall0 = time.perf_counter()
+    return _Pending(unique, keep, records, todo, n_reused, quarantine)
+
+
+def _run_pending(
+    store: StoreWriter,
+    pending: _Pending,
+    opts: StudyOptions,
+    pool: Executor | None,
+    label: str,
+) -> dict[str, str]:
+    """Run the runs still to do on ``pool`` (else on an executor made for them); returns the
+    error of each run that left no record, by run id."""
     tasks = {
-        rid: (unique[rid], comm_only, str(store.root), tuple(plugins), keep[rid]) for rid in todo
+        rid: (pending.unique[rid], opts.comm_only, str(store.root), opts.plugins, pending.keep[rid])
+        for rid in pending.todo
     }
-    label = str((manifest_extra or {}).get("study", "runs")).replace(":", " ")
-    lost = _execute(tasks, pool or executor, jobs, progress, len(unique), label, n_reused)
+    lost = _execute(tasks, pool or opts.executor, opts.jobs, opts.progress, len(pending.unique),
+                    label, pending.n_reused)  # fmt: skip
     store.clean_temp()  # a worker killed while writing (Dask reran its task) left one
-    tables = None if todo or quarantine.moved or n_reused else unchanged_tables(store, old)
-    if tables is None:
-        runs = build_runs_table(store, rows, lost, records)
-        summary = build_summary_table(runs, experiments)
-        tables_sha256 = store.write_tables(runs, summary)
-    else:  # nothing ran and nothing changed: the tables written last time stand
-        runs, summary, tables_sha256 = tables
-    manifest.update(
-        finished=now(),
-        status="complete",
-        wall_s=time.perf_counter() - wall0,
-        n_failed=int((runs["status"] != "ok").sum()),
-        tables=tables_sha256,
-    )
-    store.write_manifest(manifest)
-    return StudyResult(store.root, runs, summary, manifest)
+    return lost
 
 
-def _counts(experiments: list[Experiment], rows: list, n_unique: int, n_todo: int) -> dict:
-    """The manifest's description of the experiments and its run counts."""
-    return {
-        "experiments": describe_experiments(experiments),
-        "scenarios": describe_scenarios(experiments),
-        "n_rows": len(rows),
-        "n_unique_runs": n_unique,
-        "n_resumed": n_unique - n_todo,  # already in the store, or reused (n_reused of them)
-        "n_executed": n_todo,
-    }
+def _tables(
+    store: StoreWriter,
+    experiments: list[Experiment],
+    rows: list[PlannedRun],
+    pending: _Pending,
+    lost: dict[str, str],
+    old: dict[str, Any],
+) -> tuple[pd.DataFrame, pd.DataFrame, dict[str, str]]:
+    """``(runs, summary, sha256 by file)``: the tables built from the records and written;
+    those of the last session when nothing ran and nothing changed."""
+    changed = pending.todo or pending.quarantine.moved or pending.n_reused
+    tables = None if changed else unchanged_tables(store, old)
+    if tables is not None:
+        return tables
+    runs = build_runs_table(store, rows, lost, pending.records)
+    summary = build_summary_table(runs, experiments)
+    return runs, summary, store.write_tables(runs, summary)
 
 
 def _execute(
@@ -294,42 +285,27 @@ def _execute(
 def _named_study(
     study: str,
     experiments: list[Experiment],
+    out_dir: str | Path,
+    opts: StudyOptions,
     *,
-    horizon_s: float | None,
     manifest_extra: dict[str, Any] | None = None,
-    **options: Any,
+    **stage: Any,
 ) -> StudyResult:
-    """:func:`run_study` for :func:`reproduce` and :func:`sweep`: the mission shortened to
-    ``horizon_s``, the study's name and ``horizon_s`` recorded in the manifest."""
-    return run_study(
-        experiments,
-        overrides=horizon_overrides(horizon_s),
-        manifest_extra={"study": study, "horizon_s": horizon_s, **(manifest_extra or {})},
-        **options,
-    )
+    """:func:`run_study` for :func:`reproduce`, :func:`sweep` and :func:`run_named_study`:
+    the study's name and ``opts.horizon_s`` recorded in the manifest; ``stage``: the
+    keywords of :func:`run_study` that differ between the stages of one command."""
+    extra = {"study": study, "horizon_s": opts.horizon_s, **(manifest_extra or {})}
+    return run_study(experiments, out_dir, opts, manifest_extra=extra, **stage)
 
 
-@locked_store("out_dir")  # held over the readings' sub-stores too
 def reproduce(
     out_dir: str | Path = "results",
+    options: StudyOptions | None = None,
     *,
-    seeds: int = DEFAULT_SEEDS,
-    executor: str = "local",
-    jobs: int | None = None,
-    comm_only: bool = False,
     only: list[str] | None = None,
-    horizon_s: float | None = None,
-    retry_failed: bool = False,
-    progress: Progress | None = None,
-    command: list[str] | dict[str, Any] | None = None,
-    plugins: tuple[str, ...] = (),
-    traces: str = "first",
-    allow_mixed: bool = False,
-    notify: Callable[[str], None] | None = None,
     with_readings: bool = True,
     reading_list: tuple[Reading, ...] | None = None,
-    dry_run: bool = False,
-    seed_start: int = 0,
+    **fields: Any,
 ) -> StudyResult:
     """Run the paper's experiments (all, or those in ``only``) for seeds ``S..S+R-1``, then
     the override readings (``with_readings``; :func:`run_readings`).
@@ -337,57 +313,52 @@ def reproduce(
     >>> res = reproduce("results", seeds=2, comm_only=True, only=["main"])  # doctest: +SKIP
     >>> res.summary.query("metric == 'J_combined'")  # doctest: +SKIP
 
-    ``S = seed_start``, ``R = seeds``; ``horizon_s`` shortens the mission (``mission.n_segments
-    = horizon_s / 10``). ``reading_list``: the readings to consider (default: the registered
-    ones, :func:`carrynet.store.readings.readings`). The report is built separately, from the
+    ``options`` and ``fields`` (its fields as keywords, which replace its values): a
+    :class:`~carrynet.experiments.options.StudyOptions`; ``S = seed_start``, ``R = seeds``;
+    ``horizon_s`` shortens the mission (``mission.n_segments = horizon_s / 10``).
+    ``reading_list``: the readings to consider (default: the registered ones,
+    :func:`carrynet.store.readings.readings`). The report is built separately, from the
     store: ``carrynet.report.build.build_report(res.out_dir)``. ``dry_run``: the plan of the
     study and of each reading, nothing run (:func:`run_study`).
     """
-    experiments = select_experiments(only)
-    options: dict[str, Any] = {
-        "seeds": seeds, "executor": executor, "jobs": jobs, "comm_only": comm_only,
-        "retry_failed": retry_failed, "progress": progress, "command": command,
-        "plugins": plugins, "traces": traces, "allow_mixed": allow_mixed, "notify": notify,
-        "dry_run": dry_run, "seed_start": seed_start,
-    }  # fmt: skip
-    # one executor (one Dask cluster) for the study and its readings, started when needed
-    with SharedExecutor(executor, jobs) as pool:
-        res = _named_study(
-            "reproduce", experiments, horizon_s=horizon_s, out_dir=out_dir, pool=pool, **options
-        )
+    opts = StudyOptions.of(options, **fields).with_comm_only(False)
+    # the lock is held over the readings' sub-stores too; one executor (one Dask cluster)
+    # for the study and its readings, started when needed
+    with _writing(out_dir, opts), SharedExecutor(opts.executor, opts.jobs) as pool:
+        experiments = select_experiments(only)
+        res = _named_study("reproduce", experiments, out_dir, opts, pool=pool)
         if with_readings:
-            main_ids = res.manifest.get("run_ids", frozenset()) if dry_run else frozenset()
-            res.readings = run_readings(
-                res.out_dir, experiments, horizon_s=horizon_s, reading_list=reading_list,
-                pool=pool, will_adopt=main_ids, **options,
-            )  # fmt: skip
+            main_ids = res.manifest.get("run_ids", frozenset()) if opts.dry_run else frozenset()
+            res.readings = run_readings(res.out_dir, experiments, opts, reading_list=reading_list,
+                                        pool=pool, will_adopt=main_ids)  # fmt: skip
     return res
 
 
 def run_readings(
     root: str | Path,
     experiments: list[Experiment],
+    options: StudyOptions,
     *,
-    horizon_s: float | None,
     reading_list: tuple[Reading, ...] | None = None,
-    **options: Any,
+    **stage: Any,
 ) -> dict[str, StudyResult]:
     """Run each override reading's sub-study (:func:`carrynet.experiments.readings.plans`)
-    with the same seeds. A run that the main store at ``root`` already holds (a cell the
-    reading leaves unchanged) is taken from it, not run again. The reading's own runs keep no
-    full trace (``traces="none"``: the claims need the tables only). Returns the sub-studies
-    by reading name."""
+    with the same ``options``. A run that the main store at ``root`` already holds (a cell
+    the reading leaves unchanged) is taken from it, not run again. The reading's own runs
+    keep no full trace (``traces="none"``: the claims need the tables only). ``stage``: the
+    keywords of :func:`run_study` (``pool``, ``will_adopt``). Returns the sub-studies by
+    reading name."""
     main = Layout(root)
-    options = {**options, "traces": "none"}
+    opts = options.replace(traces="none")
     return {
         plan.name: _named_study(
             f"reading:{plan.name}",
             plan.experiments,
-            horizon_s=horizon_s,
-            out_dir=plan.out_dir,
+            plan.out_dir,
+            opts,
             manifest_extra=plan.manifest_extra,
             adopt_from=main,
-            **options,
+            **stage,
         )
         for plan in reading_plans(main.root, experiments, reading_list)
     }
@@ -396,90 +367,45 @@ def run_readings(
 def sweep(
     scenario: str,
     grid: dict[str, list[Any]],
+    options: StudyOptions | None = None,
     *,
-    seeds: int = DEFAULT_SEEDS,
     profile: str | None = None,
     n_robots: int | None = None,
     out_dir: str | Path = "sweep",
-    executor: str = "local",
-    jobs: int | None = None,
-    comm_only: bool = False,
-    horizon_s: float | None = None,
     overrides: dict[str, Any] | None = None,
-    retry_failed: bool = False,
-    progress: Progress | None = None,
-    command: list[str] | dict[str, Any] | None = None,
-    plugins: tuple[str, ...] = (),
-    traces: str = "first",
-    allow_mixed: bool = False,
-    notify: Callable[[str], None] | None = None,
-    dry_run: bool = False,
-    seed_start: int = 0,
+    **fields: Any,
 ) -> StudyResult:
     """Full cartesian ``grid`` (dotted key -> values) over ``scenario``, experiment "sweep";
-    ``overrides`` apply to every cell, under the grid values.
+    ``overrides`` apply to every cell, under the grid values; ``options`` and ``fields`` as
+    for :func:`reproduce`.
 
     >>> sweep("S2", {"sampling.params.kp": [0.6, 1.2], "channel.p_loss": [0.02, 0.1]},
     ...       seeds=3, comm_only=True)  # doctest: +SKIP
     """
+    opts = StudyOptions.of(options, **fields).with_comm_only(False)
     profile, n_robots = profile or "nominal", n_robots or 4
     exp = grid_experiment(
         scenario, grid, profile=profile, n_robots=n_robots, base_overrides=overrides
     )
-    return _named_study(
-        "sweep",
-        [exp],
-        horizon_s=horizon_s,
-        manifest_extra={
-            "grid": {k: list(v) for k, v in grid.items()},
-            "scenario": scenario,
-            "profile": profile,
-            "n_robots": n_robots,
-        },
-        seeds=seeds, seed_start=seed_start, out_dir=out_dir, executor=executor, jobs=jobs,
-        comm_only=comm_only, retry_failed=retry_failed, progress=progress, command=command,
-        plugins=plugins, traces=traces, allow_mixed=allow_mixed, notify=notify,
-        dry_run=dry_run,
-    )  # fmt: skip
+    extra = {
+        "grid": {k: list(v) for k, v in grid.items()},
+        "scenario": scenario,
+        "profile": profile,
+        "n_robots": n_robots,
+    }
+    return _named_study("sweep", [exp], out_dir, opts, manifest_extra=extra)
 
 
 def run_named_study(
     name: str,
     out_dir: str | Path | None = None,
-    *,
-    seeds: int = DEFAULT_SEEDS,
-    executor: str = "local",
-    jobs: int | None = None,
-    comm_only: bool | None = None,
-    horizon_s: float | None = None,
-    retry_failed: bool = False,
-    progress: Progress | None = None,
-    command: list[str] | dict[str, Any] | None = None,
-    plugins: tuple[str, ...] = (),
-    traces: str = "first",
-    allow_mixed: bool = False,
-    notify: Callable[[str], None] | None = None,
-    dry_run: bool = False,
+    options: StudyOptions | None = None,
+    **fields: Any,
 ) -> StudyResult:
     """Run the study ``name`` of :mod:`carrynet.experiments.studies` (``carrynet study``) into
-    ``out_dir`` (default ``study_<name>``). ``comm_only`` defaults to the study's own choice
-    (the plant runs only for the studies that measure it)."""
+    ``out_dir`` (default ``study_<name>``); ``options`` and ``fields`` as for
+    :func:`reproduce`. ``comm_only`` None is the study's own choice (the plant runs only for
+    the studies that measure it)."""
     st = get_study(name)
-    return _named_study(
-        f"study:{name}",
-        st.experiments(),
-        horizon_s=horizon_s,
-        seeds=seeds,
-        out_dir=out_dir or f"study_{name}",
-        executor=executor,
-        jobs=jobs,
-        comm_only=(not st.plant) if comm_only is None else comm_only,
-        retry_failed=retry_failed,
-        progress=progress,
-        command=command,
-        plugins=plugins,
-        traces=traces,
-        allow_mixed=allow_mixed,
-        notify=notify,
-        dry_run=dry_run,
-    )
+    opts = StudyOptions.of(options, **fields).with_comm_only(not st.plant)
+    return _named_study(f"study:{name}", st.experiments(), out_dir or f"study_{name}", opts)
