@@ -16,6 +16,7 @@ import contextlib
 import io
 import json
 import os
+import re
 import signal
 import socket
 import sqlite3
@@ -385,13 +386,27 @@ def test_report_of_an_optimize_store(known):
     spec, opts, res = known
     html = build_report(res.out_dir)
     md = (res.out_dir / "report.md").read_text()
-    assert html.name == "report.html" and "## Finding" in md and "Pareto front" in md
+    assert html.name == "report.html" and "Pareto front" in md
+    # the shared layout: the headline section first, the finding on held-out seeds in it
+    sections = re.findall(r"^## (.+)$", md, flags=re.M)
+    assert sections[0] == "What the study shows" and "Every trial" in sections
+    head = md.split("## What the study shows")[1].split("\n## ")[0]
+    assert f"On the held-out seeds {opts_seeds(res)}, paired per seed: " in head
+    assert res.manifest["verify"]["finding"] in head
+    trials = pd.read_csv(res.out_dir / "report" / "tables" / "optimize_trials.csv")
+    assert sorted(trials["trial"]) == sorted(res.trials["number"])
+    assert (trials["on the front"] == "yes").sum() == len(res.pareto)
     figs = res.out_dir / "report" / "figures"
     assert (figs / "front_J_rate_mean_ts_s.png").is_file()
     assert (figs / "importances.png").is_file()
     # every front design is a row of the report's front table
     front = pd.read_csv(res.out_dir / "report" / "tables" / "optimize_front.csv")
     assert sorted(front["trial"]) == sorted(res.pareto["number"])
+
+
+def opts_seeds(res) -> str:
+    seeds = res.manifest["verify"]["seeds"]
+    return f"{seeds[0]}..{seeds[-1]}"
 
 
 def test_dry_run_prints_the_plan_and_writes_nothing(tmp_path):

@@ -41,3 +41,19 @@ def reproduced(tmp_path_factory):
     assert res.n_failed == 0
     build_report(res.out_dir)
     return res.out_dir
+
+
+@pytest.fixture(scope="session")
+def optimize_store_dir(tmp_path_factory):
+    """``carrynet optimize`` (3 trials of one parameter, 2 seeds, 10 s, comm-only, verified
+    on 2 held-out seeds) without its report; returns the store directory."""
+    from carrynet.cli import main
+
+    out = tmp_path_factory.mktemp("optimize") / "opt"
+    rc = main(["optimize", "--scenario", "S0", "--param", "sampling.t_fixed_s=0.04:0.12",
+               "--objective", "loss_rate:min", "--objective", "mean_ts_s:max", "--trials", "3",
+               "--seeds", "2", "--verify-seeds", "2", "--sampler", "random", "--sampler-seed",
+               "1", "--comm-only", "--horizon-s", "10", "--jobs", "1", "--no-report",
+               "--out", str(out)])  # fmt: skip
+    assert rc == 0
+    return out

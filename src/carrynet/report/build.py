@@ -4,7 +4,8 @@ CSV), ``DIR/report.html`` (self-contained, images embedded) and ``DIR/report.md`
 One frame for every kind of store (:mod:`carrynet.report.layouts`): the title, the store's line,
 then the sections of the store's layout, "What the study shows" first. The layout of the
 paper's experiments is :mod:`carrynet.report.paper_layout`; a sweep's and a named study's are in
-:mod:`carrynet.report.cells`. Paths in the report are relative to the store.
+:mod:`carrynet.report.cells`; an optimisation's in :mod:`carrynet.report.optimize`. Paths in
+the report are relative to the store.
 
 The report reads the store only (:class:`carrynet.store.reader.StoreReader`: the statistics
 are those of ``summary.parquet``, as the study wrote them); it never simulates.
@@ -20,7 +21,6 @@ from typing import Any
 from carrynet._version import __version__
 from carrynet.report import page
 from carrynet.report.layouts import ReportContext, layout_for, title_for
-from carrynet.report.optimize import build_optimize_report, is_optimize_store
 from carrynet.report.paper_layout import HEADLINE_TABLES, KEY_FIGURES
 from carrynet.store.files import atomic_write_text
 from carrynet.store.reader import StoreReader
@@ -33,8 +33,6 @@ def build_report(out_dir: str | Path, *, progress: Callable[[str], None] | None 
     :class:`carrynet.errors.ConfigError` before anything is written. ``progress`` gets one
     line per figure and table.
     """
-    if is_optimize_store(out_dir):  # carrynet optimize's store has its own report
-        return build_optimize_report(out_dir, progress=progress)
     say = progress or (lambda _m: None)
     store = StoreReader(out_dir)
     store.summary  # noqa: B018 - fail now, in one line, when the store has no summary

@@ -6,7 +6,8 @@ section (``id="headline"``, "What the study shows") first. A kind is the part be
 the manifest's ``study`` (``reproduce``, ``sweep``, ``study:burst`` -> ``study``,
 ``reading:x`` -> ``reading``); a store without one (older or synthetic) is ``reproduce``.
 
-A new kind (for example ``optimize``) registers its layout from its own module::
+A kind registers its layout from its own module (as ``optimize`` does in
+:mod:`carrynet.report.optimize`)::
 
     from carrynet.report.layouts import ReportContext, register_layout
 
@@ -82,7 +83,11 @@ class ReportContext:
 Layout = Callable[[ReportContext], list[Section]]
 _LAYOUTS: dict[str, Layout] = {}
 #: Modules that register layouts (imported on first use).
-LAYOUT_MODULES: tuple[str, ...] = ("carrynet.report.paper_layout", "carrynet.report.cells")
+LAYOUT_MODULES: tuple[str, ...] = (
+    "carrynet.report.paper_layout",
+    "carrynet.report.cells",
+    "carrynet.report.optimize",
+)
 #: The kind whose layout serves a kind that has none.
 FALLBACK_KIND = "study"
 
@@ -113,6 +118,7 @@ TITLES = {
     "reproduce": "carrynet report: the paper's experiments",
     "sweep": "carrynet report: sweep",
     "study": "carrynet report: study",
+    "optimize": "carrynet report: optimisation",
 }
 
 
