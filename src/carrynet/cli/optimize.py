@@ -185,7 +185,7 @@ def optimize_command(
         for line in describe_plan(spec, opts):
             typer.echo(line)
         return
-    res = optimize(spec, opts, notify=say)
+    res = optimize(spec, opts)  # its lines to study.notify
     if not no_report:
         _report(res.out_dir)
     finding = (res.manifest.get("verify") or {}).get("finding")

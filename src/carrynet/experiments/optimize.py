@@ -194,8 +194,9 @@ def optimize(
     *,
     notify: Callable[[str], None] | None = None,
 ) -> OptimizeResult:
-    """Run the optimisation ``spec`` with ``opts`` into ``opts.out_dir``; see the module."""
-    say = notify or (lambda _m: None)
+    """Run the optimisation ``spec`` with ``opts`` into ``opts.out_dir``; see the module.
+    ``notify`` (default ``opts.study.notify``; else silent) gets one line per trial."""
+    say = notify or opts.study.notify or (lambda _m: None)
     check_options(opts)
     tr.quiet_optuna()
     study, store, old, mixed = open_study(spec, opts)
