@@ -58,6 +58,9 @@ def test_a_plugin_that_raises_is_one_line(tmp_path):
 def test_entry_points_are_loaded_and_called(monkeypatch, tmp_path):
     (tmp_path / "ep_parts.py").write_text("CALLS = []\ndef setup():\n    CALLS.append(1)\n")
     monkeypatch.syspath_prepend(str(tmp_path))
+    # the process's record of loaded plugins is restored afterwards: an entry point left in it
+    # would be bound into every later study of this test process
+    monkeypatch.setattr(plugins, "_LOADED", dict(plugins._LOADED))
     ep = importlib.metadata.EntryPoint("mine", "ep_parts:setup", plugins.ENTRY_POINT_GROUP)
 
     def fake(group=None):
