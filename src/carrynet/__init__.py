@@ -14,6 +14,7 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
+from carrynet import parts as _parts
 from carrynet._version import __version__
 
 if TYPE_CHECKING:
@@ -34,6 +35,16 @@ _LAZY = {
     "scenario_config": "carrynet.scenarios",
     "sweep": "carrynet.experiments.study",
 }
+
+
+def _register_builtin_parts() -> None:
+    """carrynet's own MACs, loss models, sampling and leadership policies, registered before
+    the first lookup of any part, so that ``carrynet.scenario_config("S2")`` works without
+    importing :mod:`carrynet.net` first."""
+    importlib.import_module("carrynet.net")
+
+
+_parts.on_first_lookup(_register_builtin_parts)
 
 
 def __getattr__(name: str) -> Any:
