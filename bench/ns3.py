@@ -10,9 +10,10 @@ Run: ``python bench/ns3.py [--n 4 12] [--repeat 1] [--horizon-s 200] [--profile]
 - floor, for each team size N: ``run_config(S1 at N, plants=...)`` with the parametric channel
   (the compiled network kernel, then the plant open loop; compilation excluded by a warm-up);
 - ns-3: the same configuration with ``network.simulator = "ns3"`` and profile
-  ``nominal-ns3`` (the ns-3 loop in windows with the plant: mobility every 100 ms; the
-  plant and compiled parts warmed up by a 10 s episode), and with ``--comm-only`` the same
-  without the plant (fixed positions), which separates the plant's share;
+  ``nominal-ns3`` (the closed loop over ns-3 with the plant, in blocks of windows from one
+  position update to the next, every 100 ms; the plant and compiled parts warmed up by a
+  10 s episode), and with ``--comm-only`` the same without the plant (fixed positions),
+  which separates the plant's share;
 - ``--profile``: cProfile of one ns-3 episode at the first N, its time split into ns-3's own
   simulation (the helper's ``RunUntil``), the receptions handed back to Python, the plant, and
   the rest of the loop.
@@ -67,9 +68,14 @@ TOP = 15
 #: How a profiled episode's time is split: (part, substrings of the profiled function names).
 PARTS = (
     ("ns-3 simulation (RunUntil)", ("RunUntil", "_run_ns3")),
-    ("receptions to Python", ("_receive", "CopyReceptions", "_push_arrival", "NReceptions")),
+    ("receptions to Python", ("_receive", "CopyReceptions", "_push_arrival", "NReceptions",
+                              "plantloop.py:add")),
+    ("commands (newest packet per robot)", ("window_commands", "robot_commands", "_available",
+                                            "newest_generation_s", "_fill_commands")),
+    ("packet log (tail per window, final)", ("tail_outcomes", "summarize_receivers",
+                                             "loop.py:log")),
     ("plant (MuJoCo)", ("physics/", "mujoco")),
-)
+)  # fmt: skip
 
 
 def profile_split(cfg: RunConfig, plants: Plants) -> list[tuple[str, float]]:

@@ -46,6 +46,7 @@ from carrynet.net.episode import prepare
 from carrynet.net.mac.tdma import to_ns
 from carrynet.net.network import run_open_loop, simulate_network
 from carrynet.net.ns3.loop import Ns3Loop
+from carrynet.net.ns3.plantloop import run_with_plant
 from carrynet.net.packets import DELIVERED, DROPPED, PacketLog
 from carrynet.net.reference import ReferenceLoop
 from carrynet.net.view import PlantView
@@ -211,7 +212,11 @@ def _ns3_cosim(cfg: RunConfig, comm_only: bool, plants: Plants | None) -> CoSimR
     try:
         if comm_only:
             return CoSimResult(loop.finish())
-        return _closed_loop(cfg, (plants or Plants(1)).get(cfg), loop)
+        plant = (plants or Plants(1)).get(cfg)  # the windows of _closed_loop, run fast:
+        run, dt = plant.start(cfg.sim.trace_dt_s), plant.timestep_s
+        view = lambda k0, age0: _view(plant, run, k0 * dt, age0)  # noqa: E731
+        log, ages = run_with_plant(loop, run, plant.n_steps, dt, view)
+        return CoSimResult(log, plant, run.finish(), ages)
     finally:
         loop.close()
 

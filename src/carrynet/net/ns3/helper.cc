@@ -1,8 +1,12 @@
 // carrynet's ns-3 helper, compiled once per process by cling (carrynet.net.ns3.runtime).
+#include <unistd.h>
+#include <cstdio>
+#include <iostream>
 // One Episode: robots broadcasting UDP packets over 802.11 ad hoc, interfering nodes sending
 // raw broadcast frames with Poisson arrivals, and every (packet, receiver) reception recorded
-// here and read back by Python in bulk. Python crosses into ns-3 once per controller event or
-// mobility window (RunUntil), never per packet of the interferers.
+// here and read back by Python in bulk. Python crosses into ns-3 only where the loop needs
+// it (a generation, a tick of a triggering policy, a mobility update: RunUntil), never per
+// packet of the interferers nor per window of the plant.
 namespace carrynet_ns3 {
 using namespace ns3;
 
@@ -133,13 +137,23 @@ class Episode {
     }
 
     // Run the simulation up to tNs (events at tNs scheduled before this call included).
+    // While it runs, file descriptor 2 goes to the log set by SetLogFd (if any).
     void RunUntil(int64_t tNs)
     {
         int64_t now = Simulator::Now().GetNanoSeconds();
         if (tNs <= now) return;
+        StderrToLog guard(m_logFd);
         Simulator::Stop(NanoSeconds(tNs - now));
         Simulator::Run();
     }
+
+    // The log's file descriptor (-1: none) that fd 2 is pointed to inside RunUntil: one
+    // dup/dup2 pair per call here, no Python context manager per window.
+    void SetLogFd(int fd) { m_logFd = fd; }
+
+    // Write each robot packet's PHY start (ns) into the caller's array too (numpy, length
+    // `capacity` of Build, -1 filled by the caller), read by Python without a call per window.
+    void SetOnAirOut(int64_t* out) { m_onAirOut = out; }
 
     int64_t NowNs() { return Simulator::Now().GetNanoSeconds(); }
 
@@ -188,6 +202,7 @@ class Episode {
         auto it = m_uidPacket.find(p->GetUid());
         if (it != m_uidPacket.end()) {
             onAirNs[it->second] = Simulator::Now().GetNanoSeconds();
+            if (m_onAirOut) m_onAirOut[it->second] = onAirNs[it->second];
             m_uidPacket.erase(it);
         }
     }
@@ -233,6 +248,31 @@ class Episode {
     }
 
   private:
+    // fd 2 to `fd` for the guard's life (C stdio and C++ streams flushed on both sides)
+    struct StderrToLog {
+        int saved = -1;
+        explicit StderrToLog(int fd)
+        {
+            if (fd < 0) return;
+            std::fflush(stderr);
+            std::cerr.flush();
+            std::clog.flush();
+            saved = ::dup(2);
+            if (saved >= 0) ::dup2(fd, 2);
+        }
+        ~StderrToLog()
+        {
+            if (saved < 0) return;
+            std::fflush(stderr);
+            std::cerr.flush();
+            std::clog.flush();
+            ::dup2(saved, 2);
+            ::close(saved);
+        }
+    };
+
+    int m_logFd = -1;
+    int64_t* m_onAirOut = nullptr;
     uint32_t m_nRobots = 0, m_payload = 64, m_interfBytes = 1000;
     NodeContainer m_nodes;
     NetDeviceContainer m_devs;

@@ -12,6 +12,15 @@ send now, ns-3 stops at every tick.
 
 Robot positions go to ns-3 when a window starts (:meth:`Ns3Loop.advance` with the plant), at
 most ``network.ns3.mobility_dt_s`` apart; comm-only runs keep the start positions.
+
+Speed (docs/ns3.md, "Speed"), with the outcome of the plain scheme above unchanged: ns-3 runs
+*ahead* of the loop, up to the next time Python must act on it (the next generation, a
+triggering policy's next tick, the earliest next position update, the horizon), so that the
+plant's 10 ms windows in between cross into ns-3 not at all; :attr:`Ns3Loop.sync_ns` keeps the
+time the plain scheme would have run ns-3 to, at which positions are set and up to which
+:meth:`Ns3Loop.log` shows receptions (later ones still count as in flight). fd 2 is pointed to
+the log inside the helper's ``RunUntil``; the packet log is kept in preallocated arrays and a
+window's tail is summarised in one compiled call (:func:`tail_outcomes`).
 """
 
 from __future__ import annotations
@@ -21,11 +30,13 @@ import math
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from carrynet.errors import CarrynetError, SimulationError
 from carrynet.net.episode import Episode
 from carrynet.net.mac.tdma import to_ns
 from carrynet.net.ns3 import runtime, topology
+from carrynet.net.ns3.plantloop import Availability
 from carrynet.net.packets import DELIVERED, DROPPED, ERASED, LATE, SENDER, PacketLog, TxContext
 from carrynet.net.reference import _ARRIVAL, ReferenceLoop
 
@@ -52,15 +63,24 @@ class Ns3Loop(ReferenceLoop):
             n, cap = cfg.n_robots, ep.capacity
             self.rx_delay = np.full((cap, n), np.nan)
             self.rx_status = np.full((cap, n), ERASED, dtype=np.int8)
+            self.rx_time_ns = np.full((cap, n), -1, dtype=np.int64)  # -1: not received
             self.gen_ns = np.zeros(cap, dtype=np.int64)
+            self.sender = np.zeros(cap, dtype=np.int64)
+            self.release_status = np.zeros(cap, dtype=np.int8)
+            self.on_air_ns = np.full(cap, -1, dtype=np.int64)  # written by the helper
             self.n_read = 0
             self.mob_dt_ns = to_ns(cfg.network.ns3.mobility_dt_s)
             self.last_move_ns = 0
+            self.sync_ns = 0  # where the plain scheme's ns-3 would stand now
+            self.ns3_ns = 0  # where ns-3 stands
             self.d_max_s = cfg.channel.d_max_s
+            self.available = Availability(cap * n, n)  # what each robot can use, not yet used
             self._buf = [np.zeros(_READ, dtype=np.int64) for _ in range(3)]
             self._log = open(self.log_file, "ab")  # noqa: SIM115 - closed in close()
             with runtime.stderr_to_log(self._log):
                 self.net = topology.build(self.cppyy, cfg, np.asarray(positions_m, float), cap)
+            self.net.SetLogFd(self._log.fileno())
+            self.net.SetOnAirOut(self.on_air_ns)
         except Exception as exc:  # a C++ exception from the helper or ns-3
             self.close()
             if isinstance(exc, CarrynetError):
@@ -74,10 +94,14 @@ class Ns3Loop(ReferenceLoop):
         return runtime.Ns3Failure(f"ns-3 failed at t={t:.3f} s ({msg}); its log: {self.log_file}")
 
     def _run_ns3(self, t_ns: int) -> None:
-        """Run ns-3 up to ``t_ns`` and turn its new receptions into arrival events."""
+        """Run ns-3 up to ``t_ns`` (fd 2 to the log meanwhile, in the helper) and turn its new
+        receptions into arrival events."""
+        t_ns = int(t_ns)
+        if t_ns <= self.ns3_ns:
+            return
         try:
-            with runtime.stderr_to_log(self._log):
-                self.net.RunUntil(int(t_ns))
+            self.net.RunUntil(t_ns)
+            self.ns3_ns = t_ns
             total = int(self.net.NReceptions())
         except SimulationError:
             raise
@@ -93,18 +117,37 @@ class Ns3Loop(ReferenceLoop):
         d = (t_ns - self.gen_ns[packet]) * 1e-9
         self.rx_delay[packet, robot] = d
         self.rx_status[packet, robot] = np.where(d > self.d_max_s, LATE, DELIVERED)
+        self.rx_time_ns[packet, robot] = t_ns
+        ok = d <= self.d_max_s  # delivered: the robot can use it from its arrival on
+        gen_s = self.gen_ns[packet[ok]] * 1e-9
+        self.available.add(gen_s + d[ok], robot[ok], gen_s, packet[ok])
+        push, events = heapq.heappush, self.events
         for j, t, dj in zip(packet.tolist(), t_ns.tolist(), d.tolist(), strict=True):
-            self._push_arrival(t * 1e-9, j, dj)
+            push(events, (t * 1e-9, _ARRIVAL, j, dj))
 
-    def _push_arrival(self, t_s: float, j: int, d: float) -> None:
-        heapq.heappush(self.events, (t_s, _ARRIVAL, j, d))
+    def _ahead_ns(self) -> int:
+        """How far ns-3 may run before Python must act on it: not past the next generation
+        (its send is scheduled then), a triggering policy's next tick (it may send at it),
+        the earliest next position update (``last_move + mobility_dt``: positions are set
+        at the plain scheme's time, which ns-3 must not have passed) nor the horizon."""
+        bound = min(self.t_ns, self.last_move_ns + self.mob_dt_ns, self.horizon_ns)
+        if self.triggers and self.next_tick_ns is not None:
+            bound = min(bound, self.next_tick_ns)
+        return bound
+
+    def _reach(self, stop_ns: int) -> None:
+        """Make every reception up to ``stop_ns`` an event: ns-3 runs to ``stop_ns`` or, when
+        it must run at all, on to :meth:`_ahead_ns`."""
+        self.sync_ns = max(self.sync_ns, stop_ns)
+        if self.ns3_ns < stop_ns:
+            self._run_ns3(max(stop_ns, self._ahead_ns()))
 
     def _process_until(self, limit_ns: int) -> None:
         while True:
             stop = limit_ns
             if self.triggers and self.next_tick_ns is not None:
                 stop = min(stop, self.next_tick_ns)
-            self._run_ns3(stop)
+            self._reach(stop)
             t_before = self.t_ns
             super()._process_until(stop)
             if stop >= limit_ns or self.t_ns != t_before:
@@ -125,8 +168,10 @@ class Ns3Loop(ReferenceLoop):
         ctx = TxContext(t_ns, lead, j, self.period_s, cfg.n_robots, self.slot_ns,
                         self.frame_ns, cfg.frame_s)  # fmt: skip
         release_s, status = ep.mac.impl.ns3_release(ctx, ep.mac.consts, ep.mac.draws[j])
-        self.gen_ns[j] = t_ns
+        self.gen_ns[j], self.sender[j], self.release_status[j] = t_ns, lead, status
         self.rx_status[j, lead] = SENDER
+        if status != DROPPED:  # the sender uses its own packet from its generation on
+            self.available.add(t_ns * 1e-9, lead, t_ns * 1e-9, j)
         if status == DELIVERED:
             self.net.ScheduleSend(lead, j, max(to_ns(release_s), t_ns))
         else:  # never on the air: every receiver misses it
@@ -147,30 +192,45 @@ class Ns3Loop(ReferenceLoop):
         """As :meth:`ReferenceLoop.advance`; a plant view moves the robots in ns-3 first (at
         most every ``mobility_dt_s``; its ``robot_pos_m`` at the window's start)."""
         pos = getattr(plant, "robot_pos_m", None)
-        now = int(self.net.NowNs())
-        if pos is not None and (now - self.last_move_ns >= self.mob_dt_ns or now == 0):
+        now = self.sync_ns  # where the plain scheme's ns-3 stands (never behind ns-3 here)
+        if pos is not None and self.move_due(now):
+            self._run_ns3(now)
             xy = np.ascontiguousarray(pos, dtype=np.float64).ravel().tolist()
             self.net.SetRobotPositions(self.cppyy.gbl.std.vector["double"](xy))
             self.last_move_ns = now
         super().advance(t1_ns, plant)
 
+    def window_sync_ns(self, t_s: float) -> int:
+        """Where the plain scheme's ns-3 stands after :meth:`advance` to ``t_s``."""
+        return min(to_ns(t_s), self.horizon_ns) - 1
+
+    def move_due(self, sync_ns: int) -> bool:
+        """True when :meth:`advance` with the plant would set the positions with the plain
+        scheme's ns-3 at ``sync_ns``."""
+        return sync_ns - self.last_move_ns >= self.mob_dt_ns or sync_ns == 0
+
     def log(self, first: int = 0, *, series: bool = True) -> PacketLog:
-        """The packet log with the per-receiver outcomes so far (receptions still in flight
-        count as erased until they arrive)."""
-        base = super().log(first, series=series)
-        n = len(self.rows)
-        st, dl = self.rx_status[first:n].copy(), self.rx_delay[first:n].copy()
-        status, delay = summarize_receivers(st, dl, base.status)
-        on_air = np.zeros(n - first, dtype=np.int64)
-        if n > first:
-            self.net.CopyOnAir(first, n - first, on_air)
-        tx = np.where(on_air >= 0, on_air * 1e-9, np.nan)
-        return PacketLog(
-            gen_time_s=base.gen_time_s, sender=base.sender, tx_time_s=tx, delay_s=delay,
-            status=status, ts_time_s=base.ts_time_s, ts_s=base.ts_s,
-            dhat_time_s=base.dhat_time_s, dhat_s=base.dhat_s, leaders=base.leaders,
-            t_rot_s=base.t_rot_s, horizon_s=base.horizon_s, rx_status=st, rx_delay_s=dl,
+        """The packet log with the per-receiver outcomes so far: up to :attr:`sync_ns`
+        (receptions after it, or still in flight, count as erased until they arrive)."""
+        n = self.j
+        st, dl, status, delay, tx = tail_outcomes(
+            self.rx_status, self.rx_delay, self.rx_time_ns, self.release_status,
+            self.on_air_ns, first, n, self.sync_ns,
         )  # fmt: skip
+        return PacketLog(
+            gen_time_s=self.gen_ns[first:n] * 1e-9, sender=self.sender[first:n].copy(),
+            tx_time_s=tx, delay_s=delay, status=status,
+            ts_time_s=np.array(self.ts_t if series else self.ts_t[:1]),
+            ts_s=np.array(self.ts_v if series else self.ts_v[:1]),
+            dhat_time_s=np.array(self.dh_t if series else []),
+            dhat_s=np.array(self.dh_v if series else []),
+            leaders=self._leaders_so_far(), t_rot_s=self.ep.epoch_s,
+            horizon_s=self.ep.cfg.horizon_s, rx_status=st, rx_delay_s=dl,
+        )  # fmt: skip
+
+    def first_generated_from(self, t_ns: int, start: int = 0) -> int:
+        """Index of the first packet generated at or after ``t_ns`` (from ``start`` on)."""
+        return start + int(np.searchsorted(self.gen_ns[start : self.j], t_ns, side="left"))
 
     def finish(self, plant: Any = None) -> PacketLog:
         """Run to the horizon, then ns-3 on for the packets in flight, and free ns-3."""
@@ -180,7 +240,9 @@ class Ns3Loop(ReferenceLoop):
             if self.triggers and self.rows and self.ts_t[-1] < self.rows[-1][0] * 1e-9:
                 self.ts_t.append(self.rows[-1][0] * 1e-9)
                 self.ts_v.append(self.period_s)
-            self._run_ns3(self.horizon_ns + to_ns(max(TAIL_S, 2 * self.d_max_s)))
+            end_ns = self.horizon_ns + to_ns(max(TAIL_S, 2 * self.d_max_s))
+            self.sync_ns = max(self.sync_ns, end_ns)
+            self._run_ns3(end_ns)
             return self.log()
         finally:
             self.close()
@@ -215,3 +277,41 @@ def summarize_receivers(
     status[release_status == DROPPED] = DROPPED
     d = np.where(got, rx_delay_s, -np.inf).max(axis=1, initial=-np.inf)
     return status, np.where(np.isfinite(d), d, np.nan)
+
+
+@njit(cache=True)
+def tail_outcomes(rx_status, rx_delay_s, rx_time_ns, release_status, on_air_ns, first, n,
+                  sync_ns):  # fmt: skip
+    """Packets ``first..n``'s outcomes as seen at ``sync_ns``, in one compiled pass: copies
+    of ``rx_status`` and ``rx_delay_s`` ``(P, N)`` with the receptions after ``sync_ns``
+    back to in flight (ERASED, nan), the per-packet ``status`` and ``delay_s`` of
+    :func:`summarize_receivers` on them (the same values, tested), and ``tx_time_s`` (the
+    PHY start, nan when not on the air by ``sync_ns``)."""
+    p, nr = n - first, rx_status.shape[1]
+    st = np.empty((p, nr), dtype=np.int8)
+    dl = np.empty((p, nr), dtype=np.float64)
+    status = np.empty(p, dtype=np.int8)
+    delay = np.empty(p, dtype=np.float64)
+    tx = np.empty(p, dtype=np.float64)
+    for k in range(p):
+        j = first + k
+        all_got, in_time, best = True, True, -np.inf
+        for i in range(nr):
+            s, d = rx_status[j, i], rx_delay_s[j, i]
+            if rx_time_ns[j, i] > sync_ns:
+                s, d = ERASED, np.nan
+            st[k, i], dl[k, i] = s, d
+            if s == SENDER:
+                continue
+            got = (s == DELIVERED) | (s == LATE)
+            all_got = all_got and got
+            in_time = in_time and s == DELIVERED
+            if got and d > best:
+                best = d
+        status[k] = DELIVERED if in_time else (LATE if all_got else ERASED)
+        if release_status[j] == DROPPED:
+            status[k] = DROPPED
+        delay[k] = best if np.isfinite(best) else np.nan
+        a = on_air_ns[j]
+        tx[k] = a * 1e-9 if 0 <= a <= sync_ns else np.nan
+    return st, dl, status, delay, tx
