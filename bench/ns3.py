@@ -1,8 +1,8 @@
 """Benchmark of ns-3 as the network: a 200 s S1 episode with the plant under ns-3, as a ratio to
 the same episode with the parametric channel, measured in the same run.
 
-Run: ``python bench/ns3.py [--n 4 12] [--repeat 1] [--horizon-s 200] [--profile]
-[--profile-n 4] [--profile-horizon-s T]`` (``--n`` with no size: the profile only).
+Run: ``python bench/ns3.py [--n 4 12] [--repeat 1] [--horizon-s 200] [--split] [--profile]
+[--profile-n 4] [--profile-horizon-s T] [--comm-only]`` (``--n`` with no size: the profile only).
 
 - start: the process start ns-3 costs, measured apart: ``carrynet.net.ns3.runtime.load()``
   (the ``ns3`` import, in which cling compiles ns-3's headers, and carrynet's C++ helper), paid
@@ -14,6 +14,9 @@ Run: ``python bench/ns3.py [--n 4 12] [--repeat 1] [--horizon-s 200] [--profile]
   position update to the next, every 100 ms; the plant and compiled parts warmed up by a
   10 s episode), and with ``--comm-only`` the same without the plant (fixed positions),
   which separates the plant's share;
+- ``--split``: one more ns-3 episode per N with ns-3's own simulation (the helper's
+  ``RunUntil``) timed apart in CPU time, against the parametric floor: the part no change
+  of carrynet's loop can remove while the packet log stays the same;
 - ``--profile``: cProfile of one ns-3 episode at the first N, its time split into ns-3's own
   simulation (the helper's ``RunUntil``), the receptions handed back to Python, the plant, and
   the rest of the loop.
@@ -36,7 +39,7 @@ from pathlib import Path
 from carrynet.api import run_config
 from carrynet.config import RunConfig
 from carrynet.cosim import Plants
-from carrynet.net.ns3 import runtime
+from carrynet.net.ns3 import runtime, topology
 from carrynet.scenarios import scenario_config
 
 # ``python bench/ns3.py`` puts bench/ first on the path, where this file would shadow the ns3
@@ -61,6 +64,34 @@ def configs(n: int, horizon_s: float) -> tuple[RunConfig, RunConfig]:
     ns3 = scenario_config("S1", n_robots=n, profile="nominal-ns3",
                           overrides={**over, "network.simulator": "ns3"})  # fmt: skip
     return param, ns3
+
+
+def ns3_own_cpu(cfg: RunConfig, plants: Plants) -> tuple[float, float]:
+    """``(episode, ns-3)`` CPU seconds of one ns-3 episode, ns-3's own simulation timed around
+    each call of the helper's ``RunUntil`` (the built episode wrapped: without cProfile's
+    distortion of the Python share)."""
+    real, spent = topology.build, [0.0]
+
+    class Timed:
+        def __init__(self, ep: object) -> None:
+            self.ep = ep
+
+        def __getattr__(self, name: str) -> object:
+            return getattr(self.ep, name)
+
+        def RunUntil(self, t_ns: int) -> None:  # noqa: N802 - the C++ name
+            c0 = time.process_time()
+            try:
+                self.ep.RunUntil(t_ns)
+            finally:
+                spent[0] += time.process_time() - c0
+
+    topology.build = lambda *a: Timed(real(*a))
+    try:
+        total = timed(1, lambda: run_config(cfg, plants=plants))[1]
+    finally:
+        topology.build = real
+    return total, spent[0]
 
 
 #: The functions of most own time that the profile lists.
@@ -114,6 +145,8 @@ def main() -> None:
     ap.add_argument("--profile-horizon-s", type=float, default=None,
                     help="its mission (default --horizon-s)")  # fmt: skip
     ap.add_argument("--comm-only", action="store_true", help="also ns-3 without the plant")
+    ap.add_argument("--split", action="store_true",
+                    help="also one episode with ns-3's own simulation timed apart")  # fmt: skip
     args = ap.parse_args()
 
     w0, c0 = time.perf_counter(), time.process_time()
@@ -136,6 +169,12 @@ def main() -> None:
             comm = timed(args.repeat, lambda c=ns3: run_config(c, comm_only=True))
             line += f" | ns-3 comm-only {comm[1]:7.2f} s CPU = {comm[1] / floor[1]:5.1f}x"
         print(line, flush=True)
+        if args.split:
+            total, own = ns3_own_cpu(ns3, plants)
+            rest = total - own
+            print(f"       split (one more episode, {total:.2f} s CPU): ns-3's own simulation "
+                  f"{own:7.2f} s = {own / floor[1]:5.1f}x the parametric, the rest "
+                  f"{rest:7.2f} s = {rest / floor[1]:5.1f}x", flush=True)  # fmt: skip
     if args.profile:
         n, horizon = args.profile_n, args.profile_horizon_s or args.horizon_s
         cfg = configs(n, horizon)[1]
