@@ -89,27 +89,46 @@ def test_packet_log_identical_to_before_the_speedup(name, scenario, n, seconds, 
     assert run_case(scenario, n, seconds, over, comm_only) == BEFORE[name]
 
 
-@needs_ns3
-def test_the_plain_windows_over_the_loop_give_the_same_digest():
-    """``cosim``'s plain closed loop (network and plant window by window, commands from the
-    log's tail) over today's :class:`Ns3Loop`: the pinned digest too, so the loop's own
-    changes (ns-3 run ahead, the log in arrays) and the blocks of windows
-    (:func:`plantloop.run_with_plant`) each leave the outcome alone."""
+def _plain_digest(cfg) -> str:
+    """The digest of ``cfg``'s run through ``cosim``'s plain closed loop over :class:`Ns3Loop`
+    (network and plant window by window, commands from the log's tail)."""
     import pandas as pd
 
     from carrynet.cosim import Plants, _closed_loop, start_positions_m, trace_columns
     from carrynet.net.episode import prepare
     from carrynet.net.ns3 import Ns3Loop
 
-    runtime.load()
-    name, scenario, n, seconds, over, _ = CASES[0]
-    cfg = case_config(scenario, n, seconds, over)
     loop = Ns3Loop(prepare(cfg), start_positions_m(cfg))
     try:
         res = _closed_loop(cfg, Plants(1).get(cfg), loop)
     finally:
         loop.close()
-    assert log_digest(res.log, pd.DataFrame(trace_columns(cfg, res))) == BEFORE[name]
+    return log_digest(res.log, pd.DataFrame(trace_columns(cfg, res)))
+
+
+@needs_ns3
+def test_blocks_follow_an_uneven_mobility_interval():
+    """Position updates at least 35 ms apart (not a whole number of 10 ms windows: at the
+    window starts 40 ms apart, blocks of 4 windows) and a seed of its own: the blocks and the
+    plain windows agree."""
+    import carrynet
+
+    runtime.load()
+    cfg = case_config("S1", 4, 2.0, {"network.ns3.phases": BUSY, "seed": 5,
+                                     "network.ns3.mobility_dt_s": 0.035})  # fmt: skip
+    res = carrynet.run(cfg)
+    assert log_digest(res.log, res.trace) == _plain_digest(cfg)
+
+
+@needs_ns3
+def test_the_plain_windows_over_the_loop_give_the_same_digest():
+    """``cosim``'s plain closed loop (network and plant window by window, commands from the
+    log's tail) over today's :class:`Ns3Loop`: the pinned digest too, so the loop's own
+    changes (ns-3 run ahead, the log in arrays) and the blocks of windows
+    (:func:`plantloop.run_with_plant`) each leave the outcome alone."""
+    runtime.load()
+    name, scenario, n, seconds, over, _ = CASES[0]
+    assert _plain_digest(case_config(scenario, n, seconds, over)) == BEFORE[name]
 
 
 if __name__ == "__main__":  # print the digests of this tree's co-simulation
