@@ -12,8 +12,9 @@ advanced once per *block* of windows and each robot's newest command kept increm
 - The commands: :class:`Availability` holds, per robot, the packets it can use that it has not
   used yet (its own at generation, the others' delivered to it at arrival); each window applies
   those available by each physics step to a running newest generation time per robot
-  (:func:`window_commands`), the arithmetic of ``carrynet.cosim.robot_commands``, including
-  that a window only looks at the packets generated from ``t0 - d_max`` on.
+  (:func:`window_commands`; a block's windows in one call, :func:`block_commands`), the
+  arithmetic of ``carrynet.cosim.robot_commands``, including that a window only looks at the
+  packets generated from ``t0 - d_max`` on.
 
 The plant is duck-typed (the network layer does not import it): ``run`` has ``stride``,
 ``step(u (k, N, 2))``; ``view_at(k0, age0_s)`` returns the plant's view at step ``k0``.
@@ -89,6 +90,26 @@ def window_commands(t_s, first, t_av, robot, gen, packet, count, newest, leaders
     return kept
 
 
+@njit(cache=True)
+def block_commands(k0, k1, stride, dt_s, cuts_ns, gen_ns, n_gen, first, t_av, robot, gen,
+                   packet, count, newest, leaders, t_rot_s, segment_s, n_segments, directions,
+                   u, age):  # fmt: skip
+    """The windows of steps ``k0..k1`` (``stride`` steps each) in one call: window ``w``'s
+    first packet is the first generated (``gen_ns[:n_gen]``, sorted) at or after
+    ``cuts_ns[w]``, its times ``arange(w0, w1) * dt_s``, its commands
+    :func:`window_commands` (``u``, ``age`` of the block, ``(k1 - k0, N, ...)``). Returns
+    ``(first, count)`` after the last window."""
+    for w, w0 in enumerate(range(k0, k1, stride)):
+        w1 = min(k1, w0 + stride)
+        while first < n_gen and gen_ns[first] < cuts_ns[w]:
+            first += 1
+        a, b = w0 - k0, w1 - k0
+        count = window_commands(np.arange(w0, w1) * dt_s, first, t_av, robot, gen, packet,
+                                count, newest, leaders, t_rot_s, segment_s, n_segments,
+                                directions, u[a:b], age[a:b])  # fmt: skip
+    return first, count
+
+
 def blocks_by_window(loop: Any) -> bool:
     """True when the closed loop must run window by window (a block of one window)."""
     return bool(loop.ep.reads_plant or loop.triggers or loop.lead_state is not None)
@@ -117,15 +138,12 @@ def run_with_plant(
         age0 = ages[k0 - 1] + dt_s if k0 else np.full(nr, np.inf)
         loop.advance(to_ns(k1 * dt_s), view_at(k0, age0))
         u = np.zeros((k1 - k0, nr, 2))
-        leaders = loop._leaders_so_far()
-        for w0 in range(k0, k1, stride):
-            w1 = min(k1, w0 + stride)
-            first = loop.first_generated_from(to_ns(w0 * dt_s) - d_max_ns - 1, first)
-            av.count = window_commands(
-                np.arange(w0, w1) * dt_s, first, av.t_s, av.robot, av.gen_s, av.packet,
-                av.count, av.newest_s, leaders, loop.ep.epoch_s, *consts,
-                u[w0 - k0 : w1 - k0], ages[w0:w1],
-            )  # fmt: skip
+        cuts = np.array([to_ns(w0 * dt_s) - d_max_ns - 1 for w0 in range(k0, k1, stride)])
+        first, av.count = block_commands(
+            k0, k1, stride, dt_s, cuts, loop.gen_ns, loop.j, first, av.t_s, av.robot,
+            av.gen_s, av.packet, av.count, av.newest_s, loop._leaders_so_far(),
+            loop.ep.epoch_s, *consts, u, ages[k0:k1],
+        )  # fmt: skip
         run.step(u)
         k0 = k1
     return loop.finish(view_at(n_steps, ages[-1] + dt_s)), ages
