@@ -20,6 +20,9 @@ LAZY_OK = {
     ("carrynet.cli.report", "carrynet.render"),  # importing it selects the GL backend
     ("carrynet.render.video", "carrynet.physics.model"),  # imports mujoco: after MUJOCO_GL is set
     ("carrynet._entry", "carrynet.cli"),  # after the Ctrl-C handler: the import takes seconds
+    # MuJoCo and the compiled callback, only when a run has the plant: comm-only never loads them
+    ("carrynet.cosim.plants", "carrynet.physics.plant"),
+    ("carrynet.cosim.runner", "carrynet.closedloop"),
 }
 
 
@@ -69,7 +72,7 @@ def test_import_contracts_hold():
         pytest.fail("lint-imports (import-linter) is not installed: pip install -e '.[test]'")
     proc = subprocess.run([exe, "--no-cache"], cwd=ROOT, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-2000:]
-    assert "3 kept, 0 broken" in proc.stdout
+    assert "4 kept, 0 broken" in proc.stdout
 
 
 def test_no_imports_inside_functions():

@@ -1,8 +1,8 @@
 """The closed loop compiled: network windows and plant windows alternate inside one ``@njit``
 call, with no Python per window.
 
-It runs the windows of :func:`carrynet.cosim._closed_loop` (the plain closed loop, kept as the
-reference) in the same order with the same arithmetic, so both give the same packet log and
+It runs the windows of :class:`carrynet.cosim.loop.ClosedLoop` (the plain closed loop, kept as
+the reference) in the same order with the same arithmetic, so both give the same packet log and
 the same trace (``tests/test_closedloop.py``). For each window ``[k0, k1)`` of one trace
 sample (``sim.trace_dt_s``):
 
@@ -37,9 +37,10 @@ from carrynet.net.mac.tdma import to_ns
 from carrynet.net.packets import DELIVERED, DROPPED, PacketLog
 from carrynet.net.view import PlantView, view_size
 from carrynet.physics import callback, native
-from carrynet.physics.callback import C_BAD_K, C_COUNT, C_K0, _couple, _f64_at
-from carrynet.physics.episode import PlantDiverged, PlantTrace
+from carrynet.physics.callback import C_BAD_K, C_COUNT, C_K0, couple, f64_at
 from carrynet.physics.plant import Plant
+from carrynet.physics.trace import PlantDiverged, PlantTrace
+from carrynet.windows import Windows
 
 
 class WindowParams(NamedTuple):
@@ -88,7 +89,7 @@ def _fill_view(view, t_s, qpos, qvel, age0, rx, ry):
 def _fill_commands(k0, k1, first, wp, a, directions, newest, u, ages):
     """Each robot's command ``u (k1-k0, N, 2)`` and its age ``ages[k0:k1]`` from the packets
     ``first..`` and the newest generation time available before (``newest (N,)``, updated to
-    the window's last step): the arithmetic of :func:`carrynet.cosim._fill_commands`."""
+    the window's last step): the arithmetic of :func:`carrynet.cosim.commands.robot_commands`."""
     n_pk, n_epochs = a.ist[stepped.N_PK], a.leaders.shape[0]
     lead_now, last_e = a.ist[stepped.LEAD_NOW], a.ist[stepped.LAST_E]
     for i in range(newest.shape[0]):
@@ -147,7 +148,7 @@ def run_windows(t_stop_ns, at_tick, tick_ns, wp, kp, a, cursor, ages, newest, u,
     guard or clock stays the current one, closed (:data:`PLANT_FAILED`; the caller raises)."""
     n, stride, dt = wp.n_steps, wp.stride, wp.dt
     m_addr, d_addr, step = hw[0], hw[1], hw[2]
-    clock = carray(_f64_at(d_addr), (wp.d_time_word + 1,))
+    clock = carray(f64_at(d_addr), (wp.d_time_word + 1,))
     scratch = np.zeros(qpos.shape[0])
     if tick_ns >= 0:  # first the tick the last call stopped before (in the open window)
         stepped.advance(tick_ns + 1, kp, a, view)
@@ -184,7 +185,7 @@ def run_windows(t_stop_ns, at_tick, tick_ns, wp, kp, a, cursor, ages, newest, u,
         # mj_forward here (the trace row of k1 without propulsion, rewritten by the next
         # step; the guard), without the rest of mj_forward, which changes no state
         scratch[:] = 0.0
-        _couple(ctx, qpos, qvel, scratch, clock[wp.d_time_word])
+        couple(ctx, qpos, qvel, scratch, clock[wp.d_time_word])
         if ctx[C_BAD_K] >= 0.0:
             return PLANT_FAILED
         if abs(clock[wp.d_time_word] - k1 * dt) > 1e-6 * dt + 1e-9 * k1 * dt:
@@ -193,7 +194,7 @@ def run_windows(t_stop_ns, at_tick, tick_ns, wp, kp, a, cursor, ages, newest, u,
     return DONE
 
 
-class CompiledClosedLoop:
+class CompiledClosedLoop(Windows):
     """One closed-loop episode in compiled code, resumable as the plain
     :class:`carrynet.cosim.ClosedLoop` (same methods, same results): :meth:`until_tick` runs
     windows until the network stands just before its next tick, :meth:`pass_tick` runs the
@@ -208,7 +209,7 @@ class CompiledClosedLoop:
         self.net = stepped_run.SteppedLoop(ep)
         self.run = plant.start(cfg.sim.trace_dt_s)
         nr, geo = cfg.n_robots, plant.geometry
-        self.dt = plant.timestep_s
+        self.n_steps, self.stride, self.dt = plant.n_steps, self.run.stride, plant.timestep_s
         self.wp = WindowParams(
             n_steps=plant.n_steps, stride=self.run.stride, dt=self.dt,
             d_max_ns=to_ns(cfg.channel.d_max_s), segment_s=cfg.mission.segment_s,
@@ -239,15 +240,6 @@ class CompiledClosedLoop:
         return int(self.cursor[0])
 
     @property
-    def done(self) -> bool:
-        return self.k0 >= self.plant.n_steps
-
-    @property
-    def window_end_ns(self) -> int:
-        """End of the open (or next) window (ns)."""
-        return to_ns(min(self.plant.n_steps, self.k0 + self.run.stride) * self.dt)
-
-    @property
     def view(self) -> PlantView | None:
         """The plant at the start of the open window (None between windows)."""
         return self._as_view() if self.cursor[2] == 1 else None
@@ -274,7 +266,7 @@ class CompiledClosedLoop:
         ``_sample`` (the trace row at the window's start is its state and commands; the
         metrics over several rows give each row's value, bit for bit)."""
         n_run = -(-(self.k0 + (1 if self._failed else 0)) // self.run.stride)
-        tr, stride = self.run._arrays, self.run.stride
+        tr, stride = self.run.trace_arrays, self.run.stride
         j0, j1 = len(self._samples), min(n_run, tr[0].shape[0])
         if j1 > j0:
             imb = force_imbalance(tr[4][j0:j1]).tolist()

@@ -49,7 +49,7 @@ from mujoco.introspect import structs
 from numba import carray, cfunc, float64, int64, njit, types
 from numba.extending import intrinsic
 
-from carrynet.physics.model import Geometry
+from carrynet.physics.geometry import Geometry
 
 #: ``userdata[0]`` of an ``MjData`` the callback acts on (an unlikely double).
 MAGIC = 6.02214076e-277
@@ -120,7 +120,7 @@ def probe_layout() -> Layout:
 
 # ---- the compiled callback --------------------------------------------------------------------
 @intrinsic
-def _f64_at(typingctx, address):
+def f64_at(typingctx, address):
     """``(double*) address`` for an int64 address."""
     sig = types.CPointer(float64)(int64)
 
@@ -158,7 +158,7 @@ def _write_robot(ctx, row, i, values):
     nr2 = 2 * int64(ctx[C_N])
     base = nr2 * row + 2 * i
     for a in range(5):
-        out = carray(_f64_at(int64(ctx[C_OUT + 2 + a])), (nr2 * (row + 1),))
+        out = carray(f64_at(int64(ctx[C_OUT + 2 + a])), (nr2 * (row + 1),))
         out[base] = values[2 * a]
         out[base + 1] = values[2 * a + 1]
 
@@ -166,8 +166,8 @@ def _write_robot(ctx, row, i, values):
 @njit(cache=True)
 def _write_payload(ctx, row, q, v):
     """Trace row ``row`` of the payload pose and velocity."""
-    pose = carray(_f64_at(int64(ctx[C_OUT])), (3 * (row + 1),))
-    vel = carray(_f64_at(int64(ctx[C_OUT + 1])), (3 * (row + 1),))
+    pose = carray(f64_at(int64(ctx[C_OUT])), (3 * (row + 1),))
+    vel = carray(f64_at(int64(ctx[C_OUT + 1])), (3 * (row + 1),))
     for c in range(3):
         pose[3 * row + c] = q[c]
         vel[3 * row + c] = v[c]
@@ -192,7 +192,7 @@ def _guard(ctx, q, v, k, finite_sum, worst_e2, worst_i):
 
 
 @njit(cache=True)
-def _couple(ctx, q, v, f, time_s):
+def couple(ctx, q, v, f, time_s):
     """Add the coupling forces of the state ``(q, v)`` at ``time_s`` to ``f`` (all (3 + 2N,)),
     write the trace sample when due and check the guard."""
     nr, kp, kd, prop = int64(ctx[C_N]), ctx[C_KP], ctx[C_KD], ctx[C_PROP]
@@ -202,7 +202,7 @@ def _couple(ctx, q, v, f, time_s):
     active = 0 <= j < int64(ctx[C_COUNT])  # the command table covers this step
     stride = int64(ctx[C_STRIDE])
     record = active and k % stride == 0 and k // stride < int64(ctx[C_ROWS])
-    u = carray(_f64_at(int64(ctx[C_U])), (2 * nr * max(j + 1, 1),))
+    u = carray(f64_at(int64(ctx[C_U])), (2 * nr * max(j + 1, 1),))
     px, py, psi, vx, vy, w = q[0], q[1], q[2], v[0], v[1], v[2]
     c, s = np.cos(psi), np.sin(psi)
     fbx, fby, tau = 0.0, 0.0, -ctx[C_KPSI] * psi - ctx[C_KDPSI] * w
@@ -248,18 +248,18 @@ def _compile(lay: Layout):
         if carray(_i64_at(_address(m)), (m_nud + 1,))[m_nud] < N_USERDATA:
             return
         dw = carray(_i64_at(_address(d)), (top,))
-        ud = carray(_f64_at(dw[d_ud]), (N_USERDATA,))
+        ud = carray(f64_at(dw[d_ud]), (N_USERDATA,))
         if ud[0] != MAGIC:
             return
-        head = carray(_f64_at(int64(ud[1])), (C_R,))
+        head = carray(f64_at(int64(ud[1])), (C_R,))
         nr = int64(head[C_N])
-        ctx = carray(_f64_at(int64(ud[1])), (C_R + 2 * nr,))
+        ctx = carray(f64_at(int64(ud[1])), (C_R + 2 * nr,))
         nv = 3 + 2 * nr
-        q = carray(_f64_at(dw[d_q]), (nv,))
-        v = carray(_f64_at(dw[d_v]), (nv,))
-        f = carray(_f64_at(dw[d_f]), (nv,))
-        time_s = carray(_f64_at(_address(d)), (d_time + 1,))[d_time]
-        _couple(ctx, q, v, f, time_s)
+        q = carray(f64_at(dw[d_q]), (nv,))
+        v = carray(f64_at(dw[d_v]), (nv,))
+        f = carray(f64_at(dw[d_f]), (nv,))
+        time_s = carray(f64_at(_address(d)), (d_time + 1,))[d_time]
+        couple(ctx, q, v, f, time_s)
 
     return passive
 

@@ -1,4 +1,5 @@
-"""Geometry of the payload-and-robots team and the MuJoCo model that carries it.
+"""The MuJoCo model that carries the payload-and-robots team (its geometry, derived without
+MuJoCo, is :mod:`carrynet.physics.geometry`).
 
 ``docs/model.md`` §6 ([A1]-[A3], [A10]). Everything is planar: the payload has slide x,
 slide y and a yaw hinge; every robot has slide x and slide y. Joint ``ref`` values equal the
@@ -25,112 +26,13 @@ force.
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
-
 import mujoco
-import numpy as np
 
 from carrynet.config import PlantConfig
+from carrynet.physics.geometry import ROBOT_DOF0, Geometry, geometry
 
-#: Index of the first robot DOF in qpos/qvel.
-ROBOT_DOF0 = 3
-
-
-@dataclass(frozen=True)
-class Geometry:
-    """Derived team geometry for one team size (all SI).
-
-    ``attach_b_m``: (N, 2) body-frame attachment offsets ``r_i^b``; robot i sits at angle
-    ``45 deg + i * 360 deg / N`` on a circle of radius ``attach_radius_m`` (counter-clockwise,
-    robot 0 at (+0.4, +0.4) for N=4).
-    """
-
-    n_robots: int
-    attach_b_m: np.ndarray
-    attach_radius_m: float
-    box_side_m: float
-    box_height_m: float
-    box_mass_kg: float
-    box_yaw_inertia_kg_m2: float
-    robot_mass_kg: float
-    prop_total_n: float
-    prop_per_robot_n: float
-    kp_n_per_m: float
-    kd_n_s_per_m: float
-    kpsi_n_m_per_rad: float
-    drag_n_s_per_m_kg: float
-
-    @property
-    def total_mass_kg(self) -> float:
-        """Payload plus robots."""
-        return self.box_mass_kg + self.n_robots * self.robot_mass_kg
-
-    @property
-    def box_drag_n_s_per_m(self) -> float:
-        """Joint damping on each payload slide: ``c * m_box`` [A3]."""
-        return self.drag_n_s_per_m_kg * self.box_mass_kg
-
-    @property
-    def robot_drag_n_s_per_m(self) -> float:
-        """Joint damping on each robot slide: ``c * m_r`` [A3]."""
-        return self.drag_n_s_per_m_kg * self.robot_mass_kg
-
-    @property
-    def cruise_speed_m_s(self) -> float:
-        """Steady speed under the full propulsion along one direction:
-        ``K_prop,total / (c * (m_box + N m_r))`` (0.5 m/s at N=4)."""
-        if self.drag_n_s_per_m_kg == 0.0:
-            return math.inf
-        return self.prop_total_n / (self.drag_n_s_per_m_kg * self.total_mass_kg)
-
-    @property
-    def drag_time_constant_s(self) -> float:
-        """Time constant of the rigid-team speed response, ``1 / c`` (1/6 s)."""
-        return math.inf if self.drag_n_s_per_m_kg == 0.0 else 1.0 / self.drag_n_s_per_m_kg
-
-
-def attach_radius_m(plant: PlantConfig, n_robots: int) -> float:
-    """``r(N) = max(r4, spacing / (2 sin(pi/N)))`` with ``r4 = sqrt(2) * attach_offset``."""
-    r4 = math.sqrt(2.0) * plant.attach_offset_m
-    if n_robots <= 4:
-        return r4
-    return max(r4, plant.robot_spacing_m / (2.0 * math.sin(math.pi / n_robots)))
-
-
-def geometry(plant: PlantConfig, n_robots: int) -> Geometry:
-    """Team geometry for ``n_robots`` ([A1]; the paper's §IV scaling, ``docs/model.md`` §6)."""
-    if n_robots < 2:
-        raise ValueError(f"n_robots must be at least 2, got {n_robots}")
-    r4 = math.sqrt(2.0) * plant.attach_offset_m
-    radius = attach_radius_m(plant, n_robots)
-    angles = math.pi / 4.0 + 2.0 * math.pi * np.arange(n_robots) / n_robots
-    attach = radius * np.column_stack([np.cos(angles), np.sin(angles)])
-    if n_robots == 4 and radius == r4:
-        # exactly the square corners (+-a, +-a), free of cos/sin rounding
-        a = plant.attach_offset_m
-        attach = np.array([[a, a], [-a, a], [-a, -a], [a, -a]])
-    side = plant.box_side_m * radius / r4
-    mass = plant.box_density_kg_m3 * side * side * plant.box_height_m
-    mass4 = plant.box_density_kg_m3 * plant.box_side_m**2 * plant.box_height_m
-    prop_total = plant.kprop_n * mass / mass4
-    attach.setflags(write=False)
-    return Geometry(
-        n_robots=n_robots,
-        attach_b_m=attach,
-        attach_radius_m=radius,
-        box_side_m=side,
-        box_height_m=plant.box_height_m,
-        box_mass_kg=mass,
-        box_yaw_inertia_kg_m2=mass * (side * side + side * side) / 12.0,
-        robot_mass_kg=plant.robot_mass_kg,
-        prop_total_n=prop_total,
-        prop_per_robot_n=prop_total / n_robots,
-        kp_n_per_m=plant.kp_n_per_m,
-        kd_n_s_per_m=plant.kd_n_s_per_m,
-        kpsi_n_m_per_rad=plant.kpsi_n_m_per_rad,
-        drag_n_s_per_m_kg=plant.drag_n_s_per_m_kg,
-    )
+#: re-exported: the geometry's names, where they lived before :mod:`carrynet.physics.geometry`
+__all__ = ["ROBOT_DOF0", "Geometry", "build_model", "geometry", "model_xml"]
 
 
 def _g(x: float) -> str:

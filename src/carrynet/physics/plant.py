@@ -1,7 +1,9 @@
 """The fast plant: open-loop MuJoCo episodes of the team under a per-step command sequence.
 
-The only code outside :mod:`carrynet.physics.reference` that touches ``MjData``. The coupling
-is chosen by ``plant.coupling`` (``docs/model.md`` section 6 has the equations and numbers):
+With the episodes it starts (:mod:`carrynet.physics.episode` and one module per coupling:
+:mod:`~carrynet.physics.callback_run`, :mod:`~carrynet.physics.actuator_run`), the only code
+outside :mod:`carrynet.physics.reference` that touches ``MjData``. The coupling is chosen by
+``plant.coupling`` (``docs/model.md`` section 6 has the equations and numbers):
 
 - ``"callback"`` (default): bodies, joints and drag only; the exact force law, the propulsion,
   the trace samples and the divergence guard are evaluated by a compiled ``mjcb_passive``
@@ -22,6 +24,7 @@ during it. Trace sample ``j`` is the state at ``t_j = j * stride * dt`` together
 from __future__ import annotations
 
 import contextlib
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -31,14 +34,17 @@ from carrynet.config import RunConfig
 from carrynet.errors import ConfigError
 from carrynet.mission import command
 from carrynet.physics import callback
-from carrynet.physics.episode import (
-    PlantDiverged,
-    PlantRun,
-    PlantTrace,
-    _ActuatorRun,
-    _CallbackRun,
+from carrynet.physics.actuator_run import ActuatorRun
+from carrynet.physics.callback_run import CallbackRun
+from carrynet.physics.episode import PlantRun
+from carrynet.physics.geometry import (
+    attachment_kinematics,
+    formation_error_m,
+    geometry,
+    own_attachment,
 )
-from carrynet.physics.model import ROBOT_DOF0, Geometry, build_model, geometry
+from carrynet.physics.model import build_model
+from carrynet.physics.trace import PlantDiverged, PlantTrace
 
 _FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
@@ -60,51 +66,22 @@ def state_offsets(model: mujoco.MjModel, spec: int = _FULL) -> dict[str, int]:
     return out
 
 
-def formation_error_m(geo: Geometry, qpos: np.ndarray) -> np.ndarray:
-    """``|x_i - x_i^des|`` for qpos (k, 3 + 2N): (k, N) m (the guard's cheap form)."""
-    psi = qpos[:, 2:3]
-    c, s = np.cos(psi), np.sin(psi)
-    rx, ry = geo.attach_b_m[:, 0], geo.attach_b_m[:, 1]
-    dx = qpos[:, ROBOT_DOF0::2] - qpos[:, 0:1] - c * rx + s * ry
-    dy = qpos[:, ROBOT_DOF0 + 1 :: 2] - qpos[:, 1:2] - s * rx - c * ry
-    return np.sqrt(dx * dx + dy * dy)
+class StateLayout(NamedTuple):
+    """Where the parts of a model's ``mjSTATE_FULLPHYSICS`` state vector sit: its length
+    ``size``, the index of ``time`` and the slices of ``qpos`` and ``qvel``."""
 
+    size: int
+    time: int
+    qpos: slice
+    qvel: slice
 
-def attachment_kinematics(
-    geo: Geometry, qpos: np.ndarray, qvel: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """World attachment points and their material velocities, vectorised.
-
-    qpos, qvel: (..., 3 + 2N). Returns ``x_att = p_b + R(psi) r_i^b`` and
-    ``v_att = v_b + psi_dot z x R(psi) r_i^b``, each (..., N, 2).
-    """
-    psi = qpos[..., 2]
-    c, s = np.cos(psi)[..., None], np.sin(psi)[..., None]
-    rx, ry = geo.attach_b_m[:, 0], geo.attach_b_m[:, 1]
-    wx = c * rx - s * ry  # (..., N): R(psi) r_i^b
-    wy = s * rx + c * ry
-    x_att = np.stack([qpos[..., 0:1] + wx, qpos[..., 1:2] + wy], axis=-1)
-    w = qvel[..., 2:3]
-    v_att = np.stack([qvel[..., 0:1] - w * wy, qvel[..., 1:2] + w * wx], axis=-1)
-    return x_att, v_att
-
-
-def own_attachment(
-    geo: Geometry, pose: np.ndarray, vel: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """Each robot's own attachment point and its velocity for a payload state per robot:
-    pose ``(..., N, 3)`` (x, y, psi of the payload as robot ``i`` sees it) and vel ``(..., N, 3)``.
-    Returns ``x_att, v_att`` ``(..., N, 2)``: robot ``i``'s entries of
-    :func:`attachment_kinematics` for its own payload state, in O(N) instead of O(N^2)."""
-    psi = pose[..., 2]
-    c, s = np.cos(psi), np.sin(psi)
-    rx, ry = geo.attach_b_m[:, 0], geo.attach_b_m[:, 1]
-    wx = c * rx - s * ry
-    wy = s * rx + c * ry
-    x_att = np.stack([pose[..., 0] + wx, pose[..., 1] + wy], axis=-1)
-    w = vel[..., 2]
-    v_att = np.stack([vel[..., 0] - w * wy, vel[..., 1] + w * wx], axis=-1)
-    return x_att, v_att
+    @classmethod
+    def of(cls, model: mujoco.MjModel) -> StateLayout:
+        """The layout of ``model``'s full-physics state (:func:`state_offsets`)."""
+        off = state_offsets(model)
+        q0, v0 = off["qpos"], off["qvel"]
+        size = mujoco.mj_stateSize(model, _FULL)
+        return cls(size, off["time"], slice(q0, q0 + model.nq), slice(v0, v0 + model.nv))
 
 
 class Plant:
@@ -129,13 +106,9 @@ class Plant:
         self.n_steps = int(round(cfg.horizon_s / self.timestep_s))
         self.chunk_s = chunk_s
         self._data = mujoco.MjData(self.model)
-        self._nstate = mujoco.mj_stateSize(self.model, _FULL)
-        off = state_offsets(self.model)
-        nq, nv = self.model.nq, self.model.nv
-        self._t_ix = off["time"]
-        self._q_sl = slice(off["qpos"], off["qpos"] + nq)
-        self._v_sl = slice(off["qvel"], off["qvel"] + nv)
-        self._initial_state = np.zeros(self._nstate)
+        #: where time, qpos and qvel sit in a full-physics state vector of :attr:`model`
+        self.state_layout = StateLayout.of(self.model)
+        self._initial_state = np.zeros(self.state_layout.size)
         mujoco.mj_resetData(self.model, self._data)
         mujoco.mj_getState(self.model, self._data, self._initial_state, _FULL)
         self._rollout: mj_rollout.Rollout | None = None
@@ -194,11 +167,22 @@ class Plant:
 
     def start(self, trace_dt_s: float | None = None) -> PlantRun:
         """An episode from the initial state, to be advanced with :meth:`PlantRun.step`."""
-        if self.coupling == "callback":
-            return _CallbackRun(self, self.stride(trace_dt_s))
+        run = CallbackRun if self.coupling == "callback" else ActuatorRun
+        return run(self, self.stride(trace_dt_s))
+
+    def rollout(
+        self, state0: np.ndarray, ctrl: np.ndarray, state: np.ndarray, sensordata: np.ndarray
+    ) -> None:
+        """``mujoco.rollout`` of ``k = ctrl.shape[1]`` steps of :attr:`model` from ``state0``
+        (1, nstate) under ``ctrl`` (1, k, nu), on the plant's own ``MjData`` (hence one
+        episode at a time): fills ``state`` (1, k, nstate) and ``sensordata`` (1, k,
+        nsensordata). The thread-pool handle is built on first use and kept."""
         if self._rollout is None:
             self._rollout = mj_rollout.Rollout(nthread=0)
-        return _ActuatorRun(self, self.stride(trace_dt_s))
+        self._rollout.rollout(
+            [self.model], [self._data], state0, ctrl, state=state, sensordata=sensordata,
+            nstep=ctrl.shape[1], skip_checks=True,
+        )  # fmt: skip
 
     def _coupled(self, data: mujoco.MjData) -> contextlib.AbstractContextManager:
         """Context in which ``data`` (of :attr:`model`) feels the coupling forces."""
@@ -207,40 +191,10 @@ class Plant:
         ctx = callback.Context(self.geometry, self.cfg.plant.max_formation_error_m, self.timestep_s)
         return callback.attached(data, ctx)
 
-    def _diverged(self, t_s: float, what: str) -> PlantDiverged:
-        """The one-line divergence error at time ``t_s``."""
+    def diverged(self, t_s: float, what: str) -> PlantDiverged:
+        """The one-line divergence error at time ``t_s`` (``what`` went wrong), with the likely
+        cause: what a run raises when its guard fires."""
         return PlantDiverged(f"plant diverged at t={t_s:.3f} s: {what}; {self._likely_cause()}")
-
-    def _guard(self, states: np.ndarray, start: int) -> None:
-        """Raise :class:`PlantDiverged` on the first bad state among the chunk's ``states``
-        (k, nstate), the states after steps ``start .. start+k-1``."""
-        k = states.shape[0]
-        dt = self.timestep_s
-        expect_t = (start + 1 + np.arange(k)) * dt
-        q = states[:, self._q_sl]
-        finite = np.isfinite(states).all(axis=1)
-        # MuJoCo resets the data on a huge/NaN acceleration: time stops advancing then
-        clock_ok = np.abs(states[:, self._t_ix] - expect_t) <= 1e-6 * dt + 1e-9 * expect_t
-        with np.errstate(invalid="ignore", over="ignore"):
-            err = formation_error_m(self.geometry, q)
-        limit = self.cfg.plant.max_formation_error_m
-        bad_err = ~(err <= limit).all(axis=1)
-        bad = ~finite | ~clock_ok | bad_err
-        if not bad.any():
-            return
-        i = int(np.argmax(bad))
-        t_s = (start + 1 + i) * dt
-        if finite[i] and clock_ok[i]:
-            robot = int(np.argmax(err[i]))
-            what = (
-                f"robot {robot} formation error {err[i, robot]:.3g} m exceeds "
-                f"plant.max_formation_error_m={limit:g}"
-            )
-        else:
-            bad_rows = ~np.isfinite(q[i, ROBOT_DOF0:].reshape(-1, 2)).all(axis=1)
-            robot = int(np.argmax(bad_rows)) if bad_rows.any() else int(np.argmax(err[i - 1]))
-            what = f"state turned non-finite (MuJoCo instability) near robot {robot}"
-        raise self._diverged(t_s, what)
 
     def _likely_cause(self) -> str:
         """Linearise one step at the initial state: an unstable step means the timestep."""
@@ -258,25 +212,6 @@ class Plant:
         return (
             "likely cause: the propulsion or command is too strong for the grasp spring "
             "(check plant.kprop_n, plant.kp_n_per_m and u_steps)"
-        )
-
-    def _trace(self, samples: np.ndarray, force: np.ndarray, stride: int) -> PlantTrace:
-        nr = self.n_robots
-        t_count = samples.shape[0]
-        q = samples[:, self._q_sl]
-        v = samples[:, self._v_sl]
-        robot_pos = q[:, ROBOT_DOF0:].reshape(t_count, nr, 2)
-        robot_vel = v[:, ROBOT_DOF0:].reshape(t_count, nr, 2)
-        x_att, v_att = attachment_kinematics(self.geometry, q, v)
-        return PlantTrace(
-            time_s=np.arange(t_count) * (stride * self.timestep_s),
-            payload_pose=q[:, :3].copy(),
-            payload_vel=v[:, :3].copy(),
-            robot_pos_m=robot_pos.copy(),
-            robot_vel_m_s=robot_vel.copy(),
-            force_n=force,
-            pos_err_m=robot_pos - x_att,
-            vel_err_m_s=robot_vel - v_att,
         )
 
 
@@ -303,9 +238,11 @@ __all__ = [
     "PlantDiverged",
     "PlantRun",
     "PlantTrace",
+    "StateLayout",
     "attachment_kinematics",
     "formation_error_m",
     "delayed_commands",
     "mission_commands",
+    "own_attachment",
     "state_offsets",
 ]

@@ -21,7 +21,8 @@ import mujoco
 import numpy as np
 
 from carrynet.config import PlantConfig
-from carrynet.physics.model import ROBOT_DOF0, Geometry, build_model, geometry
+from carrynet.physics.geometry import ROBOT_DOF0, Geometry, geometry
+from carrynet.physics.model import build_model
 
 
 def reference_forces(
