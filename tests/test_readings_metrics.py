@@ -11,9 +11,9 @@ from carrynet.config import PlantConfig, RunConfig
 from carrynet.cosim import CoSimResult, received_state_errors
 from carrynet.metrics import comm_metrics, reading_comm_metrics, time_avg_delay_s
 from carrynet.net.packets import DELIVERED, DROPPED, ERASED, LATE, PacketLog
-from carrynet.physics.trace import PlantTrace
 from carrynet.physics.model import geometry
 from carrynet.physics.plant import attachment_kinematics, own_attachment
+from carrynet.physics.trace import PlantTrace
 
 REL = 1e-12
 

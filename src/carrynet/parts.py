@@ -183,6 +183,11 @@ class Registry:
                 f"{', '.join(sorted(self._parts))} (or load yours with --plugin)"
             ) from None
 
+    def registered(self) -> list[Part]:
+        """Every part registered so far, in registration order (the entry points that are
+        not loaded yet are not loaded for it)."""
+        return list(self._parts.values())
+
     def names(self) -> list[str]:
         _run_first_lookup_hooks()
         return sorted(self._parts)

@@ -250,7 +250,7 @@ def check_registration(part: Part) -> None:
 
 def parts_of(origin_prefix: str) -> list[Part]:
     """The registered parts whose origin starts with ``origin_prefix``."""
-    return [p for r in REGISTRIES.values() for p in r._parts.values()
+    return [p for r in REGISTRIES.values() for p in r.registered()
             if p.origin is not None and p.origin.startswith(origin_prefix)]  # fmt: skip
 
 

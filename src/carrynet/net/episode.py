@@ -20,7 +20,7 @@ from carrynet.net.mac.tdma import to_ns
 from carrynet.net.packets import ChannelDraws
 from carrynet.net.rules import check_constants
 from carrynet.params import Params
-from carrynet.parts import Part, lookup
+from carrynet.parts import Part
 from carrynet.rng import stream
 
 
@@ -163,7 +163,7 @@ def check_comm_only(cfg: RunConfig, comm_only: bool) -> None:
     that reads the plant (``reads_plant``): it needs the co-simulation. ConfigError. Also
     the network checks of :meth:`RunConfig.check_network` (simulator, profile, MAC)."""
     cfg.check_network()
-    part = lookup("sampling", cfg.sampling.policy)
+    part = cfg.sampling.part
     if comm_only and getattr(part.impl, "reads_plant", False):
         raise ConfigError(
             f"sampling.policy={cfg.sampling.policy!r} reads the plant: it cannot run "

@@ -33,7 +33,7 @@ from carrynet.config import LeadershipConfig, RunConfig
 from carrynet.errors import ConfigError
 from carrynet.net.compiled import NoConstants, python_form
 from carrynet.params import NoParams, Params, param
-from carrynet.parts import Part, lookup, registry
+from carrynet.parts import Part, registry
 
 LeaderPolicy = Callable[[int, int, LeadershipConfig, np.random.Generator], np.ndarray]
 
@@ -82,7 +82,7 @@ def leader_schedule(
 ) -> np.ndarray:
     """Leader of each epoch ``[e t_rot, (e+1) t_rot)`` covering the horizon: ``(n_epochs,)``.
     A dynamic policy has no such schedule (a :class:`ConfigError` says so)."""
-    part = lookup("leadership", cfg.policy)
+    part = cfg.part
     if is_dynamic(part):
         raise ConfigError(
             f"{part.label} decides during the run and has no schedule drawn in advance "
