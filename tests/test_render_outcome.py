@@ -39,7 +39,7 @@ def test_the_window_counts_frames_by_rounding():
 
 def test_a_failure_in_the_subprocess_names_its_cause(tmp_path, monkeypatch):
     def no_context(*_a, **_k):
-        raise video._NoContext("mujoco uses glfw")
+        raise video.NoContext("mujoco uses glfw")
 
     calls = []
 
@@ -58,7 +58,7 @@ def test_a_failure_in_the_subprocess_names_its_cause(tmp_path, monkeypatch):
 
 def test_no_gl_context_in_either_backend_gives_the_install_hint(tmp_path, monkeypatch):
     def no_context(*_a, **_k):
-        raise video._NoContext("mujoco uses glfw")
+        raise video.NoContext("mujoco uses glfw")
 
     monkeypatch.setattr(video, "render_here", no_context)
     monkeypatch.setattr(

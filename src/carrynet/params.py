@@ -110,6 +110,12 @@ class Params:
             )
 
     @classmethod
+    def name_in_messages(cls, prefix: str, owner: str) -> None:
+        """Name the table (``prefix``, ``"mac.params."``) and the part that owns it (``owner``,
+        ``"MAC 'csma'"``) in this class's messages (what registering a part does)."""
+        cls._prefix, cls._owner = prefix, owner
+
+    @classmethod
     def field_names(cls) -> list[str]:
         return [f.name for f in dataclasses.fields(cls)]
 

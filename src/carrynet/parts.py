@@ -156,8 +156,7 @@ class Registry:
             replaced = old.replaced
         if params is not NoParams:  # NoParams has no fields, so no message needs the names
             section, _, table = CONFIG_KEYS[self.kind]
-            params._prefix = f"{section}.{table}."
-            params._owner = f"{what} {name!r}"
+            params.name_in_messages(f"{section}.{table}.", f"{what} {name!r}")
         compiled = getattr(impl, "compiled", None) is not None
         part = Part(self.kind, name, params, impl, compiled, origin, replaced)
         self._parts[name] = part  # registered first: the checks resolve a config naming it

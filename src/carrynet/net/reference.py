@@ -34,7 +34,9 @@ from carrynet.net.mac.tdma import to_ns
 from carrynet.net.packets import DROPPED, ERASED, LATE, PacketLog, TxContext
 from carrynet.net.sampling import ewma
 
-_ARRIVAL, _TICK = 0, 1
+#: The kinds of event in :attr:`ReferenceLoop.events` (``(time_s, kind, ...)``): a packet's
+#: arrival, the controller's tick; an arrival sorts first at the same time.
+ARRIVAL, TICK = 0, 1
 
 
 class ReferenceLoop:
@@ -67,7 +69,7 @@ class ReferenceLoop:
         self.events: list[tuple[float, int, int, float]] = []  # (time_s, kind, packet, delay_s)
         self.next_tick_ns = self.tick_ns
         if self.next_tick_ns is not None:
-            heapq.heappush(self.events, (self.next_tick_ns * 1e-9, _TICK, -1, 0.0))
+            heapq.heappush(self.events, (self.next_tick_ns * 1e-9, TICK, -1, 0.0))
         self.t_ns = 0
         self.j = 0
         self.sampling_state = ep.sampling.state.copy()
@@ -123,11 +125,11 @@ class ReferenceLoop:
         ep, s = self.ep, self.ep.sampling
         while self.events:
             t_ev, kind, j, d = self.events[0]
-            due = t_ev <= limit_ns * 1e-9 if kind == _ARRIVAL else self.next_tick_ns <= limit_ns
+            due = t_ev <= limit_ns * 1e-9 if kind == ARRIVAL else self.next_tick_ns <= limit_ns
             if not due:
                 return
             heapq.heappop(self.events)
-            if kind == _ARRIVAL:
+            if kind == ARRIVAL:
                 self._arrive(t_ev, j, d)
                 continue
             extra = {"plant": self.plant} if ep.reads_plant else {}
@@ -144,7 +146,7 @@ class ReferenceLoop:
                 self.ts_v.append(self.period_s)
             tick_ns = self.next_tick_ns
             self.next_tick_ns += self.tick_ns
-            heapq.heappush(self.events, (self.next_tick_ns * 1e-9, _TICK, -1, 0.0))
+            heapq.heappush(self.events, (self.next_tick_ns * 1e-9, TICK, -1, 0.0))
             if self.triggers and tick_ns < min(self.t_ns, self.horizon_ns):
                 last_s = self.rows[-1][0] * 1e-9 if self.rows else -math.inf
                 if s.impl.send_now(t_ev, last_s, self.sampling_state, s.consts, **extra):
@@ -181,7 +183,7 @@ class ReferenceLoop:
             if status != ERASED:
                 if d > cfg.channel.d_max_s:
                     status = LATE
-                heapq.heappush(self.events, (t_s + d, _ARRIVAL, j, d))
+                heapq.heappush(self.events, (t_s + d, ARRIVAL, j, d))
         if self.triggers and self.rows:  # T_s(t) on [t_prev, t_ns): the realised interval
             self.ts_t.append(self.rows[-1][0] * 1e-9)
             self.ts_v.append((t_ns - self.rows[-1][0]) * 1e-9)
@@ -243,7 +245,7 @@ class ReferenceLoop:
             return None
         self.advance(t, plant)
         limit_s = t * 1e-9
-        while self.events and self.events[0][1] == _ARRIVAL and self.events[0][0] <= limit_s:
+        while self.events and self.events[0][1] == ARRIVAL and self.events[0][0] <= limit_s:
             t_ev, _, j, d = heapq.heappop(self.events)
             self._arrive(t_ev, j, d)
         return t

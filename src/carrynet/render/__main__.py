@@ -8,7 +8,7 @@ import json
 import sys
 
 from carrynet.errors import ConfigError
-from carrynet.render.video import NO_CONTEXT_STATUS, _NoContext, render_here
+from carrynet.render.video import NO_CONTEXT_STATUS, NoContext, render_here
 
 
 def _main() -> int:
@@ -18,7 +18,7 @@ def _main() -> int:
     kw = json.loads(sys.argv[1])
     try:
         print(render_here(kw.pop("scenario"), **kw))
-    except _NoContext as exc:
+    except NoContext as exc:
         print(f"carrynet: no offscreen GL context: {exc}", file=sys.stderr)
         return NO_CONTEXT_STATUS
     except ConfigError as exc:

@@ -33,8 +33,9 @@ from carrynet.render.writers import writer
 from carrynet.scenarios import scenario_config
 
 
-class _NoContext(Exception):
-    pass
+class NoContext(Exception):  # noqa: N818 - the outcome's name, not an error of carrynet
+    """No OpenGL context could be made for MuJoCo's renderer (``python -m carrynet.render``
+    exits with :data:`NO_CONTEXT_STATUS` then)."""
 
 
 def render_video(scenario: str = "S2", **kw) -> Path:
@@ -47,7 +48,7 @@ def render_video(scenario: str = "S2", **kw) -> Path:
     """
     try:
         return render_here(scenario, **kw)
-    except _NoContext as first:
+    except NoContext as first:
         say = kw.get("progress") or (lambda _m: None)
         args = {k: (str(v) if isinstance(v, Path) else v) for k, v in kw.items() if k != "progress"}
         payload = json.dumps({"scenario": scenario, **args})
@@ -201,7 +202,7 @@ def render_here(
         mujoco.GLContext.__module__
     ).endswith(("egl", "osmesa")):
         # mujoco was imported before MUJOCO_GL was set: no headless context in this process
-        raise _NoContext(f"mujoco uses {mujoco.GLContext.__module__}")
+        raise NoContext(f"mujoco uses {mujoco.GLContext.__module__}")
     say(
         f"simulating {cfg.scenario} ({cfg.channel.profile}, N={cfg.n_robots}, seed {seed}, "
         f"{cfg.horizon_s:g} s)"
@@ -221,7 +222,7 @@ def render_here(
     try:
         renderer = mujoco.Renderer(model, height=scene_h, width=width)
     except Exception as exc:  # no GL context in this process (mujoco imported earlier)
-        raise _NoContext(str(exc)) from exc
+        raise NoContext(str(exc)) from exc
     renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0  # a third of a frame's time
     strip = Strip(
         traj["t"], traj["ts"], traj["dhat"], cfg.channel.phases, (start, start + seconds),

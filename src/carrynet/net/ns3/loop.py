@@ -27,7 +27,7 @@ from carrynet.net.episode import Episode
 from carrynet.net.mac.tdma import to_ns
 from carrynet.net.ns3 import runtime, topology
 from carrynet.net.packets import DELIVERED, DROPPED, ERASED, LATE, SENDER, PacketLog, TxContext
-from carrynet.net.reference import _ARRIVAL, ReferenceLoop
+from carrynet.net.reference import ARRIVAL, ReferenceLoop
 
 #: After the horizon ns-3 runs this much longer (or 2 d_max if longer) for the packets still
 #: in flight; a packet that has not arrived by then counts as erased at that receiver.
@@ -97,7 +97,7 @@ class Ns3Loop(ReferenceLoop):
             self._push_arrival(t * 1e-9, j, dj)
 
     def _push_arrival(self, t_s: float, j: int, d: float) -> None:
-        heapq.heappush(self.events, (t_s, _ARRIVAL, j, d))
+        heapq.heappush(self.events, (t_s, ARRIVAL, j, d))
 
     def _process_until(self, limit_ns: int) -> None:
         while True:
