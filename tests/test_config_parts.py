@@ -1,8 +1,9 @@
-"""A frozen RunConfig is resolved once into the parts it names (docs/extending.md, "Loading your parts"):
-the registry is consulted when a configuration is built, never again while it runs; the
-resolved part is no field (equality, hashing, ``to_dict`` and the run key see the name), and a
-pickled configuration carries the name, resolved again where it is loaded, a ``--plugin``
-part included (in a fresh worker process that loaded the same plugin)."""
+"""A frozen RunConfig is resolved once into the parts it names (docs/extending.md,
+"Loading your parts"): the registry is consulted when a configuration is built, never again
+while it runs; the resolved part is no field (equality, hashing, ``to_dict`` and the run key
+see the name), and a pickled configuration carries the name, resolved again where it is
+loaded, a ``--plugin`` part included (in a fresh worker process that loaded the same
+plugin)."""
 
 from __future__ import annotations
 
