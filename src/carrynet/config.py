@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import Any
 
 import tomli_w
 
@@ -30,23 +30,16 @@ class _Section(Params):
     """A configuration section: its ``_prefix`` is ``"<section>."``."""
 
 
-class _PartSection(_Section):
+class _PartSection(_Section, parts.PartHolder):
     """A section that names a registered part (field ``_name_field``) and holds its
-    parameters (field ``_params_field``), resolved against the part's parameter class.
-
-    The part is looked up once, when the section is built (:meth:`_resolve`, the one place a
-    configuration consults the registry), and kept in the frozen section beside its fields
-    (not a field: equality, hashing and :meth:`RunConfig.to_dict` see only the name). A
-    pickled section carries the name, not the part: unpickling resolves it again in the
-    receiving process, where the same plugins must have been loaded (as for its parameters).
+    parameters (field ``_params_field``), resolved against the part's parameter class; the
+    part itself is resolved once, when the section is built (:class:`carrynet.parts.PartHolder`).
     """
-
-    _kind: ClassVar[str] = ""
 
     def __post_init__(self) -> None:
         super().__post_init__()
         section, _, params_field = parts.CONFIG_KEYS[self._kind]
-        part = self._resolve()
+        part = self.resolve_part()
         value = getattr(self, params_field)
         if value is None:
             value = {}
@@ -54,27 +47,6 @@ class _PartSection(_Section):
             value = value.to_table()
         params = part.params.from_table(value, f"{section}.{params_field}.", part.label)
         object.__setattr__(self, params_field, params)
-
-    def _resolve(self) -> parts.Part:
-        """Look up the part this section names and keep it (a ConfigError if unknown)."""
-        _, name_field, _ = parts.CONFIG_KEYS[self._kind]
-        part = parts.lookup(self._kind, getattr(self, name_field))
-        object.__setattr__(self, "_part", part)
-        return part
-
-    @property
-    def part(self) -> parts.Part:
-        """The registered part this section names (resolved when the section was built)."""
-        return self._part
-
-    def __getstate__(self) -> dict[str, Any]:
-        state = self.__dict__.copy()
-        state.pop("_part", None)  # the implementation need not pickle: resolved again on loading
-        return state
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__dict__.update(state)
-        self._resolve()
 
 
 @dataclass(frozen=True)

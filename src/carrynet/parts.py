@@ -24,7 +24,7 @@ from __future__ import annotations
 import contextlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 from carrynet.errors import ConfigError
 from carrynet.names import check_name
@@ -216,3 +216,33 @@ def registry(kind: str) -> Registry:
 def lookup(kind: str, name: str) -> Part:
     """The part ``name`` of ``kind``; a :class:`ConfigError` that lists the choices if absent."""
     return REGISTRIES[kind].get(name)
+
+
+class PartHolder:
+    """Mixin of a frozen configuration section that names a part (:mod:`carrynet.config`'s
+    ``mac``, ``channel``, ``sampling``, ``leadership``): its :attr:`part`, looked up once, when
+    the section is built (:meth:`resolve_part`, the one place a configuration consults the
+    registry), and kept beside the fields (not a field: equality, hashing and the dictionary
+    form see only the name). A pickled section carries the name, not the part: unpickling
+    resolves it again, in a process that must have loaded the same plugins."""
+
+    #: the registry kind; the section names its part in the field ``CONFIG_KEYS[kind][1]``
+    _kind: ClassVar[str] = ""
+
+    def resolve_part(self) -> Part:
+        """Look up the part this section names and keep it (a ConfigError if unknown)."""
+        part = lookup(self._kind, getattr(self, CONFIG_KEYS[self._kind][1]))
+        object.__setattr__(self, "_part", part)
+        return part
+
+    @property
+    def part(self) -> Part:
+        """The registered part this section names (resolved when the section was built)."""
+        return self._part
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {k: v for k, v in self.__dict__.items() if k != "_part"}  # the name, not the part
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self.resolve_part()
