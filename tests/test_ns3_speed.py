@@ -94,13 +94,13 @@ def _plain_digest(cfg) -> str:
     (network and plant window by window, commands from the log's tail)."""
     import pandas as pd
 
-    from carrynet.cosim import Plants, _closed_loop, start_positions_m, trace_columns
+    from carrynet.cosim import ClosedLoop, Plants, start_positions_m, trace_columns
     from carrynet.net.episode import prepare
     from carrynet.net.ns3 import Ns3Loop
 
     loop = Ns3Loop(prepare(cfg), start_positions_m(cfg))
     try:
-        res = _closed_loop(cfg, Plants(1).get(cfg), loop)
+        res = ClosedLoop(cfg, Plants(1).get(cfg), loop, keep_samples=False).finish()
     finally:
         loop.close()
     return log_digest(res.log, pd.DataFrame(trace_columns(cfg, res)))

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import Any
 
 import tomli_w
 
@@ -30,16 +30,16 @@ class _Section(Params):
     """A configuration section: its ``_prefix`` is ``"<section>."``."""
 
 
-class _PartSection(_Section):
+class _PartSection(_Section, parts.PartHolder):
     """A section that names a registered part (field ``_name_field``) and holds its
-    parameters (field ``_params_field``), resolved against the part's parameter class."""
-
-    _kind: ClassVar[str] = ""
+    parameters (field ``_params_field``), resolved against the part's parameter class; the
+    part itself is resolved once, when the section is built (:class:`carrynet.parts.PartHolder`).
+    """
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        section, name_field, params_field = parts.CONFIG_KEYS[self._kind]
-        part = parts.lookup(self._kind, getattr(self, name_field))
+        section, _, params_field = parts.CONFIG_KEYS[self._kind]
+        part = self.resolve_part()
         value = getattr(self, params_field)
         if value is None:
             value = {}
@@ -47,12 +47,6 @@ class _PartSection(_Section):
             value = value.to_table()
         params = part.params.from_table(value, f"{section}.{params_field}.", part.label)
         object.__setattr__(self, params_field, params)
-
-    @property
-    def part(self) -> parts.Part:
-        """The registered part this section names."""
-        _, name_field, _ = parts.CONFIG_KEYS[self._kind]
-        return parts.lookup(self._kind, getattr(self, name_field))
 
 
 @dataclass(frozen=True)

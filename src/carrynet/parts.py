@@ -24,7 +24,7 @@ from __future__ import annotations
 import contextlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 from carrynet.errors import ConfigError
 from carrynet.names import check_name
@@ -156,8 +156,7 @@ class Registry:
             replaced = old.replaced
         if params is not NoParams:  # NoParams has no fields, so no message needs the names
             section, _, table = CONFIG_KEYS[self.kind]
-            params._prefix = f"{section}.{table}."
-            params._owner = f"{what} {name!r}"
+            params.name_in_messages(f"{section}.{table}.", f"{what} {name!r}")
         compiled = getattr(impl, "compiled", None) is not None
         part = Part(self.kind, name, params, impl, compiled, origin, replaced)
         self._parts[name] = part  # registered first: the checks resolve a config naming it
@@ -182,6 +181,11 @@ class Registry:
                 f"{section}.{field}={name!r} is not a registered {KINDS[self.kind]}; choose one of "
                 f"{', '.join(sorted(self._parts))} (or load yours with --plugin)"
             ) from None
+
+    def registered(self) -> list[Part]:
+        """Every part registered so far, in registration order (the entry points that are
+        not loaded yet are not loaded for it)."""
+        return list(self._parts.values())
 
     def names(self) -> list[str]:
         _run_first_lookup_hooks()
@@ -212,3 +216,33 @@ def registry(kind: str) -> Registry:
 def lookup(kind: str, name: str) -> Part:
     """The part ``name`` of ``kind``; a :class:`ConfigError` that lists the choices if absent."""
     return REGISTRIES[kind].get(name)
+
+
+class PartHolder:
+    """Mixin of a frozen configuration section that names a part (:mod:`carrynet.config`'s
+    ``mac``, ``channel``, ``sampling``, ``leadership``): its :attr:`part`, looked up once, when
+    the section is built (:meth:`resolve_part`, the one place a configuration consults the
+    registry), and kept beside the fields (not a field: equality, hashing and the dictionary
+    form see only the name). A pickled section carries the name, not the part: unpickling
+    resolves it again, in a process that must have loaded the same plugins."""
+
+    #: the registry kind; the section names its part in the field ``CONFIG_KEYS[kind][1]``
+    _kind: ClassVar[str] = ""
+
+    def resolve_part(self) -> Part:
+        """Look up the part this section names and keep it (a ConfigError if unknown)."""
+        part = lookup(self._kind, getattr(self, CONFIG_KEYS[self._kind][1]))
+        object.__setattr__(self, "_part", part)
+        return part
+
+    @property
+    def part(self) -> Part:
+        """The registered part this section names (resolved when the section was built)."""
+        return self._part
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {k: v for k, v in self.__dict__.items() if k != "_part"}  # the name, not the part
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self.resolve_part()

@@ -38,7 +38,7 @@ from carrynet.net.mac.tdma import to_ns
 from carrynet.net.ns3 import runtime, topology
 from carrynet.net.ns3.plantloop import Availability
 from carrynet.net.packets import DELIVERED, DROPPED, ERASED, LATE, SENDER, PacketLog, TxContext
-from carrynet.net.reference import _ARRIVAL, ReferenceLoop
+from carrynet.net.reference import ARRIVAL, ReferenceLoop
 
 #: After the horizon ns-3 runs this much longer (or 2 d_max if longer) for the packets still
 #: in flight; a packet that has not arrived by then counts as erased at that receiver.
@@ -123,7 +123,7 @@ class Ns3Loop(ReferenceLoop):
         self.available.add(gen_s + d[ok], robot[ok], gen_s, packet[ok])
         push, events = heapq.heappush, self.events
         for j, t, dj in zip(packet.tolist(), t_ns.tolist(), d.tolist(), strict=True):
-            push(events, (t * 1e-9, _ARRIVAL, j, dj))
+            push(events, (t * 1e-9, ARRIVAL, j, dj))
 
     def _ahead_ns(self) -> int:
         """How far ns-3 may run before Python must act on it: not past the next generation
