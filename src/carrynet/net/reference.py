@@ -305,12 +305,12 @@ class ReferenceLoop:
             ts_s=np.array(self.ts_v if series else self.ts_v[:1]),
             dhat_time_s=np.array(self.dh_t if series else []),
             dhat_s=np.array(self.dh_v if series else []),
-            leaders=self._leaders_so_far(),
+            leaders=self.leaders_so_far(),
             t_rot_s=ep.epoch_s,
             horizon_s=cfg.horizon_s,
         )
 
-    def _leaders_so_far(self) -> np.ndarray:
+    def leaders_so_far(self) -> np.ndarray:
         """``leaders`` with a dynamic policy's undecided frames (after the last generation)
         held by the current leader; the schedule itself for a schedule policy."""
         if self.lead_state is None:

@@ -224,7 +224,7 @@ class Ns3Loop(ReferenceLoop):
             ts_s=np.array(self.ts_v if series else self.ts_v[:1]),
             dhat_time_s=np.array(self.dh_t if series else []),
             dhat_s=np.array(self.dh_v if series else []),
-            leaders=self._leaders_so_far(), t_rot_s=self.ep.epoch_s,
+            leaders=self.leaders_so_far(), t_rot_s=self.ep.epoch_s,
             horizon_s=self.ep.cfg.horizon_s, rx_status=st, rx_delay_s=dl,
         )  # fmt: skip
 

@@ -141,7 +141,7 @@ def run_with_plant(
         cuts = np.array([to_ns(w0 * dt_s) - d_max_ns - 1 for w0 in range(k0, k1, stride)])
         first, av.count = block_commands(
             k0, k1, stride, dt_s, cuts, loop.gen_ns, loop.j, first, av.t_s, av.robot,
-            av.gen_s, av.packet, av.count, av.newest_s, loop._leaders_so_far(),
+            av.gen_s, av.packet, av.count, av.newest_s, loop.leaders_so_far(),
             loop.ep.epoch_s, *consts, u, ages[k0:k1],
         )  # fmt: skip
         run.step(u)
