@@ -226,6 +226,51 @@ def _register_windows(name: str) -> None:
                             for i, p in enumerate(NS3_PROFILES[name])])  # fmt: skip
 
 
+#: 802.11a's receiver minimum input sensitivity at 6 Mbit/s, dBm (IEEE Std 802.11-2020,
+#: Table 17-18); ns-3 detects no preamble below it (ThresholdPreambleDetectionModel's
+#: MinimumRssi), so a frame that reaches a robot weaker than this is lost there.
+SENSITIVITY_6MBPS_DBM = -82.0
+#: The fade margin of the team's farthest link in ``edge-ns3`` (dB over the sensitivity): the
+#: textbook 10 dB, which Rayleigh fading exceeds on 1 - exp(-0.1) = 9.5 % of frames.
+EDGE_FADE_MARGIN_DB = 10.0
+#: The farthest follower of the N = 4 team at rest: the diagonal of the 0.8 m square of
+#: attach points (``carrynet.physics.model.geometry``), m.
+EDGE_FARTHEST_M = 0.8 * math.sqrt(2.0)
+
+
+def path_loss_db(distance_m: float, o: Ns3Options) -> float:
+    """ns-3's ``LogDistancePropagationLossModel``: ``L0 + 10 n log10(d / d0)`` beyond the
+    reference distance ``d0``, ``L0`` within it (ns-3 never extrapolates below ``d0``)."""
+    d = max(distance_m, o.reference_distance_m)
+    return o.reference_loss_db + 10.0 * o.loss_exponent * math.log10(d / o.reference_distance_m)
+
+
+def rayleigh_loss(margin_db: float) -> float:
+    """The share of frames lost under Rayleigh fading (Nakagami m = 1: exponential received
+    power) on a link whose mean received power is ``margin_db`` over the sensitivity:
+    ``P(power < mean 10^(-margin/10)) = 1 - exp(-10^(-margin/10))``."""
+    return -math.expm1(-(10.0 ** (-margin_db / 10.0)))
+
+
+def _edge_settings() -> dict[str, Any]:
+    """``edge-ns3``'s radio: the robots' power puts the farthest follower's mean received power
+    :data:`EDGE_FADE_MARGIN_DB` over the 802.11a sensitivity with ns-3's default propagation,
+    and Rayleigh fading on every link (docs/ns3.md, "Profiles")."""
+    o = Ns3Options()
+    tx = SENSITIVITY_6MBPS_DBM + EDGE_FADE_MARGIN_DB + path_loss_db(EDGE_FARTHEST_M, o)
+    return {"tx_power_dbm": round(tx, 4), "fading": "nakagami", "nakagami_m": 1.0}
+
+
+#: ``edge-ns3``: nominal-ns3's interferers and loads with range-limited, faded robot links
+#: (-23.71 dBm: 10 dB of fade margin at 1.131 m). Losses come from two 802.11 mechanisms:
+#: fading at each follower on its own, and hidden terminals (the interferers, 10 m away, hear
+#: the team at -100 dBm, under the sensitivity, so they do not defer to it), shared.
+NS3_PROFILES["edge-ns3"] = NS3_PROFILES["nominal-ns3"]
+NS3_PROFILE_WINDOWS["edge-ns3"] = "nominal"
+#: The ``[network.ns3]`` settings an ns-3 profile is meant with (``carrynet study ns3``
+#: applies them; from the command line ``--set network.ns3.<option>=<value>``).
+NS3_PROFILE_SETTINGS: dict[str, dict[str, Any]] = {"edge-ns3": _edge_settings()}
+
 #: The corridor (scenario ``corridor``, docs/ns3.md): a constant load from interferers placed
 #: along one leg of the route; congestion comes from where the team is, not from when.
 NS3_PROFILES["corridor-ns3"] = (_p(0.0, 3, 4.5, "constant"),)

@@ -20,7 +20,8 @@ that differences are paired), as data:
 - ``event``: plant-aware, event-triggered sampling (``sampling.policy = "event_triggered"``)
   against FF+PI (S1) and the fixed period (S0), with the plant.
 - ``ns3``: S0, S1, S2 and Baseline under the paper's parametric profiles and under their ns-3
-  counterparts (``nominal-ns3``, ``harsh-ns3``), with the network's metrics per channel phase
+  counterparts (``nominal-ns3``, ``harsh-ns3``), and ``edge-ns3`` (range-limited, faded links)
+  against ``nominal``, with the network's metrics per channel phase
   (``metrics.per_phase``: loss, delay, ``J_combined``, ``T_s`` as ``<metric>@<phase>``;
   comm-only; ``docs/ns3-validation.md``).
 """
@@ -34,7 +35,7 @@ from carrynet.config import HANDOVER_MODES
 from carrynet.errors import ConfigError
 from carrynet.experiments.definitions import Cell, Experiment, grid_experiment
 from carrynet.names import check_name
-from carrynet.ns3config import ns3_profile
+from carrynet.ns3config import NS3_PROFILE_SETTINGS, ns3_profile
 
 BURSTS = (1.0, 2.0, 5.0, 10.0)
 HANDOVER_FRAMES = (0, 1, 2, 5)
@@ -149,6 +150,19 @@ def _event() -> list[Experiment]:
 NS3_SCENARIOS = ("S0", "S1", "S2", "Baseline")
 NS3_PROFILES = ("nominal", "harsh")
 SIMULATORS = ("parametric", "ns3")
+#: ns-3 profiles with their own radio, compared with the parametric profile whose windows they
+#: share: ``edge`` (``edge-ns3``: range-limited, faded links; docs/ns3.md, "Profiles").
+NS3_EXTRA_PROFILES = (("edge", "edge-ns3", "nominal"),)
+
+
+def _ns3_overrides(ns3_profile_name: str | None) -> tuple[tuple[str, object], ...]:
+    ov: tuple[tuple[str, object], ...] = (("metrics.per_phase", True),)
+    if ns3_profile_name is None:
+        return ov
+    radio = NS3_PROFILE_SETTINGS.get(ns3_profile_name, {})
+    return ov + (("network.simulator", "ns3"),) + tuple(
+        (f"network.ns3.{k}", v) for k, v in radio.items()
+    )
 
 
 def _ns3() -> list[Experiment]:
@@ -158,11 +172,12 @@ def _ns3() -> list[Experiment]:
         for profile in NS3_PROFILES:
             for sim in SIMULATORS:
                 prof = profile if sim == "parametric" else ns3_profile(profile)
-                ov = (("metrics.per_phase", True),) + (
-                    (("network.simulator", "ns3"),) if sim == "ns3" else ()
-                )
+                ov = _ns3_overrides(prof if sim == "ns3" else None)
                 cells.append(Cell(f"{profile}/{sim}", sc, prof, overrides=ov,
                                   ref_cell=f"{profile}/parametric"))  # fmt: skip
+        for label, prof, windows in NS3_EXTRA_PROFILES:
+            cells.append(Cell(f"{label}/ns3", sc, prof, overrides=_ns3_overrides(prof),
+                              ref_cell=f"{windows}/parametric"))  # fmt: skip
         out.append(Experiment(f"ns3_{sc}", f"{sc}: parametric channel against ns-3",
                               tuple(cells)))  # fmt: skip
     return out
