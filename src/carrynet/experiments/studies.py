@@ -160,8 +160,10 @@ def _ns3_overrides(ns3_profile_name: str | None) -> tuple[tuple[str, object], ..
     if ns3_profile_name is None:
         return ov
     radio = NS3_PROFILE_SETTINGS.get(ns3_profile_name, {})
-    return ov + (("network.simulator", "ns3"),) + tuple(
-        (f"network.ns3.{k}", v) for k, v in radio.items()
+    return (
+        ov
+        + (("network.simulator", "ns3"),)
+        + tuple((f"network.ns3.{k}", v) for k, v in radio.items())
     )
 
 

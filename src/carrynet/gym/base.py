@@ -66,6 +66,8 @@ class CarrynetEnv(gymnasium.Env):
     def close(self) -> None:
         """Release the episode; :meth:`step` and :meth:`reset` raise afterwards."""
         self._closed = True
+        if self.run is not None:
+            self.run.close()
         self.run = None
         self._ended = True
         super().close()
@@ -80,6 +82,9 @@ class CarrynetEnv(gymnasium.Env):
         super().reset(seed=seed)
         run_seed = seed if seed is not None else int(self.np_random.integers(0, MAX_SEED))
         self.run_seed = int(run_seed)
+        if self.run is not None:
+            self.run.close()  # ns-3: one episode per process at a time
+            self.run = None
         self.run = EpisodeRun(self._cfg.replace(seed=self.run_seed), comm_only=self._comm_only,
                               plants=self._plants, reference=self._reference)  # fmt: skip
         self._ended = False

@@ -4,6 +4,13 @@ to a tick or to a time and paused there. With the plant the closed loop is compi
 (:class:`carrynet.closedloop.CompiledClosedLoop`) when every part has a compiled form, else
 (or with ``reference``) the plain :class:`carrynet.cosim.ClosedLoop`; both give the same
 numbers.
+
+Over ns-3 (``network.simulator = "ns3"``, docs/ns3.md) the loop is
+:class:`carrynet.net.ns3.loop.Ns3Loop`, the reference loop with ns-3 as its channel (robots at
+their start positions for communication only; with the plant, the plain closed loop moves
+them): the same numbers as ``carrynet run`` over ns-3. ns-3 runs one episode per process at a
+time, so an episode holds it until :meth:`EpisodeRun.close` (the environments call it on
+``reset`` and ``close``).
 """
 
 from __future__ import annotations
@@ -11,7 +18,7 @@ from __future__ import annotations
 from carrynet import closedloop
 from carrynet.closedloop import CompiledClosedLoop
 from carrynet.config import RunConfig
-from carrynet.cosim import ClosedLoop, CoSimResult, Plants, PlantView
+from carrynet.cosim import ClosedLoop, CoSimResult, Plants, PlantView, start_positions_m
 from carrynet.net.episode import prepare
 from carrynet.net.packets import PacketLog
 from carrynet.net.reference import ReferenceLoop
@@ -30,11 +37,15 @@ class EpisodeRun:
         self.ep = prepare(cfg)
         self.closed: ClosedLoop | CompiledClosedLoop | None = None
         self.result: CoSimResult | None = None
+        ns3 = cfg.network.simulator == "ns3"
         if comm_only:
-            self.loop = ReferenceLoop(self.ep)
+            self.loop = _ns3_loop(self.ep) if ns3 else ReferenceLoop(self.ep)
             return
         plant = (plants or Plants(1)).get(cfg)
-        if not reference and closedloop.supported(self.ep, plant):
+        if ns3:
+            self.loop = _ns3_loop(self.ep)
+            self.closed = ClosedLoop(cfg, plant, self.loop)
+        elif not reference and closedloop.supported(self.ep, plant):
             self.closed = CompiledClosedLoop(cfg, plant, self.ep)
             self.loop = self.closed.loop
         else:
@@ -79,6 +90,19 @@ class EpisodeRun:
             self.result = self.closed.finish()
         return self.result.log
 
+    def close(self) -> None:
+        """Free what the episode holds (ns-3's simulation); idempotent."""
+        close = getattr(self.loop, "close", None)
+        if close is not None:
+            close()
+
     def samples(self, start: int) -> list[tuple[float, float, float]]:
         """``(time_s, J_imb, V)`` of the plant's trace samples from number ``start`` on."""
         return [] if self.closed is None else self.closed.samples[start:]
+
+
+def _ns3_loop(ep) -> ReferenceLoop:
+    """The episode's loop over ns-3, the robots at their start positions."""
+    from carrynet.net.ns3.loop import Ns3Loop  # ns-3 loads only when asked for
+
+    return Ns3Loop(ep, start_positions_m(ep.cfg))

@@ -127,7 +127,9 @@ def resolve_config(scenario: str, *, profile: str | None, n_robots: int | None,
         extra["mission.n_segments"] = int(k)
     if sampling_policy is not None:
         extra["sampling.policy"] = sampling_policy
-    return cfg.with_overrides(extra)
+    cfg = cfg.with_overrides(extra)
+    cfg.check_network()  # the simulator, its profile and MAC, ns-3 installed: before any work
+    return cfg
 
 
 @dataclass(frozen=True)

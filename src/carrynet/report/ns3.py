@@ -17,10 +17,14 @@ import math
 import numpy as np
 import pandas as pd
 
+from carrynet.report.ns3_receivers import independence_findings, independence_table
 from carrynet.store.reader import StoreReader, config_get
 
 SCENARIOS = ("S0", "S1", "S2", "Baseline")
 PROFILES = ("nominal", "harsh")
+#: The comparisons: the ns-3 cell ``<label>/ns3`` against the parametric ``<ref>/parametric``
+#: (``edge-ns3`` shares nominal's windows; carrynet.experiments.studies.NS3_EXTRA_PROFILES).
+COMPARISONS = (("nominal", "nominal"), ("harsh", "harsh"), ("edge", "nominal"))
 LOSS_TOL = 0.02
 MEAN_DELAY_RTOL = 0.10
 #: Packet status codes of the stored packet logs (``carrynet.net.packets``).
@@ -92,11 +96,14 @@ def joint_loss_share(store: StoreReader, experiment: str, cell: str) -> tuple[fl
     return (joint / lost_pairs if lost_pairs else math.nan), lost_pairs
 
 
-def comparison(store: StoreReader, sc: str, profile: str) -> str | None:
-    """The finding of ``sc`` under ``profile``: ns-3 against the parametric model per phase."""
+def comparison(store: StoreReader, sc: str, profile: str, ref_profile: str | None = None
+               ) -> str | None:  # fmt: skip
+    """The finding of ``sc`` under ``profile``: ns-3 (cell ``<profile>/ns3``) against the
+    parametric model (``<ref_profile>/parametric``, default the same profile) per phase."""
     s = store.summary
     exp = f"ns3_{sc}"
-    ref, ns3 = f"{profile}/parametric", f"{profile}/ns3"
+    ref_profile = ref_profile or profile
+    ref, ns3 = f"{ref_profile}/parametric", f"{profile}/ns3"
     phases = phase_names(s, exp)
     if not phases or math.isnan(_mean(s, exp, ns3, f"loss_rate@{phases[0]}")):
         return None
@@ -113,8 +120,9 @@ def comparison(store: StoreReader, sc: str, profile: str) -> str | None:
         if not abs(rel) <= MEAN_DELAY_RTOL:
             what.append(f"mean delay {rel:+.0%}")
         (breaks if what else holds).append(f"{p} ({', '.join(what)})" if what else p)
+    against = "" if ref_profile == profile else f" ({ref_profile})"
     text = (
-        f"{sc}, {profile}, ns-3 against the parametric model ({'/'.join(phases)}): loss "
+        f"{sc}, {profile}, ns-3 against the parametric model{against} ({'/'.join(phases)}): loss "
         f"{_fmt(get[ns3]['loss_rate'])} against {_fmt(get[ref]['loss_rate'])}, mean delay "
         f"{_fmt(get[ns3]['mean_delay_s'], 1e3)} against {_fmt(get[ref]['mean_delay_s'], 1e3)} "
         f"ms, p95 {_fmt(get[ns3]['p95_delay_s'], 1e3)} against "
@@ -135,14 +143,17 @@ def comparison(store: StoreReader, sc: str, profile: str) -> str | None:
 
 
 def ns3_findings(store: StoreReader) -> list[tuple[str, str]]:
-    """``("ns3", sentence)`` for each scenario and profile of the study in the store."""
+    """``("ns3", sentence)`` for each scenario and comparison of the study in the store, then
+    one per ns-3 profile on the independence of receivers (:mod:`carrynet.report.ns3_receivers`)."""
     s = store.summary
     out = []
     for sc in SCENARIOS:
         if not (s["experiment"] == f"ns3_{sc}").any():
             continue
-        for profile in PROFILES:
-            text = comparison(store, sc, profile)
+        for profile, ref in COMPARISONS:
+            text = comparison(store, sc, profile, ref)
             if text:
                 out.append(("ns3", text))
+    if out:
+        out += independence_findings(independence_table(store))
     return out

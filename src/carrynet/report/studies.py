@@ -15,12 +15,15 @@ from typing import Any
 from carrynet.report import figures
 from carrynet.report.findings import findings
 from carrynet.report.layouts import ReportContext
+from carrynet.report.ns3_receivers import independence_blocks
 from carrynet.report.page import Items, Section
 
 STUDIES_ID = "studies"
 STUDIES_TITLE = "Studies beyond the paper"
 #: further blocks of the section (see the module docstring)
-STUDY_BLOCKS: list[Callable[[ReportContext], list[Any]]] = []
+STUDY_BLOCKS: list[Callable[[ReportContext], list[Any]]] = [
+    lambda ctx: independence_blocks(ctx.store),  # the ns-3 study's receivers table
+]
 
 
 def studies_section(ctx: ReportContext) -> Section | None:
