@@ -15,9 +15,9 @@ def test_the_ns3_study_pairs_each_scenario_and_profile_with_its_ns3_counterpart(
     assert not STUDIES["ns3"].plant
     for exp in exps:
         assert [c.name for c in exp.cells] == [
-            "nominal/parametric", "nominal/ns3", "harsh/parametric", "harsh/ns3",
+            "nominal/parametric", "nominal/ns3", "harsh/parametric", "harsh/ns3", "edge/ns3",
         ]  # fmt: skip
-        for cell in exp.cells:
+        for cell in exp.cells[:4]:  # edge/ns3: tests/test_ns3_validation.py
             cfg = cell.config(0)
             assert cfg.metrics.per_phase
             profile = cell.name.split("/")[0]

@@ -20,6 +20,7 @@ from carrynet.closedloop import CompiledClosedLoop
 from carrynet.config import RunConfig
 from carrynet.cosim import ClosedLoop, CoSimResult, Plants, PlantView, start_positions_m
 from carrynet.net.episode import prepare
+from carrynet.net.ns3.loop import Ns3Loop  # ns-3 itself loads on the first episode
 from carrynet.net.packets import PacketLog
 from carrynet.net.reference import ReferenceLoop
 
@@ -103,6 +104,4 @@ class EpisodeRun:
 
 def _ns3_loop(ep) -> ReferenceLoop:
     """The episode's loop over ns-3, the robots at their start positions."""
-    from carrynet.net.ns3.loop import Ns3Loop  # ns-3 loads only when asked for
-
     return Ns3Loop(ep, start_positions_m(ep.cfg))

@@ -12,6 +12,11 @@ reward of a step is minus its increment and the rewards of an episode sum to
 
 The scalar functions are the one specification: the single environment calls them as they
 are, the batched one compiled (``*_nb``), so both give the same numbers.
+
+Over a loop with per-receiver outcomes (ns-3: ``loop.rx_status``, docs/ns3.md, "Gym over
+ns-3") ``C_loss`` and ``C_delay`` are over (packet, follower) pairs, as the metrics define them
+for such logs: at ``t``, the pairs whose fate is known (arrived, or past the packet's deadline
+``d_max``), and every pair at the horizon, so that the rewards still sum to ``-J_combined``.
 """
 
 from __future__ import annotations
@@ -21,7 +26,7 @@ from numba import njit
 
 from carrynet.config import RunConfig
 from carrynet.net.mac.tdma import to_ns
-from carrynet.net.packets import DELIVERED, DROPPED
+from carrynet.net.packets import DELIVERED, DROPPED, SENDER
 
 #: Names of the parts of ``J``, in the order of :func:`objective`.
 PARTS = ("J_D", "J_rate", "C_loss", "C_delay")
@@ -129,6 +134,7 @@ class Ledger:
         self.gen_ns = np.zeros(capacity, np.int64)
         self.lost = np.zeros(capacity, np.int8)
         self.rows = self.points = 0  # packet rows and D_hat points read so far
+        self._rx_loop = None  # a loop with per-receiver outcomes (ns-3), once seen
 
     def update(self, loop, t_end_ns: int) -> None:
         """Read the packets and ``D_hat`` points ``loop`` added, and integrate to
@@ -144,6 +150,9 @@ class Ledger:
             self.gen_ns[self.rows] = t_ns
             self.lost[self.rows] = int(status != DELIVERED)
             self.rows += 1
+        if getattr(loop, "rx_status", None) is not None:
+            self._rx_loop = loop
+            self._receiver_counts(t_end_ns)
         dh_t, dh_v = loop.dhat_from(self.points)
         for t_s, v in zip(dh_t, dh_v, strict=True):
             width = overlap_s(self.last_d, t_s, w0, w1)
@@ -151,6 +160,28 @@ class Ledger:
             self.last_d, self.dhat_s = t_s, v
             self.points += 1
         self.integrate(t_end_ns * 1e-9)
+
+    def _known_pairs(self, t_ns: int, sel: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(status, delay_s)`` ``(P, N)`` of the packets read so far, and the mask of the
+        (packet, follower) pairs of the ``sel`` ``(P,)`` packets whose fate is known at
+        ``t_ns`` (arrived, or past the deadline; all at the horizon)."""
+        loop, n = self._rx_loop, self.rows
+        st, dl = loop.rx_status[:n], loop.rx_delay[:n]
+        pairs = (st != SENDER) & sel[:, None]
+        if t_ns < to_ns(self.cfg.horizon_s):
+            due = self.gen_ns[:n] + to_ns(self.cfg.channel.d_max_s) <= t_ns
+            pairs &= due[:, None] | np.isfinite(dl)
+        return st, dl, pairs
+
+    def _receiver_counts(self, t_ns: int) -> None:
+        """The loss and delay counts over the known (packet, follower) pairs of the window."""
+        _, _, _, _, _, w0, w1 = self.consts
+        g = self.gen_ns[: self.rows] * 1e-9
+        st, dl, pairs = self._known_pairs(t_ns, (g >= w0) & (g < w1))
+        got = pairs & np.isfinite(dl)
+        self.n_total = int(pairs.sum())
+        self.n_lost = int((pairs & (st != DELIVERED)).sum())
+        self.sum_delay_s, self.n_delay = float(dl[got].sum()), int(got.sum())
 
     def integrate(self, t_s: float) -> None:
         """Close the pieces of ``D_hat`` and ``T_s`` at ``t_s``."""
@@ -174,4 +205,9 @@ class Ledger:
         """Share lost among the packets whose deadline fell in ``(t - window, t]``: generated
         in ``[t - D_max - window, t - D_max)``, so every one's fate is known at ``t``."""
         hi = t_ns - to_ns(self.cfg.channel.d_max_s)
+        if self._rx_loop is not None:  # per (packet, follower) pair
+            g = self.gen_ns[: self.rows]
+            st, _, pairs = self._known_pairs(t_ns, (g >= hi - window_ns) & (g < hi))
+            n = int(pairs.sum())
+            return int((pairs & (st != DELIVERED)).sum()) / n if n else 0.0
         return recent_loss(self.gen_ns, self.lost, self.rows, hi - window_ns, hi)
