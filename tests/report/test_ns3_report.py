@@ -64,7 +64,11 @@ def test_the_finding_states_each_phase_against_the_summary(tmp_path):
     # S0 at T_s = 60 ms, N = 4: D_q = (17/60) 17 ms / (43/60) = 6.72 ms in every phase
     assert "D_q alone is 6.72/6.72/6.72 ms" in text
     assert math.isclose(queue_delay_s(0.017, 0.06, "paper"), 0.017 * 17 / 43, rel_tol=1e-12)
-    assert ns3_findings(store) == [("ns3", text)]  # harsh has no cells here: one comparison
+    # harsh has no cells here: one comparison, then the receivers' finding (the stand-in's
+    # followers share one fate: phi = 1, tests/test_ns3_validation_report.py)
+    found = ns3_findings(store)
+    assert found[0] == ("ns3", text) and len(found) == 2
+    assert found[1][1].startswith("Independence of receivers under nominal-ns3 (S0): good phi 1")
     # the stand-in's logs have one fate per packet and no per-robot columns: nothing to count
     share, n = joint_loss_share(store, "ns3_S0", "nominal/ns3")
     assert n == 0 and math.isnan(share) and "every follower" not in text
