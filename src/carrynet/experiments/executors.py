@@ -3,7 +3,8 @@
 The unit of work is :func:`execute_run` ``(config dict, comm_only, out_dir, plugins) -> small
 record``:
 it runs one configuration, writes the run's files to the store itself (results stream to
-disk, nothing big travels back) and returns ``{run_id, status, error, wall_s}``. A run that
+disk, nothing big travels back) and returns ``{run_id, status, error, wall_s, index}``
+(``index``: the run's entry for the store's index, :mod:`carrynet.store.index`). A run that
 raises is recorded as failed with its error message; it never stops the others.
 
 Executors (``--executor``):
@@ -40,6 +41,7 @@ from carrynet.config import from_dict
 from carrynet.errors import ConfigError
 from carrynet.plugins import load_plugins
 from carrynet.store.files import json_clean
+from carrynet.store.index import index_entry
 from carrynet.store.layout import run_key
 from carrynet.store.series import series_of
 from carrynet.store.writer import StoreWriter
@@ -54,7 +56,8 @@ def execute_run(
     plugins: tuple[str, ...] = (),
     keep_trace: bool = True,
 ) -> dict[str, Any]:
-    """Run one configuration and store it; returns ``{run_id, status, error, wall_s}``.
+    """Run one configuration and store it; returns ``{run_id, status, error, wall_s, index}``
+    (``index``: :func:`carrynet.store.index.index_entry` of the record written).
 
     Every run stores its packet log and its binned series (:mod:`carrynet.store.series`);
     ``keep_trace`` adds the full trace.
@@ -90,12 +93,14 @@ def execute_run(
             traceback=traceback.format_exc(limit=20),
         )
     record["wall_s"] = time.time() - started
-    store.write_run(record, trace, packets, series)
+    stored = store.write_run(record, trace, packets, series)
     return {
         "run_id": run_id,
         "status": record["status"],
         "error": record["error"],
         "wall_s": record["wall_s"],
+        # what the study indexes and its row needs: no record is read back
+        "index": index_entry(store, stored),
     }
 
 

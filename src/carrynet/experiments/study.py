@@ -220,8 +220,10 @@ def run_study(
         rid: (unique[rid], comm_only, str(store.root), tuple(plugins), keep[rid]) for rid in todo
     }
     label = str((manifest_extra or {}).get("study", "runs")).replace(":", " ")
-    lost = _execute(tasks, pool or executor, jobs, progress, len(unique), label, n_reused)
+    done: dict[str, dict[str, Any]] = {}  # the workers' results, with their index entries
+    lost = _execute(tasks, pool or executor, jobs, progress, len(unique), label, n_reused, done)
     store.clean_temp()  # a worker killed while writing (Dask reran its task) left one
+    records.update((rid, row_record(r)) for rid, r in store.index_results(done).items())
     tables = None if todo or quarantine.moved or n_reused else unchanged_tables(store, old)
     if tables is None:
         runs = build_runs_table(store, rows, lost, records)
@@ -260,10 +262,12 @@ def _execute(
     n_unique: int,
     label: str = "runs",
     reused: int = 0,
+    done: dict[str, dict[str, Any]] | None = None,
 ) -> dict[str, str]:
     """Run ``tasks`` (run id -> :func:`execute_run` arguments) on the executor (an open one,
     left open, or the spec of one made and closed here); returns the error of each run that
-    left no record (its worker died or the store failed), by run id."""
+    left no record (its worker died or the store failed), by run id; ``done`` receives the
+    result of every other, by run id."""
     lost: dict[str, str] = {}
     run_ids = list(tasks)
     if progress is not None:
@@ -280,6 +284,8 @@ def _execute(
                         ok = False
                     else:
                         ok = res["status"] == "ok"
+                        if done is not None:
+                            done[run_ids[i]] = res
                     if progress is not None:
                         progress.advance(ok)
             finally:

@@ -22,6 +22,7 @@ from carrynet.store.files import (
     atomic_write_parquet,
     parquet_bytes,
 )
+from carrynet.store.index import RunIndex, index_entry, run_signatures
 from carrynet.store.integrity import (
     FILE_BYTES,
     FILE_SHA256,
@@ -51,7 +52,17 @@ def satisfies(record: dict[str, Any], *, retry_failed: bool, need_trace: bool) -
 
 
 class StoreWriter(Layout):
-    """A result directory opened for writing (see :mod:`carrynet.store.layout`)."""
+    """A result directory opened for writing (see :mod:`carrynet.store.layout`), with its
+    index of verified runs (:attr:`index`, :mod:`carrynet.store.index`), written with the
+    manifest."""
+
+    @property
+    def index(self) -> RunIndex:
+        """The store's :class:`~carrynet.store.index.RunIndex` (read at its first use)."""
+        idx = self.__dict__.get("_index")
+        if idx is None:
+            idx = self.__dict__["_index"] = RunIndex(self)
+        return idx
 
     def create(self) -> None:
         """Make the directories of the layout."""
@@ -96,10 +107,21 @@ class StoreWriter(Layout):
         quarantine: Quarantine | None = None,
         notify: Callable[[str], None] | None = None,
     ) -> dict[str, Any] | None:
-        """The run's record when it and its files verify (:meth:`check`, files hashed), else
-        None; with ``quarantine``, a run that does not verify is moved there, as
-        :meth:`is_done` says."""
+        """The run's record when it and its files verify, else None; with ``quarantine``, a
+        run that does not verify is moved there, as :meth:`is_done` says.
+
+        A run whose entry in :attr:`index` can be trusted (its files unchanged since they were
+        checked) gives that entry's record (:data:`carrynet.store.index.ENTRY_KEYS`, not the
+        whole record) without reading a file; any other is checked in full (:meth:`check`,
+        files hashed) once, and indexed."""
+        rec = self.index.lookup(run_id)
+        if rec is not None:
+            return rec
         chk = self.check(run_id)
+        if chk.ok:
+            self.index.add(run_id, index_entry(self, chk.record))
+        else:
+            self.index.drop(run_id)
         if chk.problems and quarantine is not None:
             quarantine.put_run(chk)
             rel = quarantine.dir.relative_to(self.root) if quarantine.dir else "quarantine"
@@ -149,14 +171,43 @@ class StoreWriter(Layout):
         hard-linked, or copied where links are not possible, the record last); returns
         whether it did (False when the run does not verify in ``source``, :func:`check_run`,
         or this store has a record of it)."""
-        found = check_run(source, run_id)
-        if not found.ok or self.record_path(run_id).exists():
+        if os.path.lexists(self.record_path(run_id)):
             return False
-        rec = found.record
+        rec = self._source(source).verified(run_id)  # by its index when it can be trusted
+        if rec is None:
+            return False
         for kind in rec.get("files", []):
             _link_or_copy(source.file_path(kind, run_id), self.file_path(kind, run_id))
         _link_or_copy(source.record_path(run_id), self.record_path(run_id))
+        self.index.add(run_id, index_entry(self, rec))  # the files just taken, verified
         return True
+
+    def _source(self, source: Layout) -> StoreWriter:
+        """``source`` as a StoreWriter whose index is read once (never written here)."""
+        if isinstance(source, StoreWriter):
+            return source
+        cache = self.__dict__.setdefault("_sources", {})
+        if source.root not in cache:
+            cache[source.root] = StoreWriter(source.root)
+        return cache[source.root]
+
+    def index_results(self, results: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+        """Index the runs just written by :func:`~carrynet.experiments.executors.execute_run`
+        (``results``: its returns by run id, each with the ``index`` entry it made after
+        writing); returns their entry records by run id (a result without an entry, such
+        as a worker's of an older carrynet, is checked in full)."""
+        out = {}
+        for rid, res in results.items():
+            entry = res.get("index") if isinstance(res, dict) else None
+            if entry is not None and entry.get("sig") == _sigs_now(self, entry):
+                self.index.add(rid, entry)
+                out[rid] = entry["rec"]
+            else:
+                self.index.drop(rid)
+                rec = self.verified(rid)
+                if rec is not None:
+                    out[rid] = rec
+        return out
 
     def write_tables(self, runs: pd.DataFrame, summary: pd.DataFrame) -> dict[str, str]:
         """Write ``runs.parquet`` and ``summary.parquet`` (:mod:`carrynet.store.tables`);
@@ -167,8 +218,15 @@ class StoreWriter(Layout):
         }
 
     def write_manifest(self, manifest: dict[str, Any]) -> None:
-        """Write ``manifest.json`` (non-finite numbers become null)."""
+        """Write ``manifest.json`` (non-finite numbers become null), after the index of the
+        runs checked or written since the last time (:meth:`RunIndex.flush`)."""
+        self.index.flush()
         atomic_write_json(self.manifest_path, manifest)
+
+
+def _sigs_now(layout: Layout, entry: dict[str, Any]) -> Any:
+    rec = entry.get("rec") or {}
+    return run_signatures(layout, str(rec.get("run_id")), list(rec.get("files") or []))
 
 
 def _stderr(msg: str) -> None:
