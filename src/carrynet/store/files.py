@@ -44,8 +44,20 @@ def canonical_json(obj: Any) -> str:
     )
 
 
+_PLAIN = (str, int, bool, type(None))
+
+
 def json_clean(v: Any) -> Any:
     """Plain JSON values: numpy -> Python, non-finite floats -> None, tuples -> lists."""
+    t = type(v)  # the plain kinds first (exact types: numpy's float64 is a float subclass)
+    if t in _PLAIN:
+        return v
+    if t is float:
+        return v if math.isfinite(v) else None
+    if t is dict:
+        return {(k if type(k) is str else str(k)): json_clean(x) for k, x in v.items()}
+    if t is list:
+        return [json_clean(x) for x in v]
     if hasattr(v, "item") and not isinstance(v, (list, dict, str)):
         v = v.item() if getattr(v, "ndim", 0) == 0 else v.tolist()
     if isinstance(v, float) and not math.isfinite(v):
@@ -108,16 +120,17 @@ def atomic_write_text(path: str | Path, text: str, *, durable: bool = True) -> N
 
 
 def atomic_write_json(
-    path: str | Path, obj: Any, *, durable: bool = True, clean: bool = True
+    path: str | Path, obj: Any, *, durable: bool = True, clean: bool = True, indent: bool = True
 ) -> None:
     """:func:`atomic_write` of ``obj`` as indented JSON (:func:`json_clean` first: NaN -> null;
-    ``clean=False``: ``obj`` is clean already)."""
-    atomic_write_text(
-        path,
-        json.dumps(json_clean(obj) if clean else obj, indent=1, sort_keys=False, allow_nan=False)
-        + "\n",
-        durable=durable,
-    )
+    ``clean=False``: ``obj`` is clean already; ``indent=False``: on one line, which the C
+    encoder writes several times faster, for the run records)."""
+    obj = json_clean(obj) if clean else obj
+    if indent:
+        text = json.dumps(obj, indent=1, sort_keys=False, allow_nan=False)
+    else:
+        text = json.dumps(obj, separators=(",", ":"), sort_keys=False, allow_nan=False)
+    atomic_write_text(path, text + "\n", durable=durable)
 
 
 def _arrow_table(df: pd.DataFrame) -> Any:
@@ -129,16 +142,26 @@ def _arrow_table(df: pd.DataFrame) -> Any:
     import pyarrow as pa
 
     cols = {}
-    for c in df.columns:
-        s = df[c]
-        if isinstance(s.dtype, pd.CategoricalDtype):
-            cats = pa.array([str(x) for x in s.cat.categories], type=pa.string())
-            cols[str(c)] = pa.DictionaryArray.from_arrays(pa.array(s.cat.codes.to_numpy()), cats)
-        elif s.dtype.kind in "fiub":
-            cols[str(c)] = pa.array(s.to_numpy())
+    for i, (c, dtype) in enumerate(df.dtypes.items()):
+        values = _column_values(df, i)  # the column's array, without a Series per column
+        if isinstance(dtype, pd.CategoricalDtype):
+            cats = pa.array([str(x) for x in values.categories], type=pa.string())
+            cols[str(c)] = pa.DictionaryArray.from_arrays(pa.array(values.codes), cats)
+        elif dtype.kind in "fiub":
+            cols[str(c)] = pa.array(values)
         else:
             return None
     return pa.table(cols)
+
+
+def _column_values(df: pd.DataFrame, i: int) -> Any:
+    """The ``i``-th column's values (a numpy array, or a Categorical) as the frame holds
+    them: pandas' own block accessor where it has one (a plain ``df[c]`` builds a Series,
+    most of a small frame's conversion), else the column's ``.array``."""
+    get = getattr(df, "_get_column_array", None)
+    if get is not None:
+        return get(i)
+    return df.iloc[:, i].array  # pragma: no cover - a pandas without the accessor
 
 
 def parquet_bytes(df: pd.DataFrame, *, floats_split: bool = False) -> bytes:
@@ -146,10 +169,10 @@ def parquet_bytes(df: pd.DataFrame, *, floats_split: bool = False) -> bytes:
     encoding and with byte-stream-split encoding, which lets zstd compress float series about
     three times better (the per-run traces, series and packet logs)."""
     kw: dict[str, Any] = {}
-    if floats_split:
-        floats = [str(c) for c in df.columns if df[c].dtype.kind == "f"]
+    if floats_split:  # a run's own file: read whole, never filtered (no statistics)
+        floats = [str(c) for c, t in df.dtypes.items() if t.kind == "f"]
         kw = {"use_dictionary": [str(c) for c in df.columns if c not in floats],
-              "use_byte_stream_split": floats or False}  # fmt: skip
+              "use_byte_stream_split": floats or False, "write_statistics": False}  # fmt: skip
     buf = io.BytesIO()
     table = _arrow_table(df) if floats_split else None
     if table is None:

@@ -163,7 +163,7 @@ class StoreWriter(Layout):
         )
         # not fsynced: a record or file that a power loss tore does not verify, and the run
         # is redone (the fsyncs were most of a short run's cost)
-        atomic_write_json(self.record_path(run_id), rec, durable=False, clean=False)
+        atomic_write_json(self.record_path(run_id), rec, durable=False, clean=False, indent=False)
         return rec
 
     def adopt_run(self, source: Layout, run_id: str) -> bool:
