@@ -85,3 +85,11 @@ def test_paired_bootstrap_is_reproducible_and_brackets_the_point():
     assert lo < point < hi
     one = paired_bootstrap({0: 1.0}, {0: 2.0}, lambda x, y: x / y)
     assert one[0] == 0.5 and math.isnan(one[1]) and math.isnan(one[2])
+
+
+def test_t_quantile_is_scipy_stats_bit_for_bit():
+    from scipy.stats import t
+
+    for df in [*range(1, 200), 999, 10_000]:
+        for p in (0.975, 0.995, 0.9):
+            assert t_quantile(p, df) == float(t.ppf(p, df))

@@ -227,7 +227,9 @@ def run_study(
     tables = None if todo or quarantine.moved or n_reused else unchanged_tables(store, old)
     if tables is None:
         runs = build_runs_table(store, rows, lost, records)
-        summary = build_summary_table(runs, experiments)
+        base = None if mixed or n_reused else store.previous_summary(old, bound["plan_sha256"])
+        summary = build_summary_table(runs, experiments, previous=base,
+                                      changed={*todo, *store.rechecked})  # fmt: skip
         tables_sha256 = store.write_tables(runs, summary)
     else:  # nothing ran and nothing changed: the tables written last time stand
         runs, summary, tables_sha256 = tables

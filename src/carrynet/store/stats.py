@@ -6,6 +6,7 @@ the paired bootstrap of a ratio of means. See docs/experiments.md for how the su
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -24,9 +25,15 @@ def _student_t():
     return t
 
 
+@functools.lru_cache(maxsize=4096)
 def t_quantile(p: float, df: float) -> float:
-    """Student-t quantile ``t_{p, df}`` (``p`` in (0, 1), ``df > 0``)."""
-    return float(_student_t().ppf(p, df))
+    """Student-t quantile ``t_{p, df}`` (``p`` in (0, 1), ``df > 0``): what
+    ``scipy.stats.t.ppf(p, df)`` gives, bit for bit (its ``_ppf`` is this
+    ``scipy.special.stdtrit``, times scale 1 plus loc 0), without importing scipy.stats;
+    remembered, as a summary asks for a few (p, df) many times."""
+    from scipy.special import stdtrit
+
+    return float(stdtrit(df, p))
 
 
 @dataclass(frozen=True)

@@ -10,9 +10,10 @@ nested dict, flattened whatever its sections are called.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Collection, Iterable, Sequence
 from typing import Any, Protocol
 
+import numpy as np
 import pandas as pd
 
 from carrynet.store.integrity import check_run
@@ -190,7 +191,10 @@ def metric_columns(runs: pd.DataFrame) -> list[str]:
 
 
 def _finite(s: pd.Series) -> dict[int, float]:
-    return {int(k): float(v) for k, v in s.items() if pd.notna(v) and math.isfinite(float(v))}
+    """``{seed: value}`` of the finite values of ``s`` (indexed by seed)."""
+    v = s.to_numpy(dtype=float, na_value=np.nan)
+    keep = np.isfinite(v)
+    return dict(zip(s.index.to_numpy()[keep].tolist(), v[keep].tolist(), strict=True))
 
 
 _NO_DIFF = {"diff_n": 0, "diff_mean": math.nan, "diff_ci95_lo": math.nan, "diff_ci95_hi": math.nan}
@@ -234,28 +238,81 @@ def _cell_rows(
     return out
 
 
-def build_summary_table(runs: pd.DataFrame, experiments: Iterable[ExperimentLike]) -> pd.DataFrame:
+def build_summary_table(
+    runs: pd.DataFrame,
+    experiments: Iterable[ExperimentLike],
+    *,
+    previous: pd.DataFrame | None = None,
+    changed: Collection[str] = (),
+) -> pd.DataFrame:
     """``summary.parquet`` (tidy): per (experiment, cell, metric) over the ok runs: ``n``,
     ``mean``, ``std`` (ddof = 1), 95 % t interval ``ci95_lo..ci95_hi``, and the paired
     difference by seed against ``ref_cell`` (``diff_*``), all in the metric's unit. Cells come
-    in the order of ``experiments``; a cell without rows in ``runs`` is left out."""
+    in the order of ``experiments``; a cell without rows in ``runs`` is left out.
+
+    Updated, not rebuilt: ``previous`` is the summary of the same plan over the same records
+    but those of the run ids in ``changed`` (run again, or set aside, since): a cell none of
+    whose runs nor its reference cell's is in ``changed``, and whose rows in ``previous``
+    are for the same metrics in the same order, takes those rows as they are (the same
+    numbers: the same runs); every other cell is computed."""
     cols = list(SUMMARY_COLUMNS)
     if runs.empty:
         return pd.DataFrame(columns=cols)
     metrics = metric_columns(runs)
     ok = runs[runs["status"] == "ok"]
+    kept = _previous_rows(previous, metrics)
+    changed = set(changed)
+    touched = (
+        set(map(tuple, runs.loc[runs["run_id"].isin(changed), ["experiment", "cell"]].to_numpy()))
+        if changed
+        else set()
+    )
+    by_exp = dict(tuple(runs.groupby("experiment", sort=False)))
     out: list[dict[str, Any]] = []
     for exp in experiments:
         er = ok[ok["experiment"] == exp.name]
         by_cell = {name: g.set_index("seed") for name, g in er.groupby("cell", sort=False)}
+        mine = by_exp.get(exp.name)
+        heads = mine.groupby("cell", sort=False).head(1) if mine is not None else None
+        firsts = {} if heads is None else dict(zip(heads["cell"], heads.index, strict=True))
         for cell in exp.cells:
-            first = runs[(runs["experiment"] == exp.name) & (runs["cell"] == cell.name)]
-            if first.empty:
+            if cell.name not in firsts:
+                continue
+            same = (exp.name, cell.name) not in touched and (
+                not cell.ref_cell or (exp.name, cell.ref_cell) not in touched
+            )
+            old = kept.get((exp.name, cell.name)) if same else None
+            if old is not None:
+                out += old
                 continue
             g = by_cell.get(cell.name)
             ref = by_cell.get(cell.ref_cell) if cell.ref_cell else None
-            out += _cell_rows(exp.name, cell, first.iloc[0], g, ref, metrics)
+            out += _cell_rows(exp.name, cell, runs.loc[firsts[cell.name]], g, ref, metrics)
     df = pd.DataFrame(out, columns=cols)
     for col in ("param", "ref_cell"):
         df[col] = df[col].astype("string")
     return df
+
+
+def _previous_rows(
+    previous: pd.DataFrame | None, metrics: list[str]
+) -> dict[tuple[str, str], list[dict[str, Any]]]:
+    """The rows of ``previous`` by (experiment, cell), as the dicts :func:`_cell_rows` makes
+    (missing values as None), for the cells whose metrics are ``metrics`` in that order."""
+    if previous is None or previous.empty or list(previous.columns) != list(SUMMARY_COLUMNS):
+        return {}
+    out: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for (exp, cell), g in previous.groupby(["experiment", "cell"], sort=False):
+        if g["metric"].tolist() != metrics:
+            continue
+        rows = g.astype(object).where(g.notna(), None).to_dict("records")
+        for row in rows:  # the numbers as _cell_rows gives them: nan, never None
+            for k in _FLOAT_COLUMNS:
+                if row[k] is None:
+                    row[k] = math.nan
+        out[(str(exp), str(cell))] = rows
+    return out
+
+
+_FLOAT_COLUMNS = ("param_value", "mean", "std", "ci95_lo", "ci95_hi", "diff_mean",
+                  "diff_ci95_lo", "diff_ci95_hi")  # fmt: skip

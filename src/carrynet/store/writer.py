@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import io
 import os
 import shutil
 import sys
@@ -32,6 +33,10 @@ from carrynet.store.integrity import (
     seal,
 )
 from carrynet.store.layout import RECORD_FORMAT, RUNS_TABLE, SUMMARY_TABLE, Layout
+from carrynet.store.safeio import UnsafeFile, read_bytes
+
+#: The largest summary table read back for an update (far above any real one).
+MAX_TABLE_BYTES = 1 << 30
 
 
 def compact_trace(trace: pd.DataFrame) -> pd.DataFrame:
@@ -55,6 +60,12 @@ class StoreWriter(Layout):
     """A result directory opened for writing (see :mod:`carrynet.store.layout`), with its
     index of verified runs (:attr:`index`, :mod:`carrynet.store.index`), written with the
     manifest."""
+
+    @property
+    def rechecked(self) -> set[str]:
+        """The run ids :meth:`verified` checked in full (not by the index) in this process:
+        what a summary update recomputes, besides the runs run again."""
+        return self.__dict__.setdefault("_rechecked", set())
 
     @property
     def index(self) -> RunIndex:
@@ -117,6 +128,7 @@ class StoreWriter(Layout):
         rec = self.index.lookup(run_id)
         if rec is not None:
             return rec
+        self.rechecked.add(run_id)
         chk = self.check(run_id)
         if chk.ok:
             self.index.add(run_id, index_entry(self, chk.record))
@@ -216,6 +228,29 @@ class StoreWriter(Layout):
             RUNS_TABLE: atomic_write_parquet(self.runs_path, runs),
             SUMMARY_TABLE: atomic_write_parquet(self.summary_path, summary),
         }
+
+    def previous_summary(self, old: dict[str, Any], plan_sha256: str) -> pd.DataFrame | None:
+        """``summary.parquet`` as the store's last complete session wrote it, the base of an
+        update (:func:`carrynet.store.tables.build_summary_table`): when that session's
+        manifest ``old`` is complete, for the same plan (``binding.plan_sha256``), and the
+        file still has the sha256 it recorded; else None (the summary is computed whole)."""
+        want = (old.get("tables") or {}) if isinstance(old, dict) else {}
+        bound = old.get("binding") if isinstance(old, dict) else None
+        if (
+            old.get("status") != "complete"
+            or not isinstance(bound, dict)
+            or bound.get("plan_sha256") != plan_sha256
+            or not isinstance(want, dict)
+            or not isinstance(want.get(SUMMARY_TABLE), str)
+        ):
+            return None
+        try:
+            data = read_bytes(self.summary_path, self.root, limit=MAX_TABLE_BYTES)
+        except (OSError, UnsafeFile):
+            return None
+        if hashlib.sha256(data).hexdigest() != want[SUMMARY_TABLE]:
+            return None
+        return pd.read_parquet(io.BytesIO(data))
 
     def write_manifest(self, manifest: dict[str, Any]) -> None:
         """Write ``manifest.json`` (non-finite numbers become null), after the index of the
