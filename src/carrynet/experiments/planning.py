@@ -13,7 +13,7 @@ from carrynet.errors import ConfigError
 from carrynet.experiments.definitions import Cell, Experiment
 from carrynet.net.episode import check_comm_only
 from carrynet.store.integrity import check_run
-from carrynet.store.layout import Layout, run_key
+from carrynet.store.layout import Layout, run_key, run_keys
 from carrynet.store.writer import satisfies
 
 
@@ -109,7 +109,15 @@ def _resolve_cell(
     first = cell.config(seeds[0], overrides)
     check_comm_only(first, comm_only)
     cfgs = seed_configs(cell, seeds, overrides, first)
-    return cfgs, [run_key(c, comm_only) for c in cfgs], first.channel.profile, first.n_robots
+    if (
+        len(cfgs) > 1
+        and all(c.keys() == cfgs[0].keys() for c in cfgs)
+        and all(c[k] is cfgs[0][k] for c in cfgs for k in c if k != "seed")
+    ):  # one configuration but the seed: encoded once (run_keys)
+        rids = run_keys(cfgs[0], [c["seed"] for c in cfgs], comm_only)
+    else:
+        rids = [run_key(c, comm_only) for c in cfgs]
+    return cfgs, rids, first.channel.profile, first.n_robots
 
 
 TRACE_POLICIES = ("all", "first", "none")

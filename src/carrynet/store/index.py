@@ -32,7 +32,7 @@ import time
 from typing import Any
 
 from carrynet.store.files import atomic_write_bytes
-from carrynet.store.layout import Layout
+from carrynet.store.layout import RUN_FILES, Layout
 from carrynet.store.safeio import UnsafeFile, read_bytes
 
 INDEX = "index.json"
@@ -67,13 +67,25 @@ def signature(path: os.PathLike | str) -> Sig | None:
 def run_signatures(layout: Layout, run_id: str, files: list[str]) -> list[Sig] | None:
     """The signatures of the run's record and of each of its ``files`` (in that order), or
     None when one is missing or not a regular file."""
+    dirs = _dirs(layout)
     sigs = []
-    for path in (layout.record_path(run_id), *(layout.file_path(k, run_id) for k in files)):
-        sig = signature(path)
+    for kind, ext in (("record", ".json"), *((k, ".parquet") for k in files)):
+        where = dirs.get(kind)
+        sig = None if where is None else signature(f"{where}{os.sep}{run_id}{ext}")
         if sig is None:
             return None
         sigs.append(sig)
     return sigs
+
+
+def _dirs(layout: Layout) -> dict[str, str]:
+    """The directory (a string: no path object per file) of each kind of a run's files."""
+    dirs = layout.__dict__.get("_index_dirs")
+    if dirs is None:
+        dirs = {"record": str(layout.runs_dir)}
+        dirs.update((k, str(layout.file_path(k, "x").parent)) for k in RUN_FILES)
+        layout.__dict__["_index_dirs"] = dirs
+    return dirs
 
 
 def entry_record(record: dict[str, Any]) -> dict[str, Any]:

@@ -22,6 +22,7 @@ carrynet version (docs/experiments.md, "The store").
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -50,6 +51,33 @@ def run_key(config: dict[str, Any], comm_only: bool, version: str = __version__)
         "carrynet_version": version,
     }
     return hashlib.sha256(canonical_json(payload).encode()).hexdigest()[:16]
+
+
+#: What stands for the seed while the rest of a configuration is encoded once (a string no
+#: configuration holds: it has NUL characters).
+_SEED_MARK = "\x00carrynet-seed\x00"
+
+
+def run_keys(config: dict[str, Any], seeds: Iterable[int], comm_only: bool,
+             version: str = __version__) -> list[str]:  # fmt: skip
+    """``[run_key({**config, "seed": s}, comm_only) for s in seeds]``, equal key for key,
+    with the configuration encoded once: its canonical JSON with a mark for the seed, the
+    mark then replaced by each seed's JSON (an int's is its decimal digits)."""
+    seeds = list(seeds)
+    if any(type(s) is not int for s in seeds):  # bools, numpy ints: encoded one by one
+        return [run_key({**config, "seed": s}, comm_only, version) for s in seeds]
+    payload = {
+        "config": {**config, "seed": _SEED_MARK},
+        "seed": _SEED_MARK,
+        "comm_only": bool(comm_only),
+        "carrynet_version": version,
+    }
+    text = canonical_json(payload)
+    mark = canonical_json(_SEED_MARK)
+    if text.count(mark) != 2:  # the mark elsewhere too (never): encoded one by one
+        return [run_key({**config, "seed": s}, comm_only, version) for s in seeds]
+    head, mid, tail = text.split(mark)
+    return [hashlib.sha256(f"{head}{s}{mid}{s}{tail}".encode()).hexdigest()[:16] for s in seeds]
 
 
 class Layout:
