@@ -133,7 +133,7 @@ def atomic_write_json(
     atomic_write_text(path, text + "\n", durable=durable)
 
 
-def _arrow_table(df: pd.DataFrame) -> Any:
+def _arrow_table(df: pd.DataFrame, columns: list[Any] | None = None) -> Any:
     """``df`` (numeric and categorical columns, a plain index) as a pyarrow Table, column by
     column: what ``Table.from_pandas`` gives without its per-column inspection (most of a
     small frame's write), and without the pandas metadata (the frame reads back the same:
@@ -142,26 +142,32 @@ def _arrow_table(df: pd.DataFrame) -> Any:
     import pyarrow as pa
 
     cols = {}
-    for i, (c, dtype) in enumerate(df.dtypes.items()):
-        values = _column_values(df, i)  # the column's array, without a Series per column
+    for c, values in zip(_names(df), columns or _columns(df), strict=True):
+        dtype = values.dtype
         if isinstance(dtype, pd.CategoricalDtype):
             cats = pa.array([str(x) for x in values.categories], type=pa.string())
-            cols[str(c)] = pa.DictionaryArray.from_arrays(pa.array(values.codes), cats)
+            cols[c] = pa.DictionaryArray.from_arrays(pa.array(values.codes), cats)
         elif dtype.kind in "fiub":
-            cols[str(c)] = pa.array(values)
+            cols[c] = pa.array(values)
         else:
             return None
     return pa.table(cols)
 
 
-def _column_values(df: pd.DataFrame, i: int) -> Any:
-    """The ``i``-th column's values (a numpy array, or a Categorical) as the frame holds
-    them: pandas' own block accessor where it has one (a plain ``df[c]`` builds a Series,
-    most of a small frame's conversion), else the column's ``.array``."""
+def _names(df: pd.DataFrame) -> list[str]:
+    """The column names as strings (through an object array: iterating a string Index
+    of pandas 3 boxes each name through Arrow, a millisecond a frame)."""
+    return [str(c) for c in df.columns.to_numpy(dtype=object).tolist()]
+
+
+def _columns(df: pd.DataFrame) -> list[Any]:
+    """Each column's values (a numpy array, or a Categorical) as the frame holds them:
+    pandas' own block accessor where it has one (``df[c]`` and ``df.dtypes`` build Series,
+    most of a small frame's conversion), else each column's ``.array``."""
     get = getattr(df, "_get_column_array", None)
     if get is not None:
-        return get(i)
-    return df.iloc[:, i].array  # pragma: no cover - a pandas without the accessor
+        return [get(i) for i in range(df.shape[1])]
+    return [df.iloc[:, i].array for i in range(df.shape[1])]  # pragma: no cover
 
 
 def parquet_bytes(df: pd.DataFrame, *, floats_split: bool = False) -> bytes:
@@ -169,12 +175,14 @@ def parquet_bytes(df: pd.DataFrame, *, floats_split: bool = False) -> bytes:
     encoding and with byte-stream-split encoding, which lets zstd compress float series about
     three times better (the per-run traces, series and packet logs)."""
     kw: dict[str, Any] = {}
-    if floats_split:  # a run's own file: read whole, never filtered (no statistics)
-        floats = [str(c) for c, t in df.dtypes.items() if t.kind == "f"]
-        kw = {"use_dictionary": [str(c) for c in df.columns if c not in floats],
+    columns = _columns(df) if floats_split else None
+    if columns is not None:  # a run's own file: read whole, never filtered (no statistics)
+        names = _names(df)
+        floats = [c for c, v in zip(names, columns, strict=True) if v.dtype.kind == "f"]
+        kw = {"use_dictionary": [c for c in names if c not in floats],
               "use_byte_stream_split": floats or False, "write_statistics": False}  # fmt: skip
     buf = io.BytesIO()
-    table = _arrow_table(df) if floats_split else None
+    table = _arrow_table(df, columns) if columns is not None else None
     if table is None:
         df.to_parquet(buf, index=False, compression="zstd", **kw)
     else:
