@@ -12,6 +12,7 @@ from carrynet.config import MissionConfig, RunConfig
 from carrynet.errors import ConfigError
 from carrynet.experiments.definitions import Cell, Experiment
 from carrynet.net.episode import check_comm_only
+from carrynet.store.index import RunIndex
 from carrynet.store.integrity import check_run
 from carrynet.store.layout import Layout, run_key, run_keys
 from carrynet.store.writer import satisfies
@@ -210,25 +211,32 @@ def dry_run_summary(
     manifest_extra: dict[str, Any] | None,
     will_adopt: frozenset[str] = frozenset(),
 ) -> PlanSummary:
-    """What :func:`~carrynet.experiments.study.run_study` would do: the records checked
-    (their files by size, not hashed); a run of ``adopt_from`` (the main store) or among
+    """What :func:`~carrynet.experiments.study.run_study` would do: the runs found by the
+    store's index (:mod:`carrynet.store.index`), else their records checked (their files by
+    size, not hashed); a run of ``adopt_from`` (the main store) or among
     ``will_adopt`` (the main study's plan, run first) counts as reused."""
     unique: dict[str, dict[str, Any]] = {}
     for r in rows:
         unique.setdefault(r.run_id, r.config)
     done = reused = 0
     walls: list[float] = []
+    indexes = {id(s): RunIndex(s) for s in (store, adopt_from) if s is not None}  # read-only
     for rid, cfg in unique.items():
         need = keeps_trace(traces, cfg)
         if rid in will_adopt and not store.record_path(rid).exists():
             reused += 1
             continue
         for source in (store, adopt_from):
-            chk = check_run(source, rid, hash_files=False) if source is not None else None
-            if chk is not None and chk.ok:
-                if satisfies(chk.record, retry_failed=retry_failed, need_trace=need):
+            if source is None:
+                continue
+            rec = indexes[id(source)].lookup(rid)  # else the record read, files by size
+            if rec is None:
+                chk = check_run(source, rid, hash_files=False)
+                rec = chk.record if chk.ok else None
+            if rec is not None:
+                if satisfies(rec, retry_failed=retry_failed, need_trace=need):
                     done, reused = (done + 1, reused) if source is store else (done, reused + 1)
-                    walls.append(float(chk.record.get("wall_s") or 0.0))
+                    walls.append(float(rec.get("wall_s") or 0.0))
                 break
     todo_cfgs = list(unique.values())[:200]  # the model's mean over a sample
     modelled = sum(modelled_run_s(c, comm_only) for c in todo_cfgs) / max(len(todo_cfgs), 1)
