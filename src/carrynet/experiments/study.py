@@ -9,7 +9,8 @@ report: that reads the store afterwards (``carrynet.report.build.build_report``)
 Resume: a run whose record ``runs/<run_id>.json`` is complete and verifies (with its files,
 :mod:`carrynet.store.integrity`) is not run again, so rerunning an interrupted command finishes
 the rest; a run that does not verify is set aside in ``quarantine/`` and redone;
-``runs.parquet`` and ``summary.parquet`` are always rebuilt from the records. A store is bound
+each record is checked once and indexed (:mod:`carrynet.store.index`), and the summary is
+updated for the runs run again. A store is bound
 to what made it (the manifest's ``binding``): resuming it with another carrynet or MuJoCo
 version or other options is refused unless ``allow_mixed``.
 """

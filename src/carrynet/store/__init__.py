@@ -10,6 +10,8 @@ Modules, one concept each (the layout and columns are described in docs/experime
 - :mod:`.reader`: :class:`StoreReader`, the read-only view the report uses;
 - :mod:`.integrity`: the checksums of a run's record and files, when a run is finished, the
   quarantine of files that do not verify;
+- :mod:`.index`: ``index.json``, what a resume needs of each verified run without reading
+  it again;
 - :mod:`.verify`: ``carrynet verify``, the check of a whole store.
 
 The store sits between the simulation and the experiments: it imports neither

@@ -8,8 +8,9 @@ Layout of ``DIR``::
     traces/<run_id>.parquet   the run's full time series (every run, or seed 0 only: --traces)
     series/<run_id>.parquet   the run's time series binned to 0.1 s (every run)
     packets/<run_id>.parquet  the run's packet log
-    runs.parquet              one row per (experiment, cell, seed), rebuilt from runs/*.json
+    runs.parquet              one row per (experiment, cell, seed), from the verified records
     summary.parquet           tidy statistics per (experiment, cell, metric)
+    index.json                the index of the verified runs (:mod:`carrynet.store.index`)
     manifest.json             versions, command line, times, seeds, executor, experiments,
                               the binding (what made the store) and its sessions
     quarantine/<time>/...     files that did not verify, set aside (never deleted)

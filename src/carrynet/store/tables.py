@@ -1,5 +1,5 @@
-"""The study's two tables, rebuilt from the per-run records: ``runs.parquet`` (one row per
-(experiment, cell, seed)) and ``summary.parquet`` (tidy statistics per cell and metric, with
+"""The study's two tables, from the per-run records (or their index entries): ``runs.parquet``
+(one row per (experiment, cell, seed)) and ``summary.parquet`` (tidy statistics per cell and metric, with
 the paired difference against the cell's reference cell). Columns: docs/experiments.md.
 
 The builders know cells and runs only through the small protocols below (what the experiments
