@@ -1,6 +1,6 @@
 """The study's two tables, from the per-run records (or their index entries): ``runs.parquet``
-(one row per (experiment, cell, seed)) and ``summary.parquet`` (tidy statistics per cell and metric, with
-the paired difference against the cell's reference cell). Columns: docs/experiments.md.
+(one row per (experiment, cell, seed)) and ``summary.parquet`` (tidy statistics per cell and
+metric, with the paired difference against the cell's reference cell). Columns: docs/experiments.md.
 
 The builders know cells and runs only through the small protocols below (what the experiments
 module's ``Experiment``, ``Cell`` and ``PlannedRun`` provide), and the configuration only as a
