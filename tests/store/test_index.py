@@ -139,3 +139,32 @@ def test_an_adopted_run_is_indexed_in_the_new_store(store, tmp_path, monkeypatch
     assert other.adopt_run(store, "abc")
     assert other.index.lookup("abc") is not None
     assert not other.adopt_run(store, "abc")  # it has the record now: nothing read
+
+
+def _rewrite_index(path, edit) -> None:
+    """Edit the index's entries and give it a header that checks (an edit behind its
+    checksum)."""
+    import hashlib
+
+    head, _, body = path.read_bytes().partition(b"\n")
+    entries = json.loads(body)
+    edit(entries)
+    body = json.dumps(entries).encode()
+    head = dict(json.loads(head), sha256=hashlib.sha256(body).hexdigest())
+    path.write_bytes(json.dumps(head).encode() + b"\n" + body)
+
+
+def test_verify_finds_an_index_edited_behind_its_checksum(store):
+    from carrynet.store.verify import verify_store
+
+    assert verify_store(store.root).clean
+    path = store.root / INDEX
+    _rewrite_index(path, lambda e: e["abc"]["rec"]["summary"].update(m=0.9))
+    rep = verify_store(store.root)
+    assert [p.line(store.root) for p in rep.problems] == [
+        "index.json: 1 entries disagree with their verified records (first abc: edited "
+        "behind its checksum); delete it, the next study writes it again"
+    ]
+    path.write_bytes(path.read_bytes()[:-3])  # torn: its sha256 fails, a study ignores it
+    rep = verify_store(store.root)
+    assert rep.clean and any(n.startswith("index.json does not check") for n in rep.notes)

@@ -114,7 +114,8 @@ class RunIndex:
 
     def _load(self) -> dict[str, dict[str, Any]]:
         if self._entries is None:
-            self._entries, self._written_ns = _read(self.path)
+            entries, self._written_ns = read_index(self.path)
+            self._entries = entries or {}
         return self._entries
 
     def __len__(self) -> int:
@@ -167,13 +168,13 @@ class RunIndex:
         return True
 
 
-def _read(path: os.PathLike) -> tuple[dict[str, dict[str, Any]], int]:
-    """``(entries, written_ns)`` of the index file; ``({}, 0)`` when it is missing, not a
+def read_index(path: os.PathLike) -> tuple[dict[str, dict[str, Any]] | None, int]:
+    """``(entries, written_ns)`` of the index file; ``(None, 0)`` when it is missing, not a
     regular file, or does not check (its format, its sha256)."""
     try:
         data = read_bytes(path, limit=MAX_INDEX_BYTES)
     except (OSError, UnsafeFile):
-        return {}, 0
+        return None, 0
     head_bytes, _, body = data.partition(b"\n")
     try:
         head = json.loads(head_bytes)
@@ -183,10 +184,21 @@ def _read(path: os.PathLike) -> tuple[dict[str, dict[str, Any]], int]:
             and isinstance(head.get("written_ns"), int)
             and head.get("sha256") == hashlib.sha256(body).hexdigest()
         ):
-            return {}, 0
+            return None, 0
         entries = json.loads(body)
     except ValueError:
-        return {}, 0
+        return None, 0
     if not isinstance(entries, dict):
-        return {}, 0
+        return None, 0
     return entries, head["written_ns"]
+
+
+def index_disagreements(entries: dict[str, Any], records: dict[str, dict[str, Any]]) -> list[str]:
+    """The run ids whose entry does not hold what their verified record (``records``, by run
+    id) says (:func:`entry_record`): an index edited behind its checksum."""
+    return sorted(
+        rid
+        for rid, entry in entries.items()
+        if rid in records
+        and (not isinstance(entry, dict) or entry.get("rec") != entry_record(records[rid]))
+    )

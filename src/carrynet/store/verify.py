@@ -2,7 +2,8 @@
 
 Every record ``runs/*.json`` and the files it lists (:func:`carrynet.store.integrity.check_run`,
 sha256 included), the two tables (readable, the sha256 the manifest recorded when the study
-finished, every ok row backed by a verified record) and the manifest (present and readable).
+finished, every ok row backed by a verified record), the index (``index.json``: every entry
+what its verified record says) and the manifest (present and readable).
 With ``quarantine=True`` the runs and tables that fail are moved to ``quarantine/`` (the next
 ``carrynet reproduce`` redoes the runs and rebuilds the tables); nothing is ever deleted.
 """
@@ -17,6 +18,7 @@ import pyarrow.parquet as pq
 
 from carrynet.errors import ConfigError
 from carrynet.store.files import TMP_SUFFIX, read_json
+from carrynet.store.index import INDEX, index_disagreements, read_index
 from carrynet.store.integrity import Problem, Quarantine, RunCheck, check_run, sha256_file
 from carrynet.store.layout import MANIFEST, RUN_FILES, RUNS_TABLE, SUMMARY_TABLE, Layout
 from carrynet.store.manifest_shape import check_manifest
@@ -108,6 +110,32 @@ def _check_tables(layout: Layout, manifest: dict, records: dict[str, RunCheck], 
         rep.tables_ok.append(name)
 
 
+def _check_index(layout: Layout, records: dict[str, RunCheck], rep) -> None:
+    """``index.json`` (:mod:`carrynet.store.index`): a damaged one is a note (a study ignores
+    it and checks every run in full); an entry that disagrees with its verified record is a
+    problem (a study would take its row from it)."""
+    path = layout.root / INDEX
+    if not os.path.lexists(path):
+        return
+    entries, _ = read_index(path)
+    if entries is None:
+        rep.notes.append(
+            f"{INDEX} does not check (ignored: the next study checks every run in full "
+            "and writes it again)"
+        )
+        return
+    verified = {rid: chk.record for rid, chk in records.items() if chk.ok}
+    bad = index_disagreements(entries, verified)
+    if bad:
+        rep.problems.append(
+            Problem(
+                path,
+                f"{len(bad)} entries disagree with their verified records (first {bad[0]}: "
+                "edited behind its checksum); delete it, the next study writes it again",
+            )
+        )
+
+
 def _rows_backed(layout: Layout, path: Path, records: dict[str, RunCheck], rep) -> bool:
     """Every ok row of runs.parquet has a verified ok record."""
     runs = pq.read_table(path, columns=["run_id", "status"]).to_pandas()
@@ -162,6 +190,7 @@ def verify_store(root: str | Path, *, quarantine: bool = False) -> VerifyReport:
         if chk.ok:
             rep.n_files_ok += len(chk.record.get("files", []))
     _check_tables(layout, manifest, records, rep)
+    _check_index(layout, records, rep)
     _notes(layout, records, rep)
     for sub in sub_stores(layout.root):  # readings/<name>/ and any store inside this one
         rep.subs.append(verify_store(sub, quarantine=quarantine))
@@ -171,7 +200,7 @@ def verify_store(root: str | Path, *, quarantine: bool = False) -> VerifyReport:
             if chk.problems:
                 q.put_run(chk)
         for p in rep.problems:
-            if p.path.name in (RUNS_TABLE, SUMMARY_TABLE) and p.path.exists():
+            if p.path.name in (RUNS_TABLE, SUMMARY_TABLE, INDEX) and p.path.exists():
                 q.put(p.path, p.reason)
         rep.quarantined_to = q.dir
     return rep
