@@ -31,7 +31,7 @@ import stat
 import time
 from typing import Any
 
-from carrynet.store.files import atomic_write_bytes
+from carrynet.store.files import atomic_write
 from carrynet.store.layout import RUN_FILES, Layout
 from carrynet.store.safeio import UnsafeFile, read_bytes
 
@@ -163,7 +163,8 @@ class RunIndex:
         written_ns = time.time_ns()
         head = {"format": INDEX_FORMAT, "written_ns": written_ns,
                 "sha256": hashlib.sha256(body).hexdigest()}  # fmt: skip
-        atomic_write_bytes(self.path, json.dumps(head).encode() + b"\n" + body)
+        line = json.dumps(head).encode() + b"\n"
+        atomic_write(self.path, lambda fh: (fh.write(line), fh.write(body)))  # no joined copy
         self._dirty = False
         return True
 

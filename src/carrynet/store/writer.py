@@ -207,7 +207,7 @@ class StoreWriter(Layout):
         """Index the runs just written by :func:`~carrynet.experiments.executors.execute_run`
         (``results``: its returns by run id, each with the ``index`` entry it made after
         writing); returns their entry records by run id (a result without an entry, such
-        as a worker's of an older carrynet, is checked in full)."""
+        as a worker's of an older carrynet, is checked in full), and write the index."""
         out = {}
         for rid, res in results.items():
             entry = res.get("index") if isinstance(res, dict) else None
@@ -219,6 +219,7 @@ class StoreWriter(Layout):
                 rec = self.verified(rid)
                 if rec is not None:
                     out[rid] = rec
+        self.index.flush()  # now, before the tables are built: the two never held at once
         return out
 
     def write_tables(self, runs: pd.DataFrame, summary: pd.DataFrame) -> dict[str, str]:
