@@ -9,7 +9,8 @@ report: that reads the store afterwards (``carrynet.report.build.build_report``)
 Resume: a run whose record ``runs/<run_id>.json`` is complete and verifies (with its files,
 :mod:`carrynet.store.integrity`) is not run again, so rerunning an interrupted command finishes
 the rest; a run that does not verify is set aside in ``quarantine/`` and redone;
-``runs.parquet`` and ``summary.parquet`` are always rebuilt from the records. A store is bound
+each record is checked once and indexed (:mod:`carrynet.store.index`), and the summary is
+updated for the runs run again. A store is bound
 to what made it (the manifest's ``binding``): resuming it with another carrynet or MuJoCo
 version or other options is refused unless ``allow_mixed``.
 """
@@ -156,7 +157,8 @@ def run_study(
         wall0 = time.perf_counter()
         label = str(extra.get("study", "runs")).replace(":", " ")
         lost = _run_pending(store, pending, opts, pool, label)
-        runs, summary, tables_sha256 = _tables(store, experiments, rows, pending, lost, old)
+        runs, summary, tables_sha256 = _tables(store, experiments, rows, pending, lost, old,
+                                               mixed, bound["plan_sha256"])  # fmt: skip
         manifest = completed(manifest, time.perf_counter() - wall0, runs, tables_sha256)
         store.write_manifest(manifest)
     return StudyResult(store.root, runs, summary, manifest)
@@ -218,9 +220,11 @@ def _run_pending(
         rid: (pending.unique[rid], opts.comm_only, str(store.root), opts.plugins, pending.keep[rid])
         for rid in pending.todo
     }
+    done: dict[str, dict[str, Any]] = {}  # the workers' results, with their index entries
     lost = _execute(tasks, pool or opts.executor, opts.jobs, opts.progress, len(pending.unique),
-                    label, pending.n_reused)  # fmt: skip
+                    label, pending.n_reused, done)  # fmt: skip
     store.clean_temp()  # a worker killed while writing (Dask reran its task) left one
+    pending.records.update((rid, row_record(r)) for rid, r in store.index_results(done).items())
     return lost
 
 
@@ -231,15 +235,20 @@ def _tables(
     pending: _Pending,
     lost: dict[str, str],
     old: dict[str, Any],
+    mixed: bool,
+    plan_sha256: str,
 ) -> tuple[pd.DataFrame, pd.DataFrame, dict[str, str]]:
-    """``(runs, summary, sha256 by file)``: the tables built from the records and written;
-    those of the last session when nothing ran and nothing changed."""
+    """``(runs, summary, sha256 by file)``: the tables built from the records and written (the
+    summary updated for the runs run again or checked again, the last complete session's rows
+    kept for the others); those of the last session when nothing ran and nothing changed."""
     changed = pending.todo or pending.quarantine.moved or pending.n_reused
     tables = None if changed else unchanged_tables(store, old)
     if tables is not None:
         return tables
     runs = build_runs_table(store, rows, lost, pending.records)
-    summary = build_summary_table(runs, experiments)
+    base = None if mixed or pending.n_reused else store.previous_summary(old, plan_sha256)
+    summary = build_summary_table(runs, experiments, previous=base,
+                                  changed={*pending.todo, *store.rechecked})  # fmt: skip
     return runs, summary, store.write_tables(runs, summary)
 
 
@@ -251,10 +260,12 @@ def _execute(
     n_unique: int,
     label: str = "runs",
     reused: int = 0,
+    done: dict[str, dict[str, Any]] | None = None,
 ) -> dict[str, str]:
     """Run ``tasks`` (run id -> :func:`execute_run` arguments) on the executor (an open one,
     left open, or the spec of one made and closed here); returns the error of each run that
-    left no record (its worker died or the store failed), by run id."""
+    left no record (its worker died or the store failed), by run id; ``done`` receives the
+    result of every other, by run id."""
     lost: dict[str, str] = {}
     run_ids = list(tasks)
     if progress is not None:
@@ -271,6 +282,8 @@ def _execute(
                         ok = False
                     else:
                         ok = res["status"] == "ok"
+                        if done is not None:
+                            done[run_ids[i]] = res
                     if progress is not None:
                         progress.advance(ok)
             finally:
