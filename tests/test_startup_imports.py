@@ -1,6 +1,7 @@
 """``carrynet --help`` and ``--version`` import no numerical library (docs/experiments.md,
-"Startup"): every command module imports its heavy parts when it runs. Checked in a fresh
-interpreter, since this test process has imported everything already."""
+"Startup"): every command module imports its heavy parts when it runs; a comm-only run imports
+no numba (it runs the plain loop), pandas, scipy or MuJoCo, a plant run no pandas. Checked in
+a fresh interpreter, since this test process has imported everything already."""
 
 from __future__ import annotations
 
@@ -31,3 +32,47 @@ def test_help_and_version_import_no_numerical_library(args):
     status, heavy = json.loads(out.stdout.splitlines()[-1])
     assert status == 0, out.stdout
     assert heavy == [], f"carrynet {' '.join(args)} imported {heavy}"
+
+
+#: what a comm-only run in the plain loop needs none of (a plant run needs MuJoCo and numba)
+NOT_FOR_COMM_ONLY = (*HEAVY, "llvmlite", "carrynet.physics.plant", "carrynet.closedloop")
+
+
+@pytest.mark.parametrize(
+    "args",
+    [["run", "S0", "--comm-only"], ["run", "S2", "--comm-only", "--json", "-"],
+     ["run", "Baseline", "--comm-only", "--profile", "harsh"], ["config", "show", "S2"]],
+)  # fmt: skip
+def test_comm_only_run_imports_no_numba_pandas_or_mujoco(args):
+    code = _PROBE.format(args=args, heavy=NOT_FOR_COMM_ONLY)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    status, heavy = json.loads(out.stdout.splitlines()[-1])
+    assert status == 0, out.stdout
+    assert heavy == [], f"carrynet {' '.join(args)} imported {heavy}"
+
+
+def test_writing_a_trace_imports_pandas_and_a_plant_run_no_pandas(tmp_path):
+    # the parquet trace needs pandas (and pyarrow); a plant run needs MuJoCo and numba, not
+    # pandas or matplotlib
+    cases = [(["run", "S0", "--comm-only", "--trace", str(tmp_path / "t.parquet")],
+              ["pandas", "pyarrow"]),
+             (["run", "S0", "--set", "mission.n_segments=1"], ["mujoco", "numba"])]  # fmt: skip
+    for args, expected in cases:
+        code = _PROBE.format(args=args, heavy=("pandas", "pyarrow", "mujoco", "numba",
+                                               "matplotlib"))  # fmt: skip
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                             timeout=600)  # fmt: skip
+        assert out.returncode == 0, out.stderr
+        status, heavy = json.loads(out.stdout.splitlines()[-1])
+        assert status == 0 and sorted(heavy) == sorted(expected), (args, heavy)
+
+
+def test_import_carrynet_net_imports_no_numba():
+    code = (
+        "import sys, carrynet.net, carrynet.api; print(sorted(m for m in %r if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code % (NOT_FOR_COMM_ONLY,)], capture_output=True,
+                         text=True, timeout=120)  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"

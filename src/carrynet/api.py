@@ -11,29 +11,46 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
 from carrynet._version import __version__
 from carrynet.config import RunConfig
-from carrynet.cosim import Plants, cosimulate, summarize, trace_columns
+from carrynet.cosim import CoSimResult, Plants, cosimulate, summarize, trace_columns
 from carrynet.errors import ConfigError
 from carrynet.net.episode import check_comm_only
+from carrynet.net.network import simulate_network
 from carrynet.net.packets import PacketLog
 from carrynet.profiles import REPLACED as REPLACED_PROFILES
 from carrynet.scenarios import apply_run_options, scenario_config
 
+if TYPE_CHECKING:
+    import pandas as pd
+
 
 @dataclass
 class RunResult:
-    """One run: its resolved configuration, summary metrics, packet log and trace."""
+    """One run: its resolved configuration, summary metrics, packet log and trace.
+
+    ``trace_columns``: the trace as columns ``{name: (T,) array}``; :attr:`trace` is the same
+    as a pandas DataFrame, made (and pandas imported) when first asked for."""
 
     config: RunConfig
     summary: dict[str, Any]
     log: PacketLog
-    trace: pd.DataFrame = field(repr=False)
+    trace_columns: dict[str, np.ndarray] = field(repr=False)
+    _trace: pd.DataFrame | None = field(default=None, init=False, repr=False, compare=False)
+
+    @property
+    def trace(self) -> pd.DataFrame:
+        """The time series, one row per ``sim.trace_dt_s`` (see
+        :func:`carrynet.cosim.trace_columns`)."""
+        if self._trace is None:
+            import pandas as pd
+
+            self._trace = pd.DataFrame(self.trace_columns)
+        return self._trace
 
     @property
     def packets(self) -> pd.DataFrame:
@@ -44,6 +61,8 @@ class RunResult:
     @property
     def summary_frame(self) -> pd.DataFrame:
         """The summary as a one-row DataFrame (lists stay as list cells)."""
+        import pandas as pd
+
         return pd.DataFrame([self.summary])
 
 
@@ -63,17 +82,23 @@ def check_call(what: str, overrides: Any = None, comm_only: Any = False) -> None
 
 
 def run_config(
-    cfg: RunConfig, *, comm_only: bool = False, plants: Plants | None = None
-) -> RunResult:
+    cfg: RunConfig, *, comm_only: bool = False, plants: Plants | None = None,
+    one_shot: bool = False,
+) -> RunResult:  # fmt: skip
     """Run one fully resolved configuration. ``plants`` keeps compiled plants for reuse
     across calls (hold one :class:`~carrynet.cosim.Plants` per worker); without it each call
-    compiles its own."""
+    compiles its own. ``one_shot``: this process runs this one run and exits (``carrynet
+    run``): a short comm-only episode may then run in the plain loop rather than start numba
+    (:func:`carrynet.net.network.run_open_loop`; the same numbers either way)."""
     check_call("carrynet.run_config", None, comm_only)
     if not isinstance(cfg, RunConfig):
         raise ConfigError(f"carrynet.run_config: cfg must be a RunConfig, got {type(cfg).__name__}")
     check_comm_only(cfg, comm_only)
     wall0 = time.perf_counter()
-    res = cosimulate(cfg, comm_only=comm_only, plants=plants)
+    if one_shot and comm_only and cfg.network.simulator == "parametric":
+        res = CoSimResult(simulate_network(cfg, one_shot=True))  # = cosimulate's comm-only
+    else:
+        res = cosimulate(cfg, comm_only=comm_only, plants=plants)
     summary: dict[str, Any] = {
         "scenario": cfg.scenario,
         "profile": cfg.channel.profile,
@@ -87,9 +112,9 @@ def run_config(
     if provenance:  # a user's part: every result names it (and what it replaced)
         summary["plugin_parts"] = provenance
     summary.update(summarize(cfg, res))
-    trace = pd.DataFrame(trace_columns(cfg, res))
+    columns = trace_columns(cfg, res)
     summary["wall_s"] = time.perf_counter() - wall0
-    return RunResult(config=cfg, summary=summary, log=res.log, trace=trace)
+    return RunResult(config=cfg, summary=summary, log=res.log, trace_columns=columns)
 
 
 def late_warning(cfg: RunConfig, summary: dict[str, Any]) -> str | None:

@@ -23,12 +23,11 @@ holds (one per worker); nothing is cached in a module.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from numba import njit
 
-from carrynet import closedloop, mission
+from carrynet import mission
 from carrynet.config import RunConfig
 from carrynet.metrics import (
     comm_metrics,
@@ -43,21 +42,27 @@ from carrynet.metrics import (
     switch_times_s,
 )
 from carrynet.net.episode import prepare
+from carrynet.net.lazyjit import njit
 from carrynet.net.mac.tdma import to_ns
 from carrynet.net.network import run_open_loop, simulate_network
 from carrynet.net.ns3.loop import Ns3Loop
 from carrynet.net.packets import DELIVERED, DROPPED, PacketLog
 from carrynet.net.reference import ReferenceLoop
 from carrynet.net.view import PlantView
-from carrynet.physics.model import geometry
-from carrynet.physics.plant import (
-    Plant,
-    PlantDiverged,
-    PlantTrace,
-    attachment_kinematics,
-    formation_error_m,
-    own_attachment,
-)
+
+# MuJoCo, the physics and the compiled closed loop are imported where a run uses the plant, so
+# that a comm-only run imports none of them (docs/experiments.md, "Startup")
+if TYPE_CHECKING:
+    from carrynet.physics.plant import Plant, PlantDiverged, PlantTrace
+
+
+def __getattr__(name: str) -> Any:
+    """``PlantDiverged`` (PEP 562), imported from the physics when first asked for."""
+    if name == "PlantDiverged":
+        from carrynet.physics.plant import PlantDiverged
+
+        return PlantDiverged
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def newest_generation_s(log: PacketLog, robot: int, t_s: np.ndarray) -> np.ndarray:
@@ -159,6 +164,8 @@ class Plants:
         if key not in self._plants:
             if len(self._plants) >= self.max_size:
                 self._plants.pop(next(iter(self._plants)))
+            from carrynet.physics.plant import Plant
+
             self._plants[key] = Plant(cfg)
         return self._plants[key]
 
@@ -188,6 +195,8 @@ def cosimulate(cfg: RunConfig, *, comm_only: bool = False, plants: Plants | None
     plant = (plants or Plants(1)).get(cfg)
     ep = prepare(cfg)
     if ep.reads_plant:
+        from carrynet import closedloop
+
         if not reference and closedloop.supported(ep, plant):
             log, trace, ages = closedloop.CompiledClosedLoop(cfg, plant, ep).finish()
             return CoSimResult(log, plant, trace, ages)
@@ -201,6 +210,8 @@ def cosimulate(cfg: RunConfig, *, comm_only: bool = False, plants: Plants | None
 def start_positions_m(cfg: RunConfig) -> np.ndarray:
     """``(N, 2)`` robot positions at the start (payload at the origin, yaw 0): where the
     robots of a comm-only run stay."""
+    from carrynet.physics.model import geometry
+
     return np.array(geometry(cfg.plant, cfg.n_robots).attach_b_m, dtype=np.float64)
 
 
@@ -300,6 +311,8 @@ class ClosedLoop:
         u, self.ages[k0:k1] = robot_commands(tail, cfg, t_win, self.newest)
         self.samples.append(_sample(self.plant, view, u[0]))
         self.view = None
+        from carrynet.physics.plant import PlantDiverged
+
         try:
             self.run.step(u)
         except PlantDiverged as exc:
@@ -345,6 +358,8 @@ class ClosedLoop:
 def _sample(plant: Plant, view: PlantView, u0: np.ndarray) -> tuple[float, float, float]:
     """``(time_s, J_imb, V)`` of the trace sample at ``view.time_s`` with the commands
     ``u0`` (N, 2) of the step that starts there (docs/model.md §6, Forces)."""
+    from carrynet.physics.plant import attachment_kinematics
+
     geo = plant.geometry
     q = np.concatenate((view.payload_pose, view.robot_pos_m.ravel()))
     v = np.concatenate((view.payload_vel, view.robot_vel_m_s.ravel()))
@@ -356,6 +371,8 @@ def _sample(plant: Plant, view: PlantView, u0: np.ndarray) -> tuple[float, float
 
 
 def _view(plant: Plant, run: Any, t_s: float, age_s: np.ndarray) -> PlantView:
+    from carrynet.physics.plant import formation_error_m
+
     q, v = run.qpos.copy(), run.qvel.copy()
     nr = plant.n_robots
     return PlantView(
@@ -404,6 +421,8 @@ def received_state_errors(res: CoSimResult) -> tuple[np.ndarray, np.ndarray]:
     packet robot ``i`` uses at each trace sample (the true state for the leader, age 0, and
     before a robot's first packet, infinite age). The payload state at that time is
     interpolated linearly between trace samples. Returns two ``(T, N, 2)`` arrays."""
+    from carrynet.physics.plant import own_attachment
+
     pt, plant = res.trace, res.plant
     age = res.age_steps[np.rint(pt.time_s / plant.timestep_s).astype(np.int64)]  # (T, N)
     t_gen = pt.time_s[:, None] - np.where(np.isfinite(age), age, 0.0)

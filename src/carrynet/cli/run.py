@@ -130,7 +130,7 @@ def run(
         check_output_file(packets, "--packets")
         spinner = err.status(f"running {scenario}", spinner="dots")
         with spinner if err.is_terminal else contextlib.nullcontext():
-            res = run_config(cfg, comm_only=comm_only)
+            res = run_config(cfg, comm_only=comm_only, one_shot=True)
     warning = late_warning(res.config, res.summary)
     if warning:  # a valid configuration whose every packet is late (docs/experiments.md)
         say(warning)

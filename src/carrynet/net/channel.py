@@ -13,8 +13,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
+from carrynet.net.lazyjit import njit
 from carrynet.profiles import Phase
 
 #: Queueing-delay laws: the paper's printed form and the textbook M/D/1 mean wait.

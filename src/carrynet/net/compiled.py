@@ -25,17 +25,9 @@ from collections.abc import Callable
 from typing import Any, NamedTuple, get_type_hints
 
 import numpy as np
-from llvmlite import ir
-from numba import carray, cfunc, float64, int64, njit, types
-from numba.extending import intrinsic
 
-from carrynet.net import partcache
+from carrynet.net import lazyjit, partcache
 
-_PTR = types.CPointer(float64)
-#: ``status = fn(args, consts, draws, state, out)``: every part's C signature.
-SIGNATURE = int64(_PTR, _PTR, _PTR, _PTR, _PTR)
-#: The numba type of a part function inside the kernel.
-PART_TYPE = types.FunctionType(SIGNATURE)
 #: Length of the ``args`` and ``out`` scratch arrays the kernel passes.
 N_ARGS = 10
 N_OUT = 4
@@ -80,6 +72,8 @@ def unpacker(nt: type) -> Callable[[np.ndarray], Any]:
     )
     namespace: dict[str, Any] = {"NT": nt, "int64": np.int64}
     exec(f"def unpack(a):\n    return NT({items})\n", namespace)  # noqa: S102 - generated
+    from numba import njit
+
     return njit(namespace["unpack"])
 
 
@@ -156,6 +150,7 @@ def wrapper_source(kind: str, consts_type: type, *, cache: bool = True) -> str:
 def _wrap(kind: str, fn: Callable, consts_type: type) -> Any:
     """The ``cfunc`` wrapper of ``fn``: from the disk cache when its code can be keyed
     (:func:`carrynet.net.partcache.load_wrapper`), else compiled in this process."""
+    lazyjit.register_typeof()  # before numba compiles code that may call lazy functions
     names = {"fn": fn, "NT": consts_type}
     cached = partcache.load_wrapper(kind, wrapper_source(kind, consts_type), names)
     if cached is not None:
@@ -188,9 +183,12 @@ def closed_sampling_cfunc(tick_fn: Callable, send_fn: Callable, consts_type: typ
     last_sent_s, state, c, view) -> bool`` (``view``: :mod:`carrynet.net.view`). The loop
     passes ``args = [t_s, dhat_s or last_sent_s, S, mode, V]`` (mode 0: tick, ``out[0] =
     period_s``; mode 1: send now?, returned as 1 or 0) and the view in the ``draws`` slot."""
+    from numba import carray, cfunc, int64
+
+    lazyjit.register_typeof()
     unpack, nc = unpacker(consts_type), _n_consts(consts_type)
 
-    @cfunc(SIGNATURE)
+    @cfunc(_numba_names()["SIGNATURE"])
     def wrapper(args, consts, view, state, out):  # pragma: no cover - compiled
         a = carray(args, N_ARGS)
         st = carray(state, int64(a[2]))
@@ -228,18 +226,42 @@ def python_form(fn: Callable) -> Callable:
     return getattr(fn, "py_func", fn)
 
 
-@intrinsic
-def call_part(typingctx, fn, a, b, c, d, e):
-    """``((int64 (*)(double*, double*, double*, double*, double*)) fn)(a, b, c, d, e)``: a
-    part's cfunc (:data:`SIGNATURE`) called by its address, every argument an integer
-    address (``arr.ctypes.data``). Code that calls parts this way takes their addresses as
-    plain int64 (cached on disk, cheap to pass at every call)."""
-    sig = types.int64(fn, a, b, c, d, e)
+@functools.cache
+def _numba_names() -> dict[str, Any]:
+    """The names of this module that are numba objects, made on first use (numba imported
+    then: :mod:`carrynet.net.lazyjit`): ``SIGNATURE`` (``status = fn(args, consts, draws,
+    state, out)``, every part's C signature), ``PART_TYPE`` (the numba type of a part function
+    inside the kernel) and ``call_part`` (below)."""
+    from llvmlite import ir
+    from numba import float64, int64, types
+    from numba.extending import intrinsic
 
-    def codegen(context, builder, signature, args):
-        dp = ir.DoubleType().as_pointer()
-        fnty = ir.FunctionType(ir.IntType(64), [dp] * 5)
-        f = builder.inttoptr(args[0], fnty.as_pointer())
-        return builder.call(f, [builder.inttoptr(v, dp) for v in args[1:]])
+    ptr = types.CPointer(float64)
+    signature = int64(ptr, ptr, ptr, ptr, ptr)
 
-    return sig, codegen
+    @intrinsic
+    def call_part(typingctx, fn, a, b, c, d, e):
+        """``((int64 (*)(double*, double*, double*, double*, double*)) fn)(a, b, c, d, e)``:
+        a part's cfunc (``SIGNATURE``) called by its address, every argument an integer
+        address (``arr.ctypes.data``). Code that calls parts this way takes their addresses
+        as plain int64 (cached on disk, cheap to pass at every call)."""
+        sig = types.int64(fn, a, b, c, d, e)
+
+        def codegen(context, builder, signature, args):
+            dp = ir.DoubleType().as_pointer()
+            fnty = ir.FunctionType(ir.IntType(64), [dp] * 5)
+            f = builder.inttoptr(args[0], fnty.as_pointer())
+            return builder.call(f, [builder.inttoptr(v, dp) for v in args[1:]])
+
+        return sig, codegen
+
+    return {"SIGNATURE": signature, "PART_TYPE": types.FunctionType(signature),
+            "call_part": call_part}  # fmt: skip
+
+
+def __getattr__(name: str) -> Any:
+    """``SIGNATURE``, ``PART_TYPE`` and ``call_part`` (PEP 562): numba objects, made when
+    first asked for, so that importing this module imports no numba."""
+    if name in ("SIGNATURE", "PART_TYPE", "call_part"):
+        return _numba_names()[name]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -31,10 +31,10 @@ from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
-from numba import njit
 
 from carrynet.config import RunConfig
 from carrynet.errors import ConfigError
+from carrynet.net.lazyjit import njit
 from carrynet.net.sampling import SamplingBase, register_sampling
 from carrynet.net.view import command_ages_nb, formation_errors_nb
 from carrynet.params import Params, param

@@ -20,11 +20,11 @@ from dataclasses import dataclass
 from typing import Any, ClassVar, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
-from numba import njit
 
 from carrynet.config import RunConfig
 from carrynet.errors import ConfigError
 from carrynet.net.compiled import NoConstants, python_form
+from carrynet.net.lazyjit import njit
 from carrynet.params import NoParams, Params, param
 from carrynet.parts import Part, registry
 from carrynet.rng import stream

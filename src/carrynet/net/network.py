@@ -2,16 +2,26 @@
 
 :func:`simulate_network` prepares the episode (:mod:`carrynet.net.episode`) and runs it in the
 compiled kernel (:mod:`carrynet.net.kernel`) when the registry records a compiled form for
-every part, otherwise in the plain reference loop (:mod:`carrynet.net.reference`).
+every part, otherwise in the plain reference loop (:mod:`carrynet.net.reference`), whose
+parts' helpers then run as plain Python too (:func:`carrynet.net.lazyjit.plain_calls`).
+
+One exception, for a command that runs one short episode and exits (``carrynet run
+--comm-only``, ``one_shot=True``): in a process that has not imported numba yet, an episode
+of at most :data:`PLAIN_MAX_EVENTS` events (its packet bound plus its controller ticks) runs in
+the plain loop, since numba's start alone (about 1.5 s) costs more than the whole plain
+episode. The two loops give the same packet log, bit for bit (tests/test_startup_loops.py
+checks it on every built-in scenario, profile and MAC, and on the examples' plugins).
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
 from carrynet.config import HANDOVER_MODES, RunConfig
 from carrynet.errors import SimulationError
-from carrynet.net import kernel
+from carrynet.net import lazyjit
 from carrynet.net.compiled import (
     NoConstants,
     leadership_cfunc,
@@ -26,6 +36,14 @@ from carrynet.net.mac.tdma import to_ns
 from carrynet.net.packets import PacketLog
 from carrynet.net.reference import run_reference
 
+#: The most events (packet bound + controller ticks) of an episode that a one-shot run in a
+#: process without numba runs in the plain loop. Measured on a 2-core machine (in-process
+#: timing of :func:`run_plain`, 2026): the plain loop costs 3.5-12.5 us an event
+#: (S0's 3,335 events 0.04 s, S1's 10,296 0.09 s), numba's import and first compiled call
+#: 1.1-1.5 s CPU. At 50,000 events the plain loop takes at most about 0.6 s: below the
+#: break-even (about 100,000 events) with room for a slower part.
+PLAIN_MAX_EVENTS = 50_000
+
 
 def _part_args(run: PartRun, wrap) -> tuple:
     """``(function pointer, packed constants, draws, state copy)`` of one part."""
@@ -35,6 +53,9 @@ def _part_args(run: PartRun, wrap) -> tuple:
 
 def run_compiled(ep: Episode) -> PacketLog:
     """One episode in the compiled kernel (every part of ``ep`` must have a compiled form)."""
+    from carrynet.net import kernel  # imports numba: only where the compiled loop runs
+
+    lazyjit.register_typeof()
     cfg = ep.cfg
     tick_s = ep.tick_s
     period0 = ep.initial_period_s
@@ -99,25 +120,63 @@ def run_compiled(ep: Episode) -> PacketLog:
     )
 
 
-def simulate_network(cfg: RunConfig, *, force_reference: bool = False) -> PacketLog:
+def simulate_network(
+    cfg: RunConfig, *, force_reference: bool = False, one_shot: bool = False
+) -> PacketLog:
     """Run the communication layer of ``cfg`` alone (no plant): the packet log. A policy
     that reads the plant needs the co-simulation (:mod:`carrynet.cosim`) instead, and so does
-    ns-3 (``network.simulator = "ns3"``: the robots' positions drive it)."""
+    ns-3 (``network.simulator = "ns3"``: the robots' positions drive it). ``one_shot``: see
+    :func:`run_open_loop`."""
     if cfg.network.simulator != "parametric":
         raise SimulationError(
             f"network.simulator={cfg.network.simulator!r} runs through carrynet.cosim.cosimulate "
             "(or carrynet.run), which gives it the robots' positions"
         )
-    return run_open_loop(prepare(cfg), force_reference=force_reference)
+    return run_open_loop(prepare(cfg), force_reference=force_reference, one_shot=one_shot)
 
 
-def run_open_loop(ep: Episode, *, force_reference: bool = False) -> PacketLog:
+def episode_events(ep: Episode) -> int:
+    """An upper bound of the events of ``ep`` that cost the plain loop: its packet bound
+    (``ep.capacity``) plus its controller ticks."""
+    tick_s = ep.tick_s
+    ticks = math.floor(ep.cfg.horizon_s / tick_s) + 1 if tick_s else 0
+    return ep.capacity + ticks
+
+
+def plain_is_cheaper(ep: Episode) -> bool:
+    """True when a one-shot run of ``ep`` costs less in the plain loop than numba's start:
+    numba not imported yet in this process and at most :data:`PLAIN_MAX_EVENTS` events."""
+    return not lazyjit.numba_loaded() and episode_events(ep) <= PLAIN_MAX_EVENTS
+
+
+def which_loop(ep: Episode, *, force_reference: bool = False, one_shot: bool = False) -> str:
+    """``"compiled"`` or ``"plain"``: the loop :func:`run_open_loop` runs ``ep`` in."""
+    if force_reference or not ep.compiled:
+        return "plain"
+    if one_shot and plain_is_cheaper(ep):
+        return "plain"
+    return "compiled"
+
+
+def run_plain(ep: Episode) -> PacketLog:
+    """One episode in the plain reference loop, every lazy ``@njit`` helper of the parts run
+    as plain Python (:func:`carrynet.net.lazyjit.plain_calls`): no numba needed."""
+    with lazyjit.plain_calls():
+        return run_reference(ep)
+
+
+def run_open_loop(
+    ep: Episode, *, force_reference: bool = False, one_shot: bool = False
+) -> PacketLog:
     """The packet log of a prepared episode whose parts do not read the plant: compiled when
-    every part has a compiled form (and not ``force_reference``), else the plain loop."""
+    every part has a compiled form (and not ``force_reference``), else the plain loop.
+    ``one_shot``: the caller runs this one episode and exits (``carrynet run``); then a short
+    episode runs in the plain loop if numba is not imported yet (:func:`plain_is_cheaper`).
+    Both loops give the same log."""
     if ep.reads_plant:
         raise SimulationError(
             f"{ep.sampling.part.label} reads the plant: run it with the plant (not comm-only)"
         )
-    if force_reference or not ep.compiled:
-        return run_reference(ep)
+    if which_loop(ep, force_reference=force_reference, one_shot=one_shot) == "plain":
+        return run_plain(ep)
     return run_compiled(ep)

@@ -16,11 +16,10 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-from numba import njit
-
 from carrynet.analysis import oracle_period_s, oracle_periods_s
 from carrynet.config import RunConfig
 from carrynet.errors import ConfigError
+from carrynet.net.lazyjit import njit
 from carrynet.net.sampling import SamplingBase, register_sampling
 from carrynet.params import Params
 

@@ -14,13 +14,14 @@ import os
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
-from typing import IO, Any
-
-import pandas as pd
+from typing import IO, TYPE_CHECKING, Any
 
 from carrynet import interrupts
 from carrynet.store.oserrors import with_path
 from carrynet.store.safeio import UnsafeFile, read_bytes
+
+if TYPE_CHECKING:  # pandas is imported where a frame is written: writing JSON needs none
+    import pandas as pd
 
 TMP_SUFFIX = ".tmp"
 _UMASK = os.umask(0)
@@ -126,6 +127,7 @@ def _arrow_table(df: pd.DataFrame) -> Any:
     small frame's write), and without the pandas metadata (the frame reads back the same:
     categorical columns are dictionary columns, the index is not stored). None when a column
     is of another kind."""
+    import pandas as pd
     import pyarrow as pa
 
     cols = {}

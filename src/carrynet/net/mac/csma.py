@@ -14,9 +14,9 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
 from carrynet.config import RunConfig
+from carrynet.net.lazyjit import njit
 from carrynet.net.mac.base import MacBase, packet_airtime_s, register_mac
 from carrynet.net.packets import DELIVERED, DROPPED, PacketLog, TxContext
 from carrynet.params import Params, param

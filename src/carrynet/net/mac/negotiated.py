@@ -29,10 +29,10 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
 from carrynet.config import RunConfig
 from carrynet.net.channel import QUEUE_MODELS, queue_delay_s_nb
+from carrynet.net.lazyjit import njit
 from carrynet.net.leadership import leader_schedule
 from carrynet.net.mac.base import MacBase, packet_airtime_s, register_mac
 from carrynet.net.mac.tdma import TdmaParams, clock_draws, has_clock, slot_send, to_ns

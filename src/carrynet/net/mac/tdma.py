@@ -22,10 +22,10 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
 from carrynet.config import RunConfig
 from carrynet.net.channel import QUEUE_MODELS, queue_delay_s_nb
+from carrynet.net.lazyjit import njit
 from carrynet.net.mac.base import MacBase, register_mac
 from carrynet.net.packets import DELIVERED, ERASED, TxContext
 from carrynet.params import Params, param
