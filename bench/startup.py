@@ -12,8 +12,11 @@ to it, which is what to compare between machines. Each process's CPU time (user 
 its threads included) is given beside its wall time: on a loaded machine it is the better
 estimate of the wall time the command takes on a quiet one.
 
-Targets on a quiet machine: ``--help`` <= 0.4 s, ``run S0 --comm-only`` <= 1.5 s,
-``run S2`` (plant, N = 4) <= 2.5 s (warm).
+Targets on a quiet machine (warm): ``--help`` <= 0.4 s, ``run S0 --comm-only`` <= 1.5 s,
+``run S2`` (plant, N = 4) <= 2.5 s; the last column compares the warm wall time, and (in
+brackets) the warm CPU time, with them. A comm-only ``run`` runs the plain loop when it is
+cheaper than numba's start (docs/experiments.md, "Startup and bookkeeping"), so its cold and
+warm processes compile nothing.
 """
 
 from __future__ import annotations
@@ -36,6 +39,8 @@ COMMANDS: dict[str, list[str]] = {
     "run S2": ["-m", "carrynet.cli", "run", "S2"],
 }
 FLOOR = ["-c", "import numpy"]
+#: warm wall-time targets (s) on a quiet machine
+TARGETS = {"--help": 0.4, "run S0 --comm-only": 1.5, "run S2": 2.5}
 
 
 def _cpu_children() -> float:
@@ -59,6 +64,14 @@ def best(args: list[str], env: dict[str, str], n: int) -> tuple[float, float]:
     return min(t[0] for t in times), min(t[1] for t in times)
 
 
+def _target(name: str, wall_s: float, cpu_s: float) -> str:
+    """``<= T s: ok (CPU ok)``-style verdict of a command with a target, else empty."""
+    if name not in TARGETS:
+        return ""
+    t = TARGETS[name]
+    return f"<= {t} s: {'ok' if wall_s <= t else 'over'} (CPU {'ok' if cpu_s <= t else 'over'})"
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
@@ -74,14 +87,15 @@ def main() -> int:
         )
         print(
             f"{'command':<20} {'cold s':>7} {'cold CPU':>8} {'warm s':>7} {'warm CPU':>8} "
-            f"{'warm/floor':>10} {'CPU/floor':>9}"
+            f"{'warm/floor':>10} {'CPU/floor':>9}  target"
         )
         for name in names:
             cold, cold_cpu = once(COMMANDS[name], env)
             warm, warm_cpu = best(COMMANDS[name], env, a.repeat)
             print(
                 f"{name:<20} {cold:7.3f} {cold_cpu:8.3f} {warm:7.3f} {warm_cpu:8.3f} "
-                f"{warm / floor:10.1f} {warm_cpu / floor_cpu:9.1f}",
+                f"{warm / floor:10.1f} {warm_cpu / floor_cpu:9.1f}  "
+                f"{_target(name, warm, warm_cpu)}",
                 flush=True,
             )
     return 0

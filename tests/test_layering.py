@@ -1,7 +1,7 @@
 """The layers: the import-linter contracts of ``pyproject.toml`` hold (``lint-imports``, also
-run by CI), and no module imports carrynet inside a function except the two that have a reason
-(MUJOCO_GL must be set before mujoco loads) and the command line (the top layer), so that no
-lazy import hides a cycle."""
+run by CI), and no module imports carrynet inside a function except those that have a reason
+(MUJOCO_GL must be set before mujoco loads; MuJoCo and numba only where a run uses them) and
+the command line (the top layer), so that no lazy import hides a cycle."""
 
 from __future__ import annotations
 
@@ -20,6 +20,11 @@ LAZY_OK = {
     ("carrynet.cli.report", "carrynet.render"),  # importing it selects the GL backend
     ("carrynet.render.video", "carrynet.physics.model"),  # imports mujoco: after MUJOCO_GL is set
     ("carrynet._entry", "carrynet.cli"),  # after the Ctrl-C handler: the import takes seconds
+    # MuJoCo and numba, for a run with the plant only: a comm-only run needs neither
+    ("carrynet.cosim", "carrynet.physics.plant"),
+    ("carrynet.cosim", "carrynet.physics.model"),
+    ("carrynet.cosim", "carrynet.closedloop"),
+    ("carrynet.net.network", "carrynet.net.kernel"),  # numba, where the compiled loop runs
 }
 
 
