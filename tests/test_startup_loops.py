@@ -161,25 +161,53 @@ def test_which_loop():
 
 _ONE_SHOT = """
 import json, sys
+from carrynet.plugins import load_plugins
+load_plugins([sys.argv[1]])
 from carrynet.net.episode import prepare
 from carrynet.net.network import which_loop
 from carrynet.scenarios import scenario_config
 short = prepare(scenario_config("S1"))
 long = prepare(scenario_config("S0", overrides={"mission.segment_s": 200.0}))
-res = [which_loop(short, one_shot=True), which_loop(short), which_loop(long, one_shot=True)]
+user = prepare(scenario_config("S1", overrides={"sampling.policy": "lazy_steady"}))
+res = [which_loop(short, one_shot=True), which_loop(short), which_loop(long, one_shot=True),
+       which_loop(user, one_shot=True), user.compiled]
 print(json.dumps([res, "numba" in sys.modules]))
 """
 
+#: a user's compiled sampling policy that imports no numba (carrynet's lazy njit)
+_LAZY_PLUGIN = """
+from carrynet.net.lazyjit import njit
+from carrynet.net.sampling import SamplingBase, register_sampling
 
-def test_one_shot_rule_in_a_fresh_process():
+
+@njit
+def tick(t_s, dhat_s, state, c):
+    return 0.06
+
+
+class Steady(SamplingBase):
+    compiled = tick
+
+    def tick_s(self, params, cfg):
+        return 1.0
+
+
+register_sampling("lazy_steady", Steady())
+"""
+
+
+def test_one_shot_rule_in_a_fresh_process(tmp_path):
+    plugin = tmp_path / "lazy_steady.py"
+    plugin.write_text(_LAZY_PLUGIN)
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
-    p = subprocess.run([sys.executable, "-c", _ONE_SHOT], env=env, capture_output=True,
-                       text=True, timeout=300)  # fmt: skip
+    p = subprocess.run([sys.executable, "-c", _ONE_SHOT, str(plugin)], env=env,
+                       capture_output=True, text=True, timeout=300)  # fmt: skip
     assert p.returncode == 0, p.stderr[-2000:]
     loops, numba_loaded = json.loads(p.stdout.strip().splitlines()[-1])
     # no numba yet: the short one-shot episode (10,296 events) runs plain; the same one not
-    # one-shot, and a one-shot one of 66,668 events (test_which_loop), compiled
-    assert loops == ["plain", "compiled", "compiled"]
+    # one-shot, a one-shot one of 66,668 events (test_which_loop), and one whose loop runs a
+    # plugin's compiled part (its plain form is not known to agree), compiled
+    assert loops == ["plain", "compiled", "compiled", "compiled", True]
     assert not numba_loaded
 
 

@@ -7,10 +7,11 @@ parts' helpers then run as plain Python too (:func:`carrynet.net.lazyjit.plain_c
 
 One exception, for a command that runs one short episode and exits (``carrynet run
 --comm-only``, ``one_shot=True``): in a process that has not imported numba yet, an episode
-of at most :data:`PLAIN_MAX_EVENTS` events (its packet bound plus its controller ticks) runs in
-the plain loop, since numba's start alone (about 1.5 s) costs more than the whole plain
-episode. The two loops give the same packet log, bit for bit (tests/test_startup_loops.py
-checks it on every built-in scenario, profile and MAC, and on the examples' plugins).
+of at most :data:`PLAIN_MAX_EVENTS` events (its packet bound plus its controller ticks) whose
+loop runs only carrynet's own parts runs in the plain loop, since numba's start alone (about
+1.5 s) costs more than the whole plain episode. The two loops give the same packet log, bit
+for bit (tests/test_startup_loops.py checks it on every built-in scenario, profile and part,
+and on the examples' plugins).
 """
 
 from __future__ import annotations
@@ -143,10 +144,35 @@ def episode_events(ep: Episode) -> int:
     return ep.capacity + ticks
 
 
+def _carrynet_module(name: str | None) -> bool:
+    return name is not None and (name == "carrynet" or name.startswith("carrynet."))
+
+
+def builtin_loop_parts(ep: Episode) -> bool:
+    """True when every part that runs inside the event loop (MAC, loss model, sampling policy
+    and a dynamic leadership policy) is carrynet's own code: its class and its compiled form
+    defined in carrynet's modules. Those are tested equal in both loops; a plugin's part is
+    held to it only by ``carrynet check-part`` (rule ``agrees``)."""
+    runs = [ep.mac, ep.loss, ep.sampling] + ([ep.leadership] if ep.leadership else [])
+    for r in runs:
+        compiled = getattr(r.impl, "compiled", None)
+        if not _carrynet_module(type(r.impl).__module__):
+            return False
+        if compiled is not None and not _carrynet_module(getattr(compiled, "__module__", None)):
+            return False
+    return True
+
+
 def plain_is_cheaper(ep: Episode) -> bool:
-    """True when a one-shot run of ``ep`` costs less in the plain loop than numba's start:
-    numba not imported yet in this process and at most :data:`PLAIN_MAX_EVENTS` events."""
-    return not lazyjit.numba_loaded() and episode_events(ep) <= PLAIN_MAX_EVENTS
+    """True when a one-shot run of ``ep`` costs less in the plain loop than numba's start and
+    gives the same log for sure: numba not imported yet in this process, at most
+    :data:`PLAIN_MAX_EVENTS` events, and only carrynet's own parts in the loop
+    (:func:`builtin_loop_parts`)."""
+    return (
+        not lazyjit.numba_loaded()
+        and episode_events(ep) <= PLAIN_MAX_EVENTS
+        and builtin_loop_parts(ep)
+    )
 
 
 def which_loop(ep: Episode, *, force_reference: bool = False, one_shot: bool = False) -> str:
