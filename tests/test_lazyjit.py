@@ -91,3 +91,15 @@ def test_numba_imported_on_first_compiled_call_only():
 
     assert (before, after, compiled) == (False, True, True)
     assert value == ewma(0.5, 1.0, 0.7)
+
+
+def test_pickles_in_both_forms():
+    import pickle
+
+    from carrynet.net.mac.tdma import next_slot_ns, next_slot_ns_nb, tdma_transmit
+
+    assert pickle.loads(pickle.dumps(tdma_transmit)) is tdma_transmit  # the decorator form
+    again = pickle.loads(pickle.dumps(next_slot_ns_nb))  # f_nb = njit(cache=True)(f)
+    assert again.py_func is next_slot_ns and again.options == {"cache": True}
+    # t = 25 ns, slot 1 of 4 ns, frame 10 ns: k = ceil((25 - 4) / 10) = 3, 3 * 10 + 4 = 34
+    assert again(25, 1, 4, 10) == 34

@@ -84,9 +84,25 @@ class LazyDispatcher:
             raise AttributeError(name)
         return getattr(self.dispatcher, name)
 
+    def __reduce__(self) -> tuple:
+        # by reference where the module holds this object under the function's name (the
+        # decorator form), else rebuilt around the plain function (``f_nb = njit()(f)``)
+        fn = self.py_func
+        module = sys.modules.get(fn.__module__)
+        if module is not None and getattr(module, fn.__qualname__, None) is self:
+            return (_module_attribute, (fn.__module__, fn.__qualname__))
+        return (LazyDispatcher, (fn, self.options))
+
     def __repr__(self) -> str:
         state = "compiled" if self._dispatcher is not None else "not compiled yet"
         return f"<lazy njit {self.py_func.__module__}.{self.py_func.__qualname__} ({state})>"
+
+
+def _module_attribute(module: str, name: str) -> Any:
+    """``module.name`` (what a pickled :class:`LazyDispatcher` is rebuilt from)."""
+    import importlib
+
+    return getattr(importlib.import_module(module), name)
 
 
 def njit(fn: Callable | None = None, **options: Any) -> Any:
