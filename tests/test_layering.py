@@ -1,7 +1,7 @@
 """The layers: the import-linter contracts of ``pyproject.toml`` hold (``lint-imports``, also
-run by CI), and no module imports carrynet inside a function except the two that have a reason
-(MUJOCO_GL must be set before mujoco loads) and the command line (the top layer), so that no
-lazy import hides a cycle."""
+run by CI), and no module imports carrynet inside a function except those that have a reason
+(MUJOCO_GL must be set before mujoco loads; MuJoCo and numba only where a run uses them) and
+the command line (the top layer), so that no lazy import hides a cycle."""
 
 from __future__ import annotations
 
@@ -23,6 +23,7 @@ LAZY_OK = {
     # MuJoCo and the compiled callback, only when a run has the plant: comm-only never loads them
     ("carrynet.cosim.plants", "carrynet.physics.plant"),
     ("carrynet.cosim.runner", "carrynet.closedloop"),
+    ("carrynet.net.network", "carrynet.net.kernel"),  # numba, where the compiled loop runs
 }
 
 

@@ -11,7 +11,7 @@ window.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from carrynet.net.lazyjit import njit
 
 from carrynet import mission
 from carrynet.config import RunConfig
