@@ -11,10 +11,10 @@ window.
 from __future__ import annotations
 
 import numpy as np
-from carrynet.net.lazyjit import njit
 
 from carrynet import mission
 from carrynet.config import RunConfig
+from carrynet.net.lazyjit import njit
 from carrynet.net.packets import DELIVERED, DROPPED, PacketLog
 
 

@@ -30,10 +30,10 @@ import math
 from typing import Any
 
 import numpy as np
-from numba import njit
 
 from carrynet.errors import CarrynetError, SimulationError
 from carrynet.net.episode import Episode
+from carrynet.net.lazyjit import njit
 from carrynet.net.mac.tdma import to_ns
 from carrynet.net.ns3 import runtime, topology
 from carrynet.net.ns3.plantloop import Availability

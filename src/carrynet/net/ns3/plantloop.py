@@ -26,9 +26,9 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-from numba import njit
 
 from carrynet.mission import DIRECTIONS
+from carrynet.net.lazyjit import njit
 from carrynet.net.mac.tdma import to_ns
 
 
