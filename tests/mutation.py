@@ -44,9 +44,34 @@ _KILLED, _TIMEOUT, _SKIPPED = {1, 3}, {36, 24, -24, 152, 255}, {34}
 
 #: A pytest plugin written into the copy: every episode runs in the plain reference loop, and
 #: with ``NUMBA_DISABLE_JIT=1`` every ``@njit`` function is plain Python, so the mutants (which
-#: mutmut reaches through trampolines that numba cannot compile) run as written.
+#: mutmut reaches through trampolines that numba cannot compile) run as written. A plain
+#: function lacks the dispatcher's ``py_func`` (which the tests and ``checkpart`` read to reach
+#: the Python form of an ``@njit`` function): the plugin's ``njit``, installed before anything
+#: imports numba's, gives every function it decorates one, the function itself.
 PLAIN_PLUGIN = """
-import carrynet.net.episode as _ep
+import types
+
+import numba
+
+_njit = numba.njit
+
+
+def _mark(fn):
+    if isinstance(fn, types.FunctionType) and not hasattr(fn, "py_func"):
+        fn.py_func = fn
+    return fn
+
+
+def _plain_njit(*args, **kwargs):
+    if args and callable(args[0]):
+        return _mark(_njit(*args, **kwargs))
+    decorate = _njit(*args, **kwargs)
+    return lambda fn: _mark(decorate(fn))
+
+
+numba.njit = _plain_njit
+
+import carrynet.net.episode as _ep  # noqa: E402
 
 _ep.Episode.compiled = property(lambda self: False)
 """
@@ -82,8 +107,9 @@ def kill_rates(mutants_dir: Path) -> dict[str, dict[str, int]]:
             continue
         c = Counter()
         for code in codes.values():
-            c["killed" if code in _KILLED else "timeout" if code in _TIMEOUT
-              else "skipped" if code in _SKIPPED else "not killed"] += 1  # fmt: skip
+            c["not run" if code is None else "killed" if code in _KILLED
+              else "timeout" if code in _TIMEOUT else "skipped" if code in _SKIPPED
+              else "not killed"] += 1  # fmt: skip
         c["total"] = len(codes)
         out[str(meta.relative_to(mutants_dir)).removesuffix(".meta")] = dict(c)
     return out
@@ -94,12 +120,18 @@ def rate(c: dict[str, int]) -> float:
     return (c.get("killed", 0) + c.get("timeout", 0)) / tested if tested else float("nan")
 
 
-def check(modules: tuple[str, ...], timeout_s: float = 3600.0) -> dict[str, dict[str, int]]:
-    """Run mutmut on each of ``modules`` (keys of :data:`MODULES`); the counts per file."""
+def check(modules: tuple[str, ...], timeout_s: float = 3600.0,
+          keep: Path | None = None) -> dict[str, dict[str, int]]:
+    """Run mutmut on each of ``modules`` (keys of :data:`MODULES`); the counts per file.
+    ``keep``: run in ``keep/<module>`` and leave it there (for ``mutmut results``/``show``)."""
     results: dict[str, dict[str, int]] = {}
     for module in modules:
         with tempfile.TemporaryDirectory(prefix="carrynet-mutation-") as tmp:
             work = Path(tmp)
+            if keep is not None:
+                work = keep / module.removeprefix("src/").replace("/", "_").replace("*", "all")
+                shutil.rmtree(work, ignore_errors=True)
+                work.mkdir(parents=True)
             _copy_checkout(work)
             with open(work / "pyproject.toml", "a") as f:
                 f.write(_config(module, MODULES[module]))
@@ -108,6 +140,11 @@ def check(modules: tuple[str, ...], timeout_s: float = 3600.0) -> dict[str, dict
             proc = subprocess.run([sys.executable, "-m", "mutmut", "run"], cwd=work, env=env,
                                   capture_output=True, text=True, timeout=timeout_s)  # fmt: skip
             found = kill_rates(work / "mutants")
+            unrun = sum(c.get("not run", 0) for c in found.values())
+            if unrun:
+                raise RuntimeError(f"mutmut ran {unrun} mutants of {module} not at all (its "
+                                   f"test run failed?): {proc.stdout[-2000:]}"
+                                   f"{proc.stderr[-2000:]}")  # fmt: skip
             if not found:
                 raise RuntimeError(f"mutmut found no mutants of {module}: {proc.stdout[-2000:]}"
                                    f"{proc.stderr[-2000:]}")  # fmt: skip
@@ -127,9 +164,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description="mutation check of carrynet's core modules")
     ap.add_argument("--full", action="store_true", help="every core module (long)")
     ap.add_argument("--module", action="append", choices=list(MODULES), default=[])
+    ap.add_argument("--keep", type=Path, help="run in and keep DIR/<module> (inspect survivors)")
     a = ap.parse_args()
     modules = tuple(a.module) or (tuple(MODULES) if a.full else REDUCED)
-    res = check(modules)
+    res = check(modules, keep=a.keep)
     print(table(res))
     low = [p for p, c in res.items() if rate(c) < MIN_KILL_RATE]
     raise SystemExit(1 if low else 0)
