@@ -120,8 +120,9 @@ def rate(c: dict[str, int]) -> float:
     return (c.get("killed", 0) + c.get("timeout", 0)) / tested if tested else float("nan")
 
 
-def check(modules: tuple[str, ...], timeout_s: float = 3600.0,
-          keep: Path | None = None) -> dict[str, dict[str, int]]:
+def check(
+    modules: tuple[str, ...], timeout_s: float = 3600.0, keep: Path | None = None
+) -> dict[str, dict[str, int]]:
     """Run mutmut on each of ``modules`` (keys of :data:`MODULES`); the counts per file.
     ``keep``: run in ``keep/<module>`` and leave it there (for ``mutmut results``/``show``)."""
     results: dict[str, dict[str, int]] = {}
