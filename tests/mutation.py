@@ -14,6 +14,7 @@ fails below :data:`MIN_KILL_RATE`.
 from __future__ import annotations
 
 import argparse
+import ast
 import json
 import os
 import shutil
@@ -85,11 +86,34 @@ def _copy_checkout(dst: Path) -> None:
     (dst / "tests" / "_mutation_plain.py").write_text(PLAIN_PLUGIN)
 
 
+def undecorate_njit(path: Path) -> int:
+    """Rewrite each top-level ``@njit(...)`` function of ``path`` as the plain ``def`` followed
+    by ``name = njit(...)(name)`` (the same function, without the decorator syntax): mutmut
+    mutates no decorated function, and the ``@njit`` functions are the core of the MACs and
+    the controller. Returns how many it rewrote."""
+    src = path.read_text()
+    lines = src.splitlines(keepends=True)
+    found = []
+    for node in ast.parse(src).body:
+        if isinstance(node, ast.FunctionDef) and len(node.decorator_list) == 1:
+            dec = node.decorator_list[0]
+            fn = dec.func if isinstance(dec, ast.Call) else dec
+            if isinstance(fn, ast.Name) and fn.id == "njit":
+                seg = ast.get_source_segment(src, dec)
+                found.append((dec.lineno, node.lineno, node.end_lineno, seg, node.name))
+    for dec_line, def_line, end_line, seg, name in reversed(found):
+        lines[end_line:end_line] = [f"{name} = {seg}({name})\n"]
+        del lines[dec_line - 1 : def_line - 1]
+    path.write_text("".join(lines))
+    return len(found)
+
+
 def _config(module: str, tests: tuple[str, ...]) -> str:
     q = ", ".join(f'"{t}"' for t in tests if (ROOT / t).is_file())
     return (
         "\n[tool.mutmut]\n"
         'source_paths = ["src"]\n'
+        'also_copy = ["examples"]\n'
         f'only_mutate = ["{module}"]\n'
         f"pytest_add_cli_args_test_selection = [{q}]\n"
         'pytest_add_cli_args = ["-x", "-q", "-p", "no:cacheprovider", "-p", '
@@ -134,6 +158,8 @@ def check(
                 shutil.rmtree(work, ignore_errors=True)
                 work.mkdir(parents=True)
             _copy_checkout(work)
+            for path in work.glob(module):
+                undecorate_njit(path)
             with open(work / "pyproject.toml", "a") as f:
                 f.write(_config(module, MODULES[module]))
             env = {**os.environ, "PYTHONPATH": f"{work}{os.pathsep}{work / 'src'}",
