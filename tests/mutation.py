@@ -39,6 +39,11 @@ MODULES: dict[str, tuple[str, ...]] = {
                                   "tests/test_mac_kills.py"),
 }  # fmt: skip
 REDUCED = ("src/carrynet/net/channel.py",)
+#: tests left out of every mutation run: they assert that an episode runs compiled, and the
+#: copy runs every episode in the plain loop (its "compiled equals reference" compares the plain
+#: loop with itself there)
+DESELECT = ("tests/test_negotiated.py::test_compiled_equals_reference",
+            "tests/test_clock.py::test_compiled_equals_reference_with_clock_error")  # fmt: skip
 #: mutmut's exit codes (``mutmut.stats.status_by_exit_code``)
 _KILLED, _TIMEOUT, _SKIPPED = {1, 3}, {36, 24, -24, 152, 255}, {34}
 
@@ -110,6 +115,7 @@ def undecorate_njit(path: Path) -> int:
 
 def _config(module: str, tests: tuple[str, ...]) -> str:
     q = ", ".join(f'"{t}"' for t in tests if (ROOT / t).is_file())
+    deselect = "".join(f', "--deselect", "{t}"' for t in DESELECT)
     return (
         "\n[tool.mutmut]\n"
         'source_paths = ["src"]\n'
@@ -117,7 +123,7 @@ def _config(module: str, tests: tuple[str, ...]) -> str:
         f'only_mutate = ["{module}"]\n'
         f"pytest_add_cli_args_test_selection = [{q}]\n"
         'pytest_add_cli_args = ["-x", "-q", "-p", "no:cacheprovider", "-p", '
-        '"tests._mutation_plain"]\n'
+        f'"tests._mutation_plain"{deselect}]\n'
     )
 
 
