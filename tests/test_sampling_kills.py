@@ -102,6 +102,12 @@ def test_ffpi_tick_applies_the_rounded_period_and_keeps_it():
     assert state.tolist() == [0.60546875, 0.0625, 0.625]
 
 
+def test_fixed_tick_keeps_the_period_in_its_state():
+    # S0 / Baseline: the period is state[0], whatever the time and the delay estimate
+    assert FixedPeriod().tick(5.0, 0.3, np.array([0.06]), ()) == 0.06
+    assert FixedPeriod().tick(0.0, math.nan, np.array([0.1, 0.5]), ()) == 0.1
+
+
 FFPI = RunConfig().with_overrides({"sampling.policy": "delay_aware"})
 
 
