@@ -23,6 +23,7 @@ import sys
 import tempfile
 from collections import Counter
 from pathlib import Path
+from typing import NamedTuple
 
 ROOT = Path(__file__).resolve().parents[1]
 MIN_KILL_RATE = 0.85
@@ -44,8 +45,12 @@ REDUCED = ("src/carrynet/net/channel.py",)
 #: loop with itself there)
 DESELECT = ("tests/test_negotiated.py::test_compiled_equals_reference",
             "tests/test_clock.py::test_compiled_equals_reference_with_clock_error")  # fmt: skip
+#: Equivalent mutants, excluded from the rate rather than counted as killed: (file under
+#: ``src``, function, the line(s) it changes, what the mutant makes of them) -> why no test can
+#: tell the mutant from the code (docs/report.md, "Checks", lists them).
+EQUIVALENT: dict[tuple[str, str, str, str], str] = {}
 #: mutmut's exit codes (``mutmut.stats.status_by_exit_code``)
-_KILLED, _TIMEOUT, _SKIPPED = {1, 3}, {36, 24, -24, 152, 255}, {34}
+_KILLED, _TIMEOUT, _SKIPPED, _NO_TESTS = {1, 3}, {36, 24, -24, 152, 255}, {34}, 33
 
 
 #: A pytest plugin written into the copy: every episode runs in the plain reference loop, and
@@ -127,69 +132,135 @@ def _config(module: str, tests: tuple[str, ...]) -> str:
     )
 
 
-def kill_rates(mutants_dir: Path) -> dict[str, dict[str, int]]:
-    """Per mutated file: counts of killed, survived (or untested), timeout, skipped, total,
-    from mutmut's ``.meta`` files."""
+def statuses(mutants_dir: Path) -> dict[str, dict[str, str]]:
+    """Per mutated file (path under ``src``): mutant name -> ``killed``, ``timeout``,
+    ``skipped``, ``survived``, ``no tests`` (no test reaches it) or ``not run``, from mutmut's
+    ``.meta`` files."""
     out = {}
     for meta in sorted(mutants_dir.rglob("*.py.meta")):
         codes = json.loads(meta.read_text()).get("exit_code_by_key", {})
-        if not codes:
-            continue
-        c = Counter()
-        for code in codes.values():
-            c["not run" if code is None else "killed" if code in _KILLED
-              else "timeout" if code in _TIMEOUT else "skipped" if code in _SKIPPED
-              else "not killed"] += 1  # fmt: skip
-        c["total"] = len(codes)
-        out[str(meta.relative_to(mutants_dir)).removesuffix(".meta")] = dict(c)
+        if codes:
+            path = str(meta.relative_to(mutants_dir)).removesuffix(".meta")
+            out[path] = {key: _status(code) for key, code in codes.items()}
     return out
 
 
+def _status(code: int | None) -> str:
+    if code is None:
+        return "not run"
+    if code in _KILLED or code in _TIMEOUT or code in _SKIPPED:
+        return "killed" if code in _KILLED else "timeout" if code in _TIMEOUT else "skipped"
+    return "no tests" if code == _NO_TESTS else "survived"
+
+
+_DIFFS = """
+import json, sys
+from mutmut.mutation.diff_apply import get_diff_for_mutant
+print(json.dumps({k: get_diff_for_mutant(k) for k in sys.argv[1:]}))
+"""
+
+
+def changed_lines(diff: str) -> tuple[str, str]:
+    """The lines a mutant's unified diff removes and adds, each stripped, joined by newlines."""
+    rows = [r for r in diff.splitlines() if r[:3] not in ("---", "+++")]
+    return ("\n".join(r[1:].strip() for r in rows if r.startswith("-")),
+            "\n".join(r[1:].strip() for r in rows if r.startswith("+")))  # fmt: skip
+
+
+def mutant_function(key: str) -> str:
+    """``pkg.mod.x_fn__mutmut_3`` -> ``fn``; ``pkg.mod.xǁClsǁmeth__mutmut_3`` -> ``Cls.meth``."""
+    name = key.rsplit("__mutmut_", 1)[0].rsplit(".", 1)[1]
+    return name[2:] if name.startswith("x_") else ".".join(name.split("ǁ")[1:])
+
+
+def equivalent(work: Path, env: dict[str, str], survivors: list[str]) -> dict[str, str]:
+    """Which of the ``survivors`` (mutant names) are listed in :data:`EQUIVALENT`: name ->
+    the reason. Matched by what the mutant changes (file, function, line before and after),
+    not by its number, so that an edit elsewhere in the module does not move the list."""
+    if not survivors:
+        return {}
+    proc = subprocess.run([sys.executable, "-c", _DIFFS, *survivors], cwd=work, env=env,
+                          capture_output=True, text=True, check=True)  # fmt: skip
+    out = {}
+    for key, diff in json.loads(proc.stdout).items():
+        path = diff.splitlines()[0].removeprefix("--- ").removeprefix("src/")
+        why = EQUIVALENT.get((path, mutant_function(key), *changed_lines(diff)))
+        if why is not None:
+            out[key] = why
+    return out
+
+
+def counts(by_key: dict[str, str], equivalent_keys: set[str]) -> dict[str, int]:
+    """The counts of one file: each status, ``equivalent`` (survivors excluded as listed in
+    :data:`EQUIVALENT`) and ``total``."""
+    c = Counter("equivalent" if k in equivalent_keys else v for k, v in by_key.items())
+    c["total"] = len(by_key)
+    return dict(c)
+
+
 def rate(c: dict[str, int]) -> float:
-    tested = c["total"] - c.get("skipped", 0)
+    """``(killed + timeout) / (mutants - skipped - equivalent)``."""
+    tested = c["total"] - c.get("skipped", 0) - c.get("equivalent", 0)
     return (c.get("killed", 0) + c.get("timeout", 0)) / tested if tested else float("nan")
 
 
+class Result(NamedTuple):
+    """``counts``: per mutated file, the counts of :func:`counts`; ``excluded``: the
+    equivalent mutants left out of the rate, name -> the reason (:data:`EQUIVALENT`)."""
+
+    counts: dict[str, dict[str, int]]
+    excluded: dict[str, str]
+
+
 def check(
-    modules: tuple[str, ...], timeout_s: float = 3600.0, keep: Path | None = None
-) -> dict[str, dict[str, int]]:
-    """Run mutmut on each of ``modules`` (keys of :data:`MODULES`); the counts per file.
-    ``keep``: run in ``keep/<module>`` and leave it there (for ``mutmut results``/``show``)."""
-    results: dict[str, dict[str, int]] = {}
+    modules: tuple[str, ...], timeout_s: float = 3600.0, keep: Path | None = None,
+    rescore: bool = False,
+) -> Result:  # fmt: skip
+    """Run mutmut on each of ``modules`` (keys of :data:`MODULES`) and score it. ``keep``: run
+    in ``keep/<module>`` and leave it there (for ``mutmut results`` and ``mutmut show``);
+    ``rescore``: score the runs already kept there again, without running mutmut."""
+    out = Result({}, {})
     for module in modules:
         with tempfile.TemporaryDirectory(prefix="carrynet-mutation-") as tmp:
             work = Path(tmp)
             if keep is not None:
                 work = keep / module.removeprefix("src/").replace("/", "_").replace("*", "all")
-                shutil.rmtree(work, ignore_errors=True)
-                work.mkdir(parents=True)
-            _copy_checkout(work)
-            for path in work.glob(module):
-                undecorate_njit(path)
-            with open(work / "pyproject.toml", "a") as f:
-                f.write(_config(module, MODULES[module]))
             env = {**os.environ, "PYTHONPATH": f"{work}{os.pathsep}{work / 'src'}",
                    "NUMBA_DISABLE_JIT": "1"}  # fmt: skip
-            proc = subprocess.run([sys.executable, "-m", "mutmut", "run"], cwd=work, env=env,
-                                  capture_output=True, text=True, timeout=timeout_s)  # fmt: skip
-            found = kill_rates(work / "mutants")
-            unrun = sum(c.get("not run", 0) for c in found.values())
-            if unrun:
-                raise RuntimeError(f"mutmut ran {unrun} mutants of {module} not at all (its "
-                                   f"test run failed?): {proc.stdout[-2000:]}"
-                                   f"{proc.stderr[-2000:]}")  # fmt: skip
-            if not found:
-                raise RuntimeError(f"mutmut found no mutants of {module}: {proc.stdout[-2000:]}"
-                                   f"{proc.stderr[-2000:]}")  # fmt: skip
-            results.update(found)
-    return results
+            log = ""
+            if not (rescore and keep is not None):
+                shutil.rmtree(work, ignore_errors=True)
+                work.mkdir(parents=True, exist_ok=True)
+                _copy_checkout(work)
+                for path in work.glob(module):
+                    undecorate_njit(path)
+                with open(work / "pyproject.toml", "a") as f:
+                    f.write(_config(module, MODULES[module]))
+                proc = subprocess.run([sys.executable, "-m", "mutmut", "run"], cwd=work,
+                                      env=env, capture_output=True, text=True,
+                                      timeout=timeout_s)  # fmt: skip
+                log = proc.stdout[-2000:] + proc.stderr[-2000:]
+            found = statuses(work / "mutants")
+            unrun = sum(v == "not run" for by_key in found.values() for v in by_key.values())
+            if unrun or not found:
+                raise RuntimeError(f"mutmut ran {unrun} mutants of {module} not at all, or found "
+                                   f"none (did its test run fail?): {log}")  # fmt: skip
+            for path, by_key in found.items():
+                equiv = equivalent(work, env, [k for k, v in by_key.items() if v == "survived"])
+                out.excluded.update(equiv)
+                out.counts[path] = counts(by_key, set(equiv))
+    return out
 
 
 def table(results: dict[str, dict[str, int]]) -> str:
-    lines = [f"{'module':40s} {'mutants':>8s} {'killed':>7s} {'not killed':>10s} {'rate':>6s}"]
+    """One row per file: mutants, killed (timeouts included), survived, reached by no test,
+    equivalent (excluded) and the kill rate."""
+    head = ("module", "mutants", "killed", "survived", "no tests", "equiv.", "rate")
+    lines = ["{:36s} {:>7s} {:>6s} {:>8s} {:>8s} {:>6s} {:>6s}".format(*head)]
     for path, c in results.items():
-        lines.append(f"{path:40s} {c['total']:8d} {c.get('killed', 0) + c.get('timeout', 0):7d} "
-                     f"{c.get('not killed', 0):10d} {rate(c):6.1%}")  # fmt: skip
+        lines.append(f"{path:36s} {c['total']:7d} {c.get('killed', 0) + c.get('timeout', 0):6d} "
+                     f"{c.get('survived', 0):8d} {c.get('no tests', 0):8d} "
+                     f"{c.get('equivalent', 0):6d} {rate(c):6.1%}")  # fmt: skip
     return "\n".join(lines)
 
 
@@ -198,11 +269,14 @@ def main() -> None:
     ap.add_argument("--full", action="store_true", help="every core module (long)")
     ap.add_argument("--module", action="append", choices=list(MODULES), default=[])
     ap.add_argument("--keep", type=Path, help="run in and keep DIR/<module> (inspect survivors)")
+    ap.add_argument("--rescore", action="store_true", help="score the runs kept in --keep again")
     a = ap.parse_args()
     modules = tuple(a.module) or (tuple(MODULES) if a.full else REDUCED)
-    res = check(modules, keep=a.keep)
-    print(table(res))
-    low = [p for p, c in res.items() if rate(c) < MIN_KILL_RATE]
+    res = check(modules, keep=a.keep, rescore=a.rescore)
+    print(table(res.counts))
+    for key, why in sorted(res.excluded.items()):
+        print(f"equivalent: {key}: {why}")
+    low = [p for p, c in res.counts.items() if rate(c) < MIN_KILL_RATE]
     raise SystemExit(1 if low else 0)
 
 
