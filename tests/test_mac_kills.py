@@ -7,6 +7,7 @@ Every expected value has its arithmetic in a comment. N = 4 robots, 4 ms slots, 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -20,6 +21,7 @@ from carrynet.net.mac.csma import Csma, CsmaConsts, access, csma_transmit
 from carrynet.net.mac.negotiated import (
     NegotiatedConsts,
     NegotiatedParams,
+    NegotiatedTdma,
     failed_announcements,
     negotiated_transmit,
 )
@@ -291,3 +293,51 @@ def test_failed_announcements_edges():
     p = NegotiatedParams(handover_frames=3, p_collide=0.4)
     want = stream(9, "mac.negotiation").negative_binomial(3, 0.6, 5).astype(float)
     assert failed_announcements(p, 9, 5).tolist() == want.tolist()
+
+
+def _rr(**over):
+    """Round robin over 5 epochs of 1 s (leaders 0 1 2 3 0), 2 announcement frames that never
+    collide: every handover at e = 1..4 takes F = 0 failures."""
+    ov = {"mac.name": "tdma_negotiated", "mac.params.handover_frames": 2,
+          "mac.params.p_collide": 0.0, "mission.n_segments": 1, "mission.segment_s": 5.0,
+          "leadership.t_rot_s": 1.0, "leadership.policy": "round_robin"}  # fmt: skip
+    return RunConfig().with_overrides({**ov, **over})
+
+
+def test_negotiated_constants_and_draws_by_hand():
+    cfg = _rr()
+    m = NegotiatedTdma()
+    assert m.constants(cfg.mac.params, cfg) == NegotiatedConsts(0, 0, MS, NS_PER_S, 5, 0)
+    # epoch e: k0 = ceil(1000 e / 17) = 59, 118, 177, 236; t_acq = (k0 + 2) x 17 ms
+    acq = [0.0, 1037e6, 2040e6, 3043e6, 4046e6]
+    rows = m.draws(cfg.mac.params, cfg, 3)
+    assert rows.tolist() == [acq] * 3
+    clock = _rr(**{"mac.params.clock_sigma_s": 1e-4, "mac.params.while_acquiring": "drop",
+                   "channel.queue_model": "none"})  # fmt: skip
+    assert m.constants(clock.mac.params, clock) == NegotiatedConsts(2, 1, MS, NS_PER_S, 5, 1)
+    rows = m.draws(clock.mac.params, clock, 2)
+    want = np.r_[acq, clock_draws(clock.mac.params, clock)]  # then the (2N,) clock draws
+    assert rows.shape == (2, 13) and (rows == want).all()
+
+
+def test_negotiated_announcement_airtime_in_the_window():
+    log = _log(sender=[0, 0, 1], status=[DELIVERED, DELIVERED, DROPPED])
+    log = dataclasses.replace(log, leaders=np.array([0, 1, 2, 3, 0]))
+    sel = np.ones(3, bool)
+    m = NegotiatedTdma()
+    # packets: 2 slots to robot 0 (the dropped one is free); announcements: frames k0, k0 + 1
+    # of each handover, to its new leader (1, 2, 3, then 0): 2 slots each over [0, 5 s)
+    cfg = _rr()
+    np.testing.assert_allclose(m.airtime_s(cfg.mac.params, cfg, log, sel),
+                               [0.016, 0.008, 0.008, 0.008])  # fmt: skip
+    # window [1.02, 4.02) s: frames ceil(1020 / 17) = 60 .. ceil(4020 / 17) = 237 (excl.):
+    # robot 1 keeps frame 60 of 59-60, robots 2 and 3 both, robot 0 frame 236 of 236-237
+    win = _rr(**{"metrics.window_start_s": 1.02, "metrics.window_end_s": 4.02})
+    np.testing.assert_allclose(m.airtime_s(win.mac.params, win, log, sel),
+                               [0.012, 0.004, 0.008, 0.008])  # fmt: skip
+    # one announcement frame each (h = 1): frames 59, 118, 177, 236 all inside [0, 5 s)
+    one = _rr(**{"mac.params.handover_frames": 1})
+    np.testing.assert_allclose(m.airtime_s(one.mac.params, one, log, sel),
+                               [0.012, 0.004, 0.004, 0.004])  # fmt: skip
+    free = _rr(**{"mac.params.charge_announcements": False})
+    np.testing.assert_allclose(m.airtime_s(free.mac.params, free, log, sel), [0.008, 0, 0, 0])
