@@ -48,7 +48,20 @@ DESELECT = ("tests/test_negotiated.py::test_compiled_equals_reference",
 #: Equivalent mutants, excluded from the rate rather than counted as killed: (file under
 #: ``src``, function, the line(s) it changes, what the mutant makes of them) -> why no test can
 #: tell the mutant from the code (docs/report.md, "Checks", lists them).
-EQUIVALENT: dict[tuple[str, str, str, str], str] = {}
+EQUIVALENT: dict[tuple[str, str, str, str], str] = {
+    ("carrynet/net/sampling.py", "align_period_s",
+     "if k * slot_s > t_max_s + 1e-12:", "if k * slot_s >= t_max_s + 1e-12:"):
+        "differs only where k slot - T_max is the 1e-12 s float tolerance to the last bit; "
+        "the tolerance absorbs rounding, its own edge is no part of the rule",
+    ("carrynet/net/sampling.py", "DelayAwareFFPI.check_config",
+     "if k * slot > s.t_max_s + 1e-12:", "if k * slot >= s.t_max_s + 1e-12:"):
+        "the same 1e-12 s tolerance edge as align_period_s",
+    ("carrynet/net/sampling.py", "ffpi_update",
+     "beta = c.beta_up if t_c > filt_s else c.beta_down",
+     "beta = c.beta_up if t_c >= filt_s else c.beta_down"):
+        "at T_c = T_prev either weight gives beta T_prev + (1 - beta) T_prev = T_prev (an "
+        "ulp of rounding apart at most)",
+}  # fmt: skip
 #: mutmut's exit codes (``mutmut.stats.status_by_exit_code``)
 _KILLED, _TIMEOUT, _SKIPPED, _NO_TESTS = {1, 3}, {36, 24, -24, 152, 255}, {34}, 33
 

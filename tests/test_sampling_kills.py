@@ -7,6 +7,7 @@ is exact in float64 and a boundary (``|e| = deadband``, a clamped integral) is h
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -195,6 +196,28 @@ def test_base_tick_runs_the_python_form_of_compiled():
     assert _Ramp().tick(1.5, math.nan, np.array([0.06]), ()) == pytest.approx(1.56)
     with pytest.raises(NotImplementedError, match="^_NoTick must implement tick$"):
         _NoTick().tick(0.0, 0.0, np.zeros(1), ())
+
+
+class _Start(SamplingBase):
+    """A policy whose first period comes from its parameters."""
+
+    def initial_period_s(self, params, cfg):
+        return params.start_s
+
+
+class _EveryKp(DelayAwareFFPI):
+    """An FF+PI whose update interval comes from its parameters: K_p x 0.1 s."""
+
+    def tick_s(self, params, cfg):
+        return params.kp * 0.1
+
+
+def test_state_and_constants_ask_the_policy_with_its_parameters():
+    p = FFPI.sampling.params
+    # the base state is [initial_period_s(params)]: 0.25 from these parameters
+    assert _Start().initial_state(SimpleNamespace(start_s=0.25), FFPI).tolist() == [0.25]
+    # dt_u is the tick interval of these parameters: K_p 1.2 x 0.1 = 0.12 s
+    assert _EveryKp().constants(p, FFPI).dt_u_s == pytest.approx(0.12)
 
 
 def test_register_sampling_names_and_replaces(monkeypatch):
