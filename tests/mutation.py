@@ -68,7 +68,8 @@ _KILLED, _TIMEOUT, _SKIPPED, _NO_TESTS = {1, 3}, {36, 24, -24, 152, 255}, {34}, 
 
 #: A pytest plugin written into the copy: every episode runs in the plain reference loop, and
 #: with ``NUMBA_DISABLE_JIT=1`` every ``@njit`` function is plain Python, so the mutants (which
-#: mutmut reaches through trampolines that numba cannot compile) run as written. A plain
+#: mutmut reaches through trampolines that numba cannot compile) run as written (a test that
+#: calls ``run_compiled`` gets the reference loop). A plain
 #: function lacks the dispatcher's ``py_func`` (which the tests and ``checkpart`` read to reach
 #: the Python form of an ``@njit`` function): the plugin's ``njit``, installed before anything
 #: imports numba's, gives every function it decorates one, the function itself.
@@ -96,8 +97,11 @@ def _plain_njit(*args, **kwargs):
 numba.njit = _plain_njit
 
 import carrynet.net.episode as _ep  # noqa: E402
+import carrynet.net.network as _net  # noqa: E402
+import carrynet.net.reference as _ref  # noqa: E402
 
 _ep.Episode.compiled = property(lambda self: False)
+_net.run_compiled = _ref.run_reference
 """
 
 
