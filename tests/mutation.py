@@ -40,11 +40,16 @@ MODULES: dict[str, tuple[str, ...]] = {
                                   "tests/test_mac_kills.py"),
 }  # fmt: skip
 REDUCED = ("src/carrynet/net/channel.py",)
-#: tests left out of every mutation run: they assert that an episode runs compiled, and the
-#: copy runs every episode in the plain loop (its "compiled equals reference" compares the plain
-#: loop with itself there)
-DESELECT = ("tests/test_negotiated.py::test_compiled_equals_reference",
-            "tests/test_clock.py::test_compiled_equals_reference_with_clock_error")  # fmt: skip
+#: tests left out of every mutation run: the first two assert that an episode runs compiled,
+#: and the copy runs every episode in the plain loop (their "compiled equals reference" compares
+#: the plain loop with itself there); the last two run the CLI in a child process, which the
+#: plugin does not reach (a plugin's plain function is refused there as not ``@njit``)
+DESELECT = (
+    "tests/test_negotiated.py::test_compiled_equals_reference",
+    "tests/test_clock.py::test_compiled_equals_reference_with_clock_error",
+    "tests/test_aloha.py::test_runs_from_the_command_line_with_plugin",
+    "tests/test_aloha.py::test_a_sweep_hands_the_plugin_to_its_worker_processes",
+)
 #: Equivalent mutants, excluded from the rate rather than counted as killed: (file under
 #: ``src``, function, the line(s) it changes, what the mutant makes of them) -> why no test can
 #: tell the mutant from the code (docs/report.md, "Checks", lists them).
