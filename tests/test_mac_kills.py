@@ -130,6 +130,12 @@ def test_tdma_ns3_release_is_the_slot_start():
     c = TdmaConsts(0, 0, MS)
     # robot 1 at 10 ms -> 21 ms (as in the event log), handed to ns-3 as delivered
     assert Tdma().ns3_release(ctx(10 * MS, 1), c, np.zeros(0)) == (pytest.approx(0.021), DELIVERED)
+    # with the clock error: robot 1 (o = +0.3 ms) at 4 ms -> 4.3 ms; robot 3 (o = 0.6 ms > T_g
+    # / 2) at 12 ms -> 12.6 ms, erased (the offsets at column 0 of the row, drifts after N)
+    row = np.array([0.0, 0.3 * MS, -0.3 * MS, 0.6 * MS, 0.0, 0.0, 0.0, 0.0])
+    clock = TdmaConsts(0, 1, MS)
+    assert Tdma().ns3_release(ctx(4 * MS, 1), clock, row) == (pytest.approx(0.0043), DELIVERED)
+    assert Tdma().ns3_release(ctx(12 * MS, 3), clock, row) == (pytest.approx(0.0126), ERASED)
 
 
 # ---- CSMA ----------------------------------------------------------------------------------
