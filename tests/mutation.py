@@ -66,6 +66,10 @@ EQUIVALENT: dict[tuple[str, str, str, str], str] = {
      "beta = c.beta_up if t_c >= filt_s else c.beta_down"):
         "at T_c = T_prev either weight gives beta T_prev + (1 - beta) T_prev = T_prev (an "
         "ulp of rounding apart at most)",
+    ("carrynet/net/mac/csma.py", "csma_transmit",
+     "acc, dropped = access_nb(draws[:k], draws[k : 2 * k], c.p_busy, c.w0, c.max_stages,",
+     "acc, dropped = access_nb(draws[:k], draws[k : 3 * k], c.p_busy, c.w0, c.max_stages,"):
+        "access reads backoff_u[0 .. n_bo] only, the first n_bo + 1 columns of either slice",
 }  # fmt: skip
 #: mutmut's exit codes (``mutmut.stats.status_by_exit_code``)
 _KILLED, _TIMEOUT, _SKIPPED, _NO_TESTS = {1, 3}, {36, 24, -24, 152, 255}, {34}, 33
