@@ -31,6 +31,7 @@ from carrynet.net.mac.tdma import (
     TdmaConsts,
     TdmaParams,
     clock_draws,
+    clock_slot,
     has_clock,
     slot_send,
     slot_start_ns,
@@ -97,6 +98,28 @@ def test_tdma_slot_send_with_clock_offsets():
     # the clock columns start at base: with base 2 robot 1 reads o = row[3] = 0.6 ms, d = 0
     tx_s, _, status = slot_send(4 * MS, 4 * MS, 1, 4, SLOT, FRAME, 1, MS, np.r_[0.0, 0.0, row], 2)
     assert tx_s == pytest.approx(0.0043) and status == DELIVERED
+
+
+@pytest.mark.parametrize("fn", [clock_slot, py(clock_slot)])
+def test_clock_slot_at_its_edges(fn):
+    # o = +0.3 ms, d = 0 (robot 1): a packet at 4.3 ms exactly, the actual start of its slot,
+    # leaves in it ("at or after"): 4.3 ms
+    row = np.array([0.0, 0.3 * MS, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    assert fn(4_300_000, 1, 4, SLOT, FRAME, MS, row, 0) == (4_300_000.0, False)
+    # d = 0.01 (robot 0, its columns at base 2): slot 17 ms starts at 17 x 1.01 = 17.17 ms; a
+    # packet at 17.1 ms takes it (17.1 / 1.01 = 16.93 <= 17); 2 x 0.17 ms < T_g: delivered
+    row = np.array([7.0, 7.0, 0.0, 0.0, 0.0, 0.0, 0.01, 0.0, 0.0, 0.0])
+    tx, erased = fn(17_100_000, 0, 4, SLOT, FRAME, MS, row, 2)
+    assert tx == pytest.approx(17_170_000.0) and not erased
+    # rounding: o = 0.2637 ns, d = 6.985e-5, packet at t = 106546441458 ns; (t - o) / (1 + d)
+    # rounds onto the slot s = 106539 ms (frame 6267 of robot 0), whose actual start
+    # s + (o + d s) comes out below t: the packet never leaves before it exists and takes the
+    # next frame's slot s + 17 ms, at (s + 17 ms) + o + d (s + 17 ms); |delta| = 7.4 ms: erased
+    o, d, s = 0.26367977819734284, 6.98472647228869e-05, 106_539_000_000
+    row = np.array([o, 0.0, 0.0, 0.0, d, 0.0, 0.0, 0.0])
+    assert s + (o + d * s) < 106546441458
+    nxt = s + FRAME
+    assert fn(106546441458, 0, 4, SLOT, FRAME, MS, row, 0) == (nxt + (o + d * nxt), True)
 
 
 def test_tdma_small_helpers():
