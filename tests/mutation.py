@@ -70,6 +70,10 @@ EQUIVALENT: dict[tuple[str, str, str, str], str] = {
      "acc, dropped = access_nb(draws[:k], draws[k : 2 * k], c.p_busy, c.w0, c.max_stages,",
      "acc, dropped = access_nb(draws[:k], draws[k : 3 * k], c.p_busy, c.w0, c.max_stages,"):
         "access reads backoff_u[0 .. n_bo] only, the first n_bo + 1 columns of either slice",
+    ("carrynet/net/mac/negotiated.py", "NegotiatedTdma.airtime_s",
+     "n = np.where(ho.n_announce > 0, np.maximum(hi - lo, 0), 0)",
+     "n = np.where(ho.n_announce >= 0, np.maximum(hi - lo, 0), 0)"):
+        "where n_announce = 0, hi = min(k0, k_hi) <= k0 <= max(k0, k_lo) = lo: both give 0",
 }  # fmt: skip
 #: mutmut's exit codes (``mutmut.stats.status_by_exit_code``)
 _KILLED, _TIMEOUT, _SKIPPED, _NO_TESTS = {1, 3}, {36, 24, -24, 152, 255}, {34}, 33

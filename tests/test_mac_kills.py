@@ -364,6 +364,11 @@ def test_negotiated_announcement_airtime_in_the_window():
     win = _rr(**{"metrics.window_start_s": 1.02, "metrics.window_end_s": 4.02})
     np.testing.assert_allclose(m.airtime_s(win.mac.params, win, log, sel),
                                [0.012, 0.004, 0.008, 0.008])  # fmt: skip
+    # window [0, 2) s: frames 0 .. ceil(2000 / 17) = 118 (excl.): robot 1's 59-60 only;
+    # the handovers at 2, 3 and 4 s announce after it (none charged)
+    early = _rr(**{"metrics.window_end_s": 2.0})
+    np.testing.assert_allclose(m.airtime_s(early.mac.params, early, log, sel),
+                               [0.008, 0.008, 0.0, 0.0])  # fmt: skip
     # one announcement frame each (h = 1): frames 59, 118, 177, 236 all inside [0, 5 s)
     one = _rr(**{"mac.params.handover_frames": 1})
     np.testing.assert_allclose(m.airtime_s(one.mac.params, one, log, sel),
