@@ -308,6 +308,16 @@ def test_negotiated_handover_event_log(fn):
     drop = c._replace(drop=1)
     assert fn(ctx(1010 * MS, 1), drop, draws)[3] == DROPPED
     assert fn(ctx(1060 * MS, 1), drop, draws)[3] == DELIVERED
+    # with the clock error (clock draws after the 3 epochs: o_0..o_3 ns, d_0..d_3): robot 3,
+    # o = 0.6 ms > T_g / 2, deferred: its first actual slot start at or after 1050 ms is
+    # slot 1066 ms (k = ceil((1049.4 - 12) / 17) = 62 -> 62 x 17 + 12) + 0.6: erased; robot 1
+    # (o = 0.3 ms): k = ceil((1049.7 - 4) / 17) = 62 -> 1058 ms + 0.3
+    clock = np.r_[draws, 0.0, 0.3 * MS, 0.0, 0.6 * MS, 0.0, 0.0, 0.0, 0.0]
+    cc = c._replace(clock=1)
+    assert fn(ctx(1010 * MS, 3), cc, clock) == (
+        pytest.approx(1.0666), pytest.approx(0.0566), 0.0, ERASED)  # fmt: skip
+    assert fn(ctx(1010 * MS, 1), cc, clock) == (
+        pytest.approx(1.0583), pytest.approx(0.0483), 0.0, DELIVERED)  # fmt: skip
     # D_q with the paper's model at T_s = 60 ms
     assert fn(ctx(5 * MS, 2), c._replace(queue_model=0), draws)[2] == pytest.approx(DQ_PAPER)
 
@@ -373,5 +383,10 @@ def test_negotiated_announcement_airtime_in_the_window():
     one = _rr(**{"mac.params.handover_frames": 1})
     np.testing.assert_allclose(m.airtime_s(one.mac.params, one, log, sel),
                                [0.012, 0.004, 0.004, 0.004])  # fmt: skip
+    # a schedule in which robot 3 never leads (0 1 1 2 2): still one entry per robot, robot
+    # 1's announcements at 59-60, robot 2's at 177-178
+    log3 = dataclasses.replace(log, leaders=np.array([0, 1, 1, 2, 2]))
+    np.testing.assert_allclose(m.airtime_s(cfg.mac.params, cfg, log3, sel),
+                               [0.008, 0.008, 0.008, 0.0])  # fmt: skip
     free = _rr(**{"mac.params.charge_announcements": False})
     np.testing.assert_allclose(m.airtime_s(free.mac.params, free, log, sel), [0.008, 0, 0, 0])
