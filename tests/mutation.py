@@ -243,7 +243,7 @@ class Result(NamedTuple):
 
 
 def check(
-    modules: tuple[str, ...], timeout_s: float = 3600.0, keep: Path | None = None,
+    modules: tuple[str, ...], timeout_s: float = 7200.0, keep: Path | None = None,
     rescore: bool = False,
 ) -> Result:  # fmt: skip
     """Run mutmut on each of ``modules`` (keys of :data:`MODULES`) and score it. ``keep``: run
