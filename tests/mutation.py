@@ -1,11 +1,14 @@
 """The mutation check of the core modules with mutmut: each module is mutated in a copy of the
 checkout (``src``, ``tests``, ``examples``, ``pyproject.toml`` under a temporary directory,
 with its own ``[tool.mutmut]`` table), the tests that cover it run against every mutant, and
-the kill rate is ``(killed + timeout) / (mutants - skipped)`` (a mutant no test reaches counts
-as surviving).
+the kill rate is ``(killed + timeout) / (mutants - skipped - equivalent)`` (a mutant no test
+reaches counts as surviving; the equivalent ones are listed in :data:`EQUIVALENT`).
 
     python -m tests.mutation            # the reduced form (what CI runs): net/channel.py
     python -m tests.mutation --full     # metrics.py, net/mac/*, net/sampling.py, net/channel.py
+    python -m tests.mutation --module src/carrynet/net/sampling.py --keep /tmp/m   # one group,
+    python -m tests.mutation --module src/carrynet/net/sampling.py --keep /tmp/m --rescore
+    # kept in /tmp/m/<module> for ``mutmut results`` / ``mutmut show``, and scored again
 
 ``tests/test_mutation.py`` runs the reduced form (``CARRYNET_FULL=1``: the full form) and
 fails below :data:`MIN_KILL_RATE`.
