@@ -106,6 +106,11 @@ def test_clock_slot_at_its_edges(fn):
     # leaves in it ("at or after"): 4.3 ms
     row = np.array([0.0, 0.3 * MS, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
     assert fn(4_300_000, 1, 4, SLOT, FRAME, MS, row, 0) == (4_300_000.0, False)
+    # |delta| = T_g / 2 = 0.5 ms exactly is still inside the guard (erased iff |delta| > T_g/2)
+    row = np.array([0.0, 0.5 * MS, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    assert fn(4 * MS, 1, 4, SLOT, FRAME, MS, row, 0) == (4_500_000.0, False)
+    row[1] = 0.5 * MS + 1.0  # 1 ns more: erased
+    assert fn(4 * MS, 1, 4, SLOT, FRAME, MS, row, 0) == (4_500_001.0, True)
     # d = 0.01 (robot 0, its columns at base 2): slot 17 ms starts at 17 x 1.01 = 17.17 ms; a
     # packet at 17.1 ms takes it (17.1 / 1.01 = 16.93 <= 17); 2 x 0.17 ms < T_g: delivered
     row = np.array([7.0, 7.0, 0.0, 0.0, 0.0, 0.0, 0.01, 0.0, 0.0, 0.0])
