@@ -77,6 +77,36 @@ EQUIVALENT: dict[tuple[str, str, str, str], str] = {
      "n = np.where(ho.n_announce > 0, np.maximum(hi - lo, 0), 0)",
      "n = np.where(ho.n_announce >= 0, np.maximum(hi - lo, 0), 0)"):
         "where n_announce = 0, hi = min(k0, k_hi) <= k0 <= max(k0, k_lo) = lo: both give 0",
+    ("carrynet/net/mac/negotiated.py", "failed_announcements",
+     'return stream(seed, "mac.negotiation").negative_binomial(h, 1.0 - p, n_epochs).astype(float)',
+     'return stream(seed, "mac.negotiation").negative_binomial(h, 1.0 - p, n_epochs).astype(None)'):
+        "astype(None) is numpy's default dtype, float64: the same array",
+    ("carrynet/net/mac/base.py", "packet_airtime_s",
+     "return np.bincount(log.sender[sel], minlength=n_robots).astype(np.float64) * per_packet_s",
+     "return np.bincount(log.sender[sel], minlength=n_robots).astype(None) * per_packet_s"):
+        "astype(None) is numpy's default dtype, float64: the same array",
+    ("carrynet/net/mac/negotiated.py", "handovers",
+     "starts = np.flatnonzero(np.r_[True, leaders[1:] != leaders[:-1]])",
+     "starts = np.flatnonzero(np.r_[False, leaders[1:] != leaders[:-1]])"):
+        "the first tenure (epoch 0) is skipped by the loop anyway (acquired at 0, no "
+        "announcement), and the zeros it starts from are that; the other tenures keep their "
+        "(start, end) pairs",
+    ("carrynet/net/mac/negotiated.py", "handovers",
+     "for e, e_end in zip(starts, ends, strict=True):",
+     "for e, e_end in zip(starts, ends, strict=None):"):
+        "starts and ends always have the same length: strict never fires",
+    ("carrynet/net/mac/negotiated.py", "handovers",
+     "for e, e_end in zip(starts, ends, strict=True):", "for e, e_end in zip(starts, ends, ):"):
+        "starts and ends always have the same length: strict never fires",
+    ("carrynet/net/mac/negotiated.py", "handovers",
+     "for e, e_end in zip(starts, ends, strict=True):",
+     "for e, e_end in zip(starts, ends, strict=False):"):
+        "starts and ends always have the same length: strict never fires",
+    ("carrynet/net/mac/tdma.py", "clock_draws",
+     'z = stream(cfg.seed, "mac.clock").standard_normal((2, cfg.n_robots))',
+     'z = stream(cfg.seed, "mac.clock").standard_normal((3, cfg.n_robots))'):
+        "a (3, N) draw starts with the same 2N numbers (row-major fill); only rows 0 and 1 "
+        "are read",
 }  # fmt: skip
 #: mutmut's exit codes (``mutmut.stats.status_by_exit_code``)
 _KILLED, _TIMEOUT, _SKIPPED, _NO_TESTS = {1, 3}, {36, 24, -24, 152, 255}, {34}, 33

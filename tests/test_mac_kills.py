@@ -15,7 +15,7 @@ import pytest
 
 from carrynet.config import RunConfig
 from carrynet.errors import ConfigError
-from carrynet.net.mac import MacBase, register_mac
+from carrynet.net.mac import MacBase, negotiated, register_mac
 from carrynet.net.mac.base import packet_airtime_s
 from carrynet.net.mac.csma import Csma, CsmaConsts, access, csma_transmit
 from carrynet.net.mac.negotiated import (
@@ -23,6 +23,7 @@ from carrynet.net.mac.negotiated import (
     NegotiatedParams,
     NegotiatedTdma,
     failed_announcements,
+    handovers,
     negotiated_transmit,
 )
 from carrynet.net.mac.tdma import (
@@ -395,3 +396,29 @@ def test_negotiated_announcement_airtime_in_the_window():
                                [0.008, 0.008, 0.008, 0.0])  # fmt: skip
     free = _rr(**{"mac.params.charge_announcements": False})
     np.testing.assert_allclose(m.airtime_s(free.mac.params, free, log, sel), [0.008, 0, 0, 0])
+
+
+def _handovers(monkeypatch, t_rot_s, horizon_s, leaders, fails, h=2):
+    cfg = RunConfig().with_overrides({"mission.n_segments": 1, "mission.segment_s": horizon_s,
+                                      "leadership.t_rot_s": t_rot_s})  # fmt: skip
+    monkeypatch.setattr(negotiated, "failed_announcements", lambda p, s, n: np.array(fails))
+    return handovers(NegotiatedParams(handover_frames=h), cfg, np.array(leaders))
+
+
+def test_handovers_at_the_ends_of_a_tenure(monkeypatch):
+    # t_rot = 1.7 s = 100 frames of 17 ms; leaders 0 1 2: epoch 1's tenure ends at 3.4 s.
+    # 98 failures: t_acq = (100 + 2 + 98) x 17 ms = 3.4 s, at the end: never acquired; it
+    # announced in frames 100 .. 199 (those starting before 3.4 s)
+    ho = _handovers(monkeypatch, 1.7, 5.1, [0, 1, 2], [0.0, 98.0, 0.0])
+    assert np.isinf(ho.acq_ns[1]) and ho.n_announce[1] == 100
+    assert ho.acq_ns[2] == 202 * 17 * MS  # epoch 2: k0 = 200, t_acq = 202 frames
+    assert ho.k0.dtype == np.int64 and ho.n_announce.dtype == np.int64  # frame counts
+    # the last tenure ends at the horizon, 5 s, not at the end of its epoch (t_rot = 2 s:
+    # epochs end at 2, 4, 6 s): epoch 2, k0 = ceil(4000 / 17) = 236, 57 failures: t_acq =
+    # (236 + 2 + 57) x 17 ms = 5.015 s >= 5 s: never; frames 236 .. 294 start before 5 s
+    ho = _handovers(monkeypatch, 2.0, 5.0, [0, 0, 1], [0.0, 0.0, 57.0])
+    assert np.isinf(ho.acq_ns[2]) and ho.n_announce[2] == 295 - 236
+    # a tenure inside one frame (t_rot = 5 ms, epoch 1 from 5 to 10 ms): k0 = ceil(5 / 17) =
+    # 1, and no frame starts in [5, 10) ms: no announcement, never acquired
+    ho = _handovers(monkeypatch, 0.005, 0.015, [0, 1, 2], [0.0, 0.0, 0.0])
+    assert ho.k0[1] == 1 and ho.n_announce[1] == 0 and np.isinf(ho.acq_ns[1])
