@@ -1,6 +1,6 @@
 """The mutation check of CI (:mod:`tests.mutation`): mutmut mutates the core modules in a copy
 of the checkout and the tests that cover them must kill at least 85 % of the mutants. The
-reduced form (the default; about a minute) mutates ``net/channel.py``; ``CARRYNET_FULL=1``
+reduced form (the default; under 2 minutes) mutates ``net/channel.py``; ``CARRYNET_FULL=1``
 mutates every group of :data:`tests.mutation.MODULES`: ``metrics.py``, ``net/mac/*``,
 ``net/sampling.py`` and ``net/channel.py`` (long). The kill rate per module is printed
 (``pytest -s``) and in the failure message; equivalent mutants
