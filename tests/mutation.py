@@ -36,7 +36,7 @@ MODULES: dict[str, tuple[str, ...]] = {
                                     "tests/test_mutation_kills.py"),
     "src/carrynet/metrics.py": ("tests/test_metrics_values.py", "tests/test_switch_metrics.py",
                                 "tests/test_readings_metrics.py", "tests/test_rotation_jain.py",
-                                "tests/test_mutation_kills.py"),
+                                "tests/test_mutation_kills.py", "tests/test_metrics_kills.py"),
     "src/carrynet/net/sampling.py": ("tests/test_sampling.py", "tests/test_sampling_kills.py"),
     "src/carrynet/net/mac/*.py": ("tests/test_channel_mac.py", "tests/test_negotiated.py",
                                   "tests/test_clock.py", "tests/test_aloha.py",
