@@ -71,3 +71,19 @@ def test_per_receiver_counts_and_loss():
     assert m["loss_rate"] == pytest.approx(2 / 6)  # the erased and the late pair
     # the delay over the 5 pairs that arrived (late included): 0.05 0.4 0.07 0.03 0.09
     assert m["mean_delay_s"] == pytest.approx(0.64 / 5)
+
+
+def test_phase_metrics_by_hand():
+    # the log above over two phases: "a" [0, 2) s holds packet 0, "b" [2, 4) packets 1 and 2
+    cfg = RunConfig(n_robots=3).with_overrides({"mission.n_segments": 1,
+                                                "mission.segment_s": 4.0})  # fmt: skip
+    cfg = cfg.with_phases([Phase(0.0, 0.0, 0.02, 0.015, 0.0, "a"),
+                           Phase(2.0, 0.0, 0.02, 0.015, 0.0, "b")])  # fmt: skip
+    out = metrics.phase_comm_metrics(_rx_log(), cfg)
+    assert set(out) == {f"{k}@{p}" for k in metrics.PHASE_METRICS for p in ("a", "b")}
+    # a: pairs delivered, late -> loss 1/2, delays 0.05, 0.4; b: erased, delivered x 3 ->
+    # loss 1/4, delays 0.07, 0.03, 0.09
+    assert out["loss_rate@a"] == pytest.approx(0.5)
+    assert out["mean_delay_s@a"] == pytest.approx(0.225)
+    assert out["loss_rate@b"] == pytest.approx(0.25)
+    assert out["mean_delay_s@b"] == pytest.approx(0.19 / 3)
