@@ -1,10 +1,7 @@
-"""The compiled event loop, made of small compiled steps: the plain loop of
-:mod:`carrynet.net.reference` (its event order, its "send now" and its series) with the parts
-as function pointers and the whole state in arrays, so that compiled code can run it to the
-horizon in one call (the open loop, :func:`carrynet.net.network.run_compiled`), window by
-window with a plant view (:mod:`carrynet.closedloop`), or one decision at a time for many
-environments (:mod:`carrynet.gym.kernel`, one row of batched arrays per environment,
-:func:`row`). This is the only compiled event loop; the plain loop stays its oracle.
+"""The compiled event loop, advanced in windows: the plain loop of :mod:`carrynet.net.reference`
+(its event order, its "send now" and its series) with the parts as function pointers and the
+whole state in arrays, so that compiled code can run it window by window with a plant view
+and pause anywhere (:mod:`carrynet.closedloop`).
 
 Same model, same order as the plain loop (``tests/test_closedloop.py`` checks them packet for
 packet):
@@ -18,8 +15,7 @@ packet):
 4. a dynamic leadership policy decides at the first generation of each frame.
 
 The sampling policy is called through :func:`carrynet.net.compiled.closed_sampling_cfunc`
-(mode 0: tick, mode 1: send now?) with the view array of :mod:`carrynet.net.view`, or, in the
-open loop, through :func:`carrynet.net.compiled.sampling_cfunc` (which ignores the view). One
+(mode 0: tick, mode 1: send now?) with the view array of :mod:`carrynet.net.view`. One
 episode's arrays are built, read and checked from Python by
 :class:`carrynet.net.stepped_run.SteppedLoop`.
 """
@@ -33,6 +29,7 @@ from numba import njit
 
 from carrynet.net.channel import base_delay_s_nb, phase_index_nb
 from carrynet.net.compiled import call_part
+from carrynet.net.kernel import _earliest
 from carrynet.net.packets import DROPPED, ERASED, LATE
 from carrynet.net.sampling import ewma_nb
 
@@ -45,8 +42,8 @@ N_ISTATE = 11
 PER_S, DHAT, ERR_V, ERR_T = range(4)
 N_FSTATE = 4
 #: Error codes (``ist[ERR]``): packet capacity exceeded, a period below 1 ns, a leader out of
-#: range, more packets in flight than the pending arrays hold.
-ERR_CAPACITY, ERR_PERIOD, ERR_LEADER, ERR_PENDING = 1, 2, 3, 4
+#: range.
+ERR_CAPACITY, ERR_PERIOD, ERR_LEADER = 1, 2, 3
 #: Entries of ``LoopArrays.fns``.
 MAC, LOSS, SAMP, LEAD = range(4)
 
@@ -54,9 +51,7 @@ MAC, LOSS, SAMP, LEAD = range(4)
 class LoopParams(NamedTuple):
     """The episode's fixed numbers (ns where exact); ``tick_ns = 0``: the policy never ticks;
     ``handover`` indexes :data:`carrynet.config.HANDOVER_MODES`; ``lead_dynamic``: 1 when a
-    dynamic leadership policy decides at the first generation of each frame (``trot_ns``),
-    starting from leader ``lead0``, airtime counted over ``[win0_ns, win1_ns)`` at ``slot_s``
-    per packet sent; ``triggers``: 1 when a tick may answer "send now"."""
+    dynamic leadership policy decides at the first generation of each frame (``trot_ns``)."""
 
     horizon_ns: int
     frame_ns: int
@@ -68,14 +63,12 @@ class LoopParams(NamedTuple):
     d_max_s: float
     alpha_l: float
     period0_s: float
-    period0_ns: int
     tick_ns: int
     handover: int
     lead_dynamic: int
     win0_ns: int
     win1_ns: int
     triggers: int
-    lead0: int
 
 
 class LoopArrays(NamedTuple):
@@ -127,48 +120,6 @@ class LoopArrays(NamedTuple):
     args: np.ndarray
     out: np.ndarray
     fns: np.ndarray
-
-
-@njit(cache=True)
-def row(a, b):
-    """Environment ``b``'s :class:`LoopArrays` in batched ones (each per-episode field with a
-    leading axis ``B``; the phase table, constants, scratch and ``fns`` shared): views."""
-    return LoopArrays(
-        a.ist[b], a.fst[b], a.gen_ns[b], a.sender[b], a.tx_s[b], a.delay_s[b], a.status[b],
-        a.pend_t[b], a.pend_d[b], a.pend_j[b], a.ts_t[b], a.ts_v[b], a.dh_t[b], a.dh_v[b],
-        a.samp_state[b], a.st_init[b], a.st_all[b], a.per_all[b], a.dh_all[b], a.air[b],
-        a.leaders[b], a.phase_start, a.jit_lo, a.jit_hi, a.exp_mean, a.p_erase, a.exp_std[b],
-        a.jitter_u[b], a.erase_u[b], a.mac_consts, a.mac_draws[b], a.loss_consts,
-        a.loss_draws[b], a.loss_state[b], a.samp_consts, a.lead_consts, a.lead_state[b],
-        a.args, a.out, a.fns,
-    )  # fmt: skip
-
-
-@njit(cache=True)
-def start(kp, a):
-    """The episode's initial state: no packet, the initial period, no ``D_hat``, the series
-    at their first point, every robot with the initial sampling state (``a.st_init``)."""
-    a.ist[:] = 0
-    a.ist[PER_NS], a.ist[NEXT_TICK], a.ist[HOLDER] = kp.period0_ns, kp.tick_ns, -1
-    a.ist[LEAD_NOW], a.ist[LAST_E], a.ist[N_TS] = kp.lead0, -1, 1
-    a.fst[PER_S], a.fst[DHAT], a.fst[ERR_V], a.fst[ERR_T] = kp.period0_s, np.nan, 0.0, 0.0
-    a.ts_t[0], a.ts_v[0] = 0.0, kp.period0_s
-    a.samp_state[:] = a.st_init
-    for i in range(a.st_all.shape[0]):
-        a.st_all[i, :] = a.st_init
-    a.per_all[:] = kp.period0_s
-    a.dh_all[:] = np.nan
-    a.air[:] = 0.0
-
-
-@njit(cache=True)
-def _earliest(pend_t, pend_j, n):
-    """Index of the pending arrival with the smallest (time, packet index)."""
-    best = 0
-    for k in range(1, n):
-        if pend_t[k] < pend_t[best] or (pend_t[k] == pend_t[best] and pend_j[k] < pend_j[best]):
-            best = k
-    return best
 
 
 @njit(cache=True)
@@ -370,9 +321,6 @@ def _generate(kp, a):
             if d > kp.d_max_s:
                 st = LATE
             q = ist[NPEND]
-            if q >= a.pend_t.shape[0]:
-                ist[ERR], fst[ERR_V], fst[ERR_T] = ERR_PENDING, q, t_s
-                return
             a.pend_t[q] = t_s + d
             a.pend_d[q] = d
             a.pend_j[q] = j
@@ -422,21 +370,6 @@ def finish(kp, a, view):
 
 
 @njit(cache=True)
-def run_to(t_ns, kp, a, view):
-    """Every packet due before ``min(t_ns, horizon)`` generated, every arrival at or before
-    ``t_ns`` processed, a tick at ``t_ns`` not run."""
-    advance(t_ns, kp, a, view)
-    if a.ist[ERR] != 0:
-        return
-    limit_s = t_ns * 1e-9
-    while a.ist[NPEND] > 0:
-        k = _earliest(a.pend_t, a.pend_j, a.ist[NPEND])
-        if not a.pend_t[k] <= limit_s:
-            break
-        _arrive(kp, a, k)
-
-
-@njit(cache=True)
 def advance_to_tick(kp, a, view):
     """Advance to the policy's next tick and stop just before it (the plain loop's
     ``advance_to_tick``): every packet due before it generated, every arrival at or before it
@@ -445,7 +378,15 @@ def advance_to_tick(kp, a, view):
     t = a.ist[NEXT_TICK]
     if kp.tick_ns <= 0 or t >= kp.horizon_ns:
         return -1
-    run_to(t, kp, a, view)
+    advance(t, kp, a, view)
+    if a.ist[ERR] != 0:
+        return t
+    limit_s = t * 1e-9
+    while a.ist[NPEND] > 0:
+        k = _earliest(a.pend_t, a.pend_j, a.ist[NPEND])
+        if not a.pend_t[k] <= limit_s:
+            break
+        _arrive(kp, a, k)
     return t
 
 
