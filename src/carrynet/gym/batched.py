@@ -120,6 +120,10 @@ class SamplingPeriodVecEnv(VectorEnv):
         if ep.leadership is not None:  # its kernel reads a leader schedule drawn in advance
             raise ValueError(f"{ep.leadership.part.label} decides during the run: the batched "
                              "form needs a schedule; use SyncVectorEnv")  # fmt: skip
+        handover = ep.cfg.leadership.handover
+        if handover != "shared":  # its kernel keeps one controller state for the whole team
+            raise ValueError(f"leadership.handover={handover!r}: the batched form keeps one "
+                             "shared controller state; use SyncVectorEnv")  # fmt: skip
         self._mac = (mac_cfunc(type(ep.mac.impl).compiled, type(ep.mac.consts)),
                      pack(ep.mac.consts))  # fmt: skip
         self._loss = (loss_cfunc(type(ep.loss.impl).compiled, type(ep.loss.consts)),
