@@ -3,8 +3,8 @@
 ``D = D_access + D_base + D_post``: the MAC gives the access delay (the TDMA slot wait, the
 CSMA backoff) and the term after it (TDMA: the queueing term ``D_q`` of eq. ``mdone``);
 ``D_base = Exp(mean theta) + U[j0, j1]`` is drawn from the packet's phase (by generation
-time). The plain functions here are the specification; the compiled kernel
-(:mod:`carrynet.net.kernel`) runs the same functions compiled with numba (``*_nb``), and the
+time). The plain functions here are the specification; the compiled event loop
+(:mod:`carrynet.net.stepped`) runs the same functions compiled with numba (``*_nb``), and the
 reference loop (:mod:`carrynet.net.reference`) calls them as they are.
 """
 

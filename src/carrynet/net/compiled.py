@@ -1,6 +1,6 @@
 """How a part's ``numba.njit`` function runs inside the compiled network kernel.
 
-The kernel (:mod:`carrynet.net.kernel`) is compiled once and cached on disk; it calls each part
+The event loop (:mod:`carrynet.net.stepped`) is compiled once and cached on disk; it calls each part
 through a C function pointer of one fixed signature, so that a user's MAC or policy needs no
 recompilation of the kernel (and no change to it). A part author writes an ordinary ``@njit``
 function with typed arguments; :func:`mac_cfunc`, :func:`sampling_cfunc`, :func:`loss_cfunc`

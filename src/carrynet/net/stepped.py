@@ -1,7 +1,10 @@
-"""The compiled event loop, advanced in windows: the plain loop of :mod:`carrynet.net.reference`
-(its event order, its "send now" and its series) with the parts as function pointers and the
-whole state in arrays, so that compiled code can run it window by window with a plant view
-and pause anywhere (:mod:`carrynet.closedloop`).
+"""The compiled event loop, made of small compiled steps: the plain loop of
+:mod:`carrynet.net.reference` (its event order, its "send now" and its series) with the parts
+as function pointers and the whole state in arrays, so that compiled code can run it to the
+horizon in one call (the open loop, :func:`carrynet.net.network.run_compiled`), window by
+window with a plant view (:mod:`carrynet.closedloop`), or one decision at a time for many
+environments (:mod:`carrynet.gym.kernel`, one row of batched arrays per environment,
+:func:`row`). This is the only compiled event loop; the plain loop stays its oracle.
 
 Same model, same order as the plain loop (``tests/test_closedloop.py`` checks them packet for
 packet):
@@ -15,9 +18,16 @@ packet):
 4. a dynamic leadership policy decides at the first generation of each frame.
 
 The sampling policy is called through :func:`carrynet.net.compiled.closed_sampling_cfunc`
-(mode 0: tick, mode 1: send now?) with the view array of :mod:`carrynet.net.view`. One
+(mode 0: tick, mode 1: send now?) with the view array of :mod:`carrynet.net.view`, or, in the
+open loop, through :func:`carrynet.net.compiled.sampling_cfunc` (which ignores the view). One
 episode's arrays are built, read and checked from Python by
 :class:`carrynet.net.stepped_run.SteppedLoop`.
+
+Speed: the steps are inlined (``inline="always"``) into the entry functions (:func:`advance`,
+:func:`finish`, :func:`run_to`, :func:`advance_to_tick`), which are compiled without numba's
+reference counting (``_nrt=False``: they allocate nothing). Passing the 40-array
+:class:`LoopArrays` to a step that is a call of its own costs about 0.5 us per call (the
+arguments and the atomic reference counts of every array), ten times the open loop's work.
 """
 
 from __future__ import annotations
@@ -29,7 +39,6 @@ from numba import njit
 
 from carrynet.net.channel import base_delay_s_nb, phase_index_nb
 from carrynet.net.compiled import call_part
-from carrynet.net.kernel import _earliest
 from carrynet.net.packets import DROPPED, ERASED, LATE
 from carrynet.net.sampling import ewma_nb
 
@@ -42,8 +51,8 @@ N_ISTATE = 11
 PER_S, DHAT, ERR_V, ERR_T = range(4)
 N_FSTATE = 4
 #: Error codes (``ist[ERR]``): packet capacity exceeded, a period below 1 ns, a leader out of
-#: range.
-ERR_CAPACITY, ERR_PERIOD, ERR_LEADER = 1, 2, 3
+#: range, more packets in flight than the pending arrays hold.
+ERR_CAPACITY, ERR_PERIOD, ERR_LEADER, ERR_PENDING = 1, 2, 3, 4
 #: Entries of ``LoopArrays.fns``.
 MAC, LOSS, SAMP, LEAD = range(4)
 
@@ -51,7 +60,9 @@ MAC, LOSS, SAMP, LEAD = range(4)
 class LoopParams(NamedTuple):
     """The episode's fixed numbers (ns where exact); ``tick_ns = 0``: the policy never ticks;
     ``handover`` indexes :data:`carrynet.config.HANDOVER_MODES`; ``lead_dynamic``: 1 when a
-    dynamic leadership policy decides at the first generation of each frame (``trot_ns``)."""
+    dynamic leadership policy decides at the first generation of each frame (``trot_ns``),
+    starting from leader ``lead0``, airtime counted over ``[win0_ns, win1_ns)`` at ``slot_s``
+    per packet sent; ``triggers``: 1 when a tick may answer "send now"."""
 
     horizon_ns: int
     frame_ns: int
@@ -63,12 +74,14 @@ class LoopParams(NamedTuple):
     d_max_s: float
     alpha_l: float
     period0_s: float
+    period0_ns: int
     tick_ns: int
     handover: int
     lead_dynamic: int
     win0_ns: int
     win1_ns: int
     triggers: int
+    lead0: int
 
 
 class LoopArrays(NamedTuple):
@@ -123,6 +136,48 @@ class LoopArrays(NamedTuple):
 
 
 @njit(cache=True)
+def row(a, b):
+    """Environment ``b``'s :class:`LoopArrays` in batched ones (each per-episode field with a
+    leading axis ``B``; the phase table, constants, scratch and ``fns`` shared): views."""
+    return LoopArrays(
+        a.ist[b], a.fst[b], a.gen_ns[b], a.sender[b], a.tx_s[b], a.delay_s[b], a.status[b],
+        a.pend_t[b], a.pend_d[b], a.pend_j[b], a.ts_t[b], a.ts_v[b], a.dh_t[b], a.dh_v[b],
+        a.samp_state[b], a.st_init[b], a.st_all[b], a.per_all[b], a.dh_all[b], a.air[b],
+        a.leaders[b], a.phase_start, a.jit_lo, a.jit_hi, a.exp_mean, a.p_erase, a.exp_std[b],
+        a.jitter_u[b], a.erase_u[b], a.mac_consts, a.mac_draws[b], a.loss_consts,
+        a.loss_draws[b], a.loss_state[b], a.samp_consts, a.lead_consts, a.lead_state[b],
+        a.args, a.out, a.fns,
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def start(kp, a):
+    """The episode's initial state: no packet, the initial period, no ``D_hat``, the series
+    at their first point, every robot with the initial sampling state (``a.st_init``)."""
+    a.ist[:] = 0
+    a.ist[PER_NS], a.ist[NEXT_TICK], a.ist[HOLDER] = kp.period0_ns, kp.tick_ns, -1
+    a.ist[LEAD_NOW], a.ist[LAST_E], a.ist[N_TS] = kp.lead0, -1, 1
+    a.fst[PER_S], a.fst[DHAT], a.fst[ERR_V], a.fst[ERR_T] = kp.period0_s, np.nan, 0.0, 0.0
+    a.ts_t[0], a.ts_v[0] = 0.0, kp.period0_s
+    a.samp_state[:] = a.st_init
+    for i in range(a.st_all.shape[0]):
+        a.st_all[i, :] = a.st_init
+    a.per_all[:] = kp.period0_s
+    a.dh_all[:] = np.nan
+    a.air[:] = 0.0
+
+
+@njit(cache=True)
+def _earliest(pend_t, pend_j, n):
+    """Index of the pending arrival with the smallest (time, packet index)."""
+    best = 0
+    for k in range(1, n):
+        if pend_t[k] < pend_t[best] or (pend_t[k] == pend_t[best] and pend_j[k] < pend_j[best]):
+            best = k
+    return best
+
+
+@njit(cache=True, inline="always")
 def _ts(a, t_s, v):
     n = a.ist[N_TS]
     a.ts_t[n] = t_s
@@ -130,7 +185,7 @@ def _ts(a, t_s, v):
     a.ist[N_TS] = n + 1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _dh(a, t_s, v):
     n = a.ist[N_DH]
     a.dh_t[n] = t_s
@@ -143,7 +198,7 @@ def _to_ns(t_s):
     return np.int64(np.round(t_s * 1e9))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _arrive(kp, a, k):
     """Pending arrival ``k`` happens: it updates ``D_hat`` (its sender's when the states are
     per robot) and leaves the pending set."""
@@ -162,7 +217,7 @@ def _arrive(kp, a, k):
     _dh(a, t_ev, fst[DHAT])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def process_until(limit_ns, kp, a, view):
     """Process the events at or before ``limit_ns``; stop early after a tick that asks to send
     now (the next generation is then the tick's time), or on an error."""
@@ -218,7 +273,7 @@ def process_until(limit_ns, kp, a, view):
                 return
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _leader(t_ns, kp, a):
     """The sender of a packet generated at ``t_ns`` (-1 on an error)."""
     ist = a.ist
@@ -251,20 +306,27 @@ def _leader(t_ns, kp, a):
     return ist[LEAD_NOW]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
+def _copy(src, dst):
+    """``dst[:] = src`` element by element (no temporary: the loop runs without NRT)."""
+    for i in range(src.shape[0]):
+        dst[i] = src[i]
+
+
+@njit(cache=True, inline="always")
 def _hand_over(lead, t_s, kp, a):
     """A new leader's first packet: store the outgoing leader's state, load the new one's."""
     ist, fst = a.ist, a.fst
     h = ist[HOLDER]
     if h >= 0:
-        a.st_all[h, :] = a.samp_state
+        _copy(a.samp_state, a.st_all[h])
         a.per_all[h] = fst[PER_S]
         a.dh_all[h] = fst[DHAT]
         if kp.handover == 2:  # reset: the new leader starts from the initial state
-            a.st_all[lead, :] = a.st_init
+            _copy(a.st_init, a.st_all[lead])
             a.per_all[lead] = kp.period0_s
             a.dh_all[lead] = np.nan
-        a.samp_state[:] = a.st_all[lead, :]
+        _copy(a.st_all[lead], a.samp_state)
         fst[PER_S] = a.per_all[lead]
         ist[PER_NS] = _to_ns(fst[PER_S])
         fst[DHAT] = a.dh_all[lead]
@@ -274,7 +336,7 @@ def _hand_over(lead, t_s, kp, a):
     ist[HOLDER] = lead
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _generate(kp, a):
     """Generate the next packet at ``ist[T_NS]`` (sets ``ist[ERR]`` instead on an error)."""
     ist, fst, args, out = a.ist, a.fst, a.args, a.out
@@ -321,6 +383,9 @@ def _generate(kp, a):
             if d > kp.d_max_s:
                 st = LATE
             q = ist[NPEND]
+            if q >= a.pend_t.shape[0]:
+                ist[ERR], fst[ERR_V], fst[ERR_T] = ERR_PENDING, q, t_s
+                return
             a.pend_t[q] = t_s + d
             a.pend_d[q] = d
             a.pend_j[q] = j
@@ -338,7 +403,7 @@ def _generate(kp, a):
     ist[T_NS] = t_ns + ist[PER_NS]
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def advance(t1_ns, kp, a, view):
     """Generate every packet due before ``min(t1_ns, horizon)`` and process every event
     before it (the plain loop's ``advance``); ``view`` is the plant the ticks on the way see.
@@ -357,7 +422,7 @@ def advance(t1_ns, kp, a, view):
             return
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def finish(kp, a, view):
     """Run to the horizon (the plain loop's ``finish``)."""
     advance(kp.horizon_ns, kp, a, view)
@@ -369,7 +434,22 @@ def finish(kp, a, view):
         _ts(a, a.gen_ns[n - 1] * 1e-9, a.fst[PER_S])  # after the last packet
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
+def run_to(t_ns, kp, a, view):
+    """Every packet due before ``min(t_ns, horizon)`` generated, every arrival at or before
+    ``t_ns`` processed, a tick at ``t_ns`` not run."""
+    advance(t_ns, kp, a, view)
+    if a.ist[ERR] != 0:
+        return
+    limit_s = t_ns * 1e-9
+    while a.ist[NPEND] > 0:
+        k = _earliest(a.pend_t, a.pend_j, a.ist[NPEND])
+        if not a.pend_t[k] <= limit_s:
+            break
+        _arrive(kp, a, k)
+
+
+@njit(cache=True, _nrt=False)
 def advance_to_tick(kp, a, view):
     """Advance to the policy's next tick and stop just before it (the plain loop's
     ``advance_to_tick``): every packet due before it generated, every arrival at or before it
@@ -378,15 +458,7 @@ def advance_to_tick(kp, a, view):
     t = a.ist[NEXT_TICK]
     if kp.tick_ns <= 0 or t >= kp.horizon_ns:
         return -1
-    advance(t, kp, a, view)
-    if a.ist[ERR] != 0:
-        return t
-    limit_s = t * 1e-9
-    while a.ist[NPEND] > 0:
-        k = _earliest(a.pend_t, a.pend_j, a.ist[NPEND])
-        if not a.pend_t[k] <= limit_s:
-            break
-        _arrive(kp, a, k)
+    run_to(t, kp, a, view)
     return t
 
 

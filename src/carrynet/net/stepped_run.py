@@ -18,6 +18,7 @@ from carrynet.net.compiled import (
     loss_cfunc,
     mac_cfunc,
     pack,
+    sampling_cfunc,
 )
 from carrynet.net.episode import Episode
 from carrynet.net.leadership import keep_leader
@@ -28,21 +29,22 @@ from carrynet.net.stepped import (
     ERR,
     ERR_CAPACITY,
     ERR_LEADER,
+    ERR_PENDING,
     ERR_PERIOD,
     ERR_T,
     ERR_V,
-    HOLDER,
     LAST_E,
     LEAD_NOW,
     N_DH,
+    N_FSTATE,
     N_ISTATE,
     N_PK,
     N_TS,
     NEXT_TICK,
-    PER_NS,
     PER_S,
     LoopArrays,
     LoopParams,
+    start,
 )
 
 
@@ -75,10 +77,14 @@ def has_compiled_form(ep: Episode) -> bool:
 class SteppedLoop:
     """One episode in the compiled loop: :attr:`kp` and :attr:`a` to pass to :func:`advance`
     and :func:`finish` (``a.fns``: the parts' cfunc addresses; :attr:`fns` keeps the cfuncs
-    alive); :meth:`log` reads the packet log, :meth:`check` raises a part's error."""
+    alive); :meth:`log` reads the packet log, :meth:`check` raises a part's error.
 
-    def __init__(self, ep: Episode) -> None:
-        if not has_compiled_form(ep):
+    ``closed=True``: the sampling policy's ``compiled_closed`` pair, which sees the plant view
+    (:func:`has_compiled_form`); ``closed=False``: its open-loop ``compiled`` tick, for an
+    episode that needs no plant (``ep.compiled``: no view read, no "send now")."""
+
+    def __init__(self, ep: Episode, *, closed: bool = True) -> None:
+        if not (has_compiled_form(ep) if closed else ep.compiled):
             raise ValueError("SteppedLoop: every part needs a compiled form")
         self.ep = ep
         cfg, cap, n = ep.cfg, ep.capacity, ep.cfg.n_robots
@@ -92,19 +98,17 @@ class SteppedLoop:
             horizon_ns=horizon_ns, frame_ns=to_ns(cfg.frame_s), slot_ns=to_ns(cfg.frame.slot_s),
             trot_ns=ep.epoch_ns, n_robots=n, frame_s=cfg.frame_s, slot_s=cfg.frame.slot_s,
             d_max_s=cfg.channel.d_max_s, alpha_l=cfg.sampling.alpha_l, period0_s=period0,
-            tick_ns=tick_ns, handover=HANDOVER_MODES.index(cfg.leadership.handover),
+            period0_ns=to_ns(period0), tick_ns=tick_ns,
+            handover=HANDOVER_MODES.index(cfg.leadership.handover),
             lead_dynamic=int(ep.leadership is not None), win0_ns=to_ns(win0_s),
             win1_ns=to_ns(win1_s), triggers=int(bool(getattr(samp, "triggers", False))),
+            lead0=cfg.leadership.static_leader,
         )  # fmt: skip
         n_ticks = horizon_ns // tick_ns + 2 if tick_ns else 1
         n_epochs = ep.leaders.shape[0]
-        ist = np.zeros(N_ISTATE, np.int64)
-        ist[PER_NS], ist[NEXT_TICK], ist[HOLDER] = to_ns(period0), tick_ns, -1
-        ist[LEAD_NOW], ist[LAST_E], ist[N_TS] = cfg.leadership.static_leader, -1, 1
-        fst = np.array([period0, np.nan, 0.0, 0.0])
+        ist, fst = np.zeros(N_ISTATE, np.int64), np.zeros(N_FSTATE)
         n_ts = 2 + n_ticks + cap + n_epochs
         ts_t, ts_v = np.zeros(n_ts), np.zeros(n_ts)
-        ts_v[0] = period0
         state = ep.sampling.state.copy()
         ph, dr = ep.phases, ep.draws
         if ep.leadership is not None:
@@ -130,15 +134,19 @@ class SteppedLoop:
             lead_consts=lead_c, lead_state=lead_s, args=np.zeros(N_ARGS), out=np.zeros(N_OUT),
             fns=np.zeros(4, np.int64),
         )  # fmt: skip
-        tick_fn, send_fn = type(samp).compiled_closed
+        if closed:
+            samp_fn = closed_sampling_cfunc(*type(samp).compiled_closed, type(ep.sampling.consts))
+        else:
+            samp_fn = sampling_cfunc(type(samp).compiled, type(ep.sampling.consts))
         # the cfuncs, kept alive while their addresses are in use
         self.fns = (
             mac_cfunc(type(ep.mac.impl).compiled, type(ep.mac.consts)),
             loss_cfunc(type(ep.loss.impl).compiled, type(ep.loss.consts)),
-            closed_sampling_cfunc(tick_fn, send_fn, type(ep.sampling.consts)),
+            samp_fn,
             lead_fn,
         )
         self.a.fns[:] = [f.address for f in self.fns]
+        start(self.kp, self.a)
 
     @property
     def n_packets(self) -> int:
@@ -163,6 +171,10 @@ class SteppedLoop:
         if code == ERR_PERIOD:
             raise SimulationError(
                 f"{ep.sampling.part.label} returned the period {value!r} s at t={t_s:.3f} s"
+            )
+        if code == ERR_PENDING:  # the pending arrays hold every packet here: a broken MAC
+            raise SimulationError(
+                f"{ep.mac.part.label}: more than {int(value)} packets in flight at t={t_s:.3f} s"
             )
         if code == ERR_LEADER:
             raise SimulationError(
