@@ -23,7 +23,8 @@ LAZY_OK = {
     # MuJoCo and the compiled callback, only when a run has the plant: comm-only never loads them
     ("carrynet.cosim.plants", "carrynet.physics.plant"),
     ("carrynet.cosim.runner", "carrynet.closedloop"),
-    ("carrynet.net.network", "carrynet.net.kernel"),  # numba, where the compiled loop runs
+    ("carrynet.net.network", "carrynet.net.stepped"),  # numba, where the compiled loop runs
+    ("carrynet.net.network", "carrynet.net.stepped_run"),
 }
 
 
