@@ -167,8 +167,9 @@ def test_ffpi_bounds_without_a_slot_are_refused_in_one_line():
     with pytest.raises(ConfigError) as e:
         _ffpi(t_min_s=0.05, t_max_s=0.05, t_fixed_s=0.05)
     assert str(e.value) == msg
-    # [0.002, 0.003]: k = 1 slot = 0.004 > 0.003: "e.g. 0.004 or 0"
-    with pytest.raises(ConfigError, match=r"e\.g\. 0\.004 or 0$"):
+    # [0.002, 0.003]: k = 1 slot = 0.004 > 0.003; 0 slots is no period (t_min_s > 0), so
+    # only "e.g. 0.004"
+    with pytest.raises(ConfigError, match=r"e\.g\. 0\.004$"):
         _ffpi(t_min_s=0.002, t_max_s=0.003, t_fixed_s=0.003)
     with pytest.raises(ConfigError) as e:
         _ffpi(t_fixed_s=0.13)

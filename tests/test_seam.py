@@ -16,15 +16,9 @@ PKG = ROOT / "src" / "carrynet"
 #: private names of other libraries that carrynet reads: MuJoCo's struct addresses, a
 #: NamedTuple's fields, os._exit, optuna's trial id and storage (no public form)
 FOREIGN = {"_address", "_fields", "_exit", "_trial_id", "_storage"}
-#: the cross-module private uses left, in modules other engineers own at this writing; each
+#: the cross-module private uses still allowed (none: a new one fails this test); each
 #: is ``(module, name)``; the list may only shrink (an entry no longer found is harmless)
-LEFT = {
-    ("carrynet.cli.optimize", "carrynet.cli.study._report"),
-    ("carrynet.closedloop", "carrynet.net.stepped._to_ns"),
-    ("carrynet.gym.kernel", "carrynet.net.kernel._earliest"),
-    ("carrynet.net.stepped", "carrynet.net.kernel._earliest"),
-    ("carrynet.report.build", "carrynet.report.page._walk"),
-}
+LEFT: set[tuple[str, str]] = set()
 
 
 def _private(name: str) -> bool:

@@ -157,7 +157,7 @@ def run_windows(t_stop_ns, at_tick, tick_ns, wp, kp, a, cursor, ages, newest, u,
     while cursor[0] < n:
         k0 = cursor[0]
         k1 = min(n, k0 + stride)
-        end_ns = stepped._to_ns(k1 * dt)
+        end_ns = stepped.to_ns_nb(k1 * dt)
         if at_tick:
             t = a.ist[stepped.NEXT_TICK]
             if kp.tick_ns <= 0 or t >= kp.horizon_ns:
@@ -172,7 +172,7 @@ def run_windows(t_stop_ns, at_tick, tick_ns, wp, kp, a, cursor, ages, newest, u,
         stepped.advance(end_ns, kp, a, view)
         if a.ist[stepped.ERR] != 0:
             return NET_ERROR
-        t0_ns = stepped._to_ns(k0 * dt)
+        t0_ns = stepped.to_ns_nb(k0 * dt)
         cursor[1] = stepped.first_generated_from(t0_ns - wp.d_max_ns - 1, cursor[1], a)
         _fill_commands(k0, k1, cursor[1], wp, a, directions, newest, u, ages)
         cursor[2] = 0

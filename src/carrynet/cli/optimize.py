@@ -29,7 +29,7 @@ from carrynet.cli.study import (
     MixedOpt,
     NoReportOpt,
     SeedStartOpt,
-    _report,
+    write_report,
 )
 from carrynet.cli.study_options import study_options
 from carrynet.experiments.space import SAMPLERS
@@ -187,7 +187,7 @@ def optimize_command(
         return
     res = optimize(spec, opts)  # its lines to study.notify
     if not no_report:
-        _report(res.out_dir)
+        write_report(res.out_dir)
     finding = (res.manifest.get("verify") or {}).get("finding")
     say(
         f"carrynet: {res.n_evaluated} trials evaluated here ({res.n_failed} failed), "

@@ -206,7 +206,7 @@ def _finish(res: StudyResult, wall0: float, report: Path | None = None) -> None:
         )
 
 
-def _report(out_dir: Path) -> Path:
+def write_report(out_dir: Path) -> Path:
     """Build the report of the store in ``out_dir`` and return the path of its report.html;
     a failure is one line and exit 1 (the study's results are written by then)."""
     from carrynet.report.build import build_report
@@ -240,7 +240,7 @@ def _run(
         for r in (res, *res.readings.values()):
             typer.echo(r.manifest["plan"].line())
         return
-    report = _report(res.out_dir) if with_report else None
+    report = write_report(res.out_dir) if with_report else None
     _finish(res, wall0, report)
 
 

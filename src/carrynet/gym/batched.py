@@ -147,6 +147,9 @@ class SamplingPeriodVecEnv(VectorEnv):
         self.run_seeds = np.zeros(n, np.int64)
 
     def _parts(self, ep: Episode) -> None:
+        if ep.cfg.network.simulator != "parametric":  # its kernel is the parametric channel
+            raise ValueError(f"network.simulator={ep.cfg.network.simulator!r}: the batched "
+                             "form runs the parametric channel; use SyncVectorEnv")  # fmt: skip
         for run in (ep.mac, ep.loss):
             if not run.part.compiled:
                 raise ValueError(f"{run.part.label} has no compiled form: the batched form "

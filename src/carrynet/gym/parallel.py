@@ -169,18 +169,30 @@ class ParallelVecEnv(VectorEnv):
             proc.join(timeout=5)
 
 
+def batchable(cfg: Any) -> bool:
+    """True when the batched form runs ``cfg`` as the single environment does: the parametric
+    channel, a leader schedule drawn in advance and ``leadership.handover = "shared"``."""
+    return (
+        cfg.network.simulator == "parametric"
+        and not is_dynamic(cfg.leadership.part)
+        and cfg.leadership.handover == "shared"
+    )
+
+
 def sampling_vec(num_envs: int = 1, scenario: str = "S1", *, workers: int | None = None,
                  **options: Any) -> VectorEnv:  # fmt: skip
     """The ``vector_entry_point`` of ``SamplingPeriod-v0``: the batched compiled form
-    (:class:`~carrynet.gym.batched.SamplingPeriodVecEnv`) for communication only with a
-    leader schedule, else (the plant, a dynamic leadership policy) :class:`ParallelVecEnv`."""
+    (:class:`~carrynet.gym.batched.SamplingPeriodVecEnv`) for communication only over the
+    parametric channel with a leader schedule and one shared controller state
+    (:func:`batchable`), else (the plant, ns-3, a dynamic leadership policy, a per-robot
+    handover) :class:`ParallelVecEnv`."""
 
     comm_only = options.get("comm_only", True) is True
     if comm_only and workers is None:
         cfg = resolve_config(scenario, profile=options.get("profile"),
                              n_robots=options.get("n_robots"), horizon_s=None,
                              overrides=options.get("overrides"), sampling_policy=None)  # fmt: skip
-        if not is_dynamic(cfg.leadership.part):
+        if batchable(cfg):
             return SamplingPeriodVecEnv(num_envs, scenario, **options)
     return ParallelVecEnv(functools.partial(SamplingPeriodEnv, scenario, **options), num_envs,
                           workers)  # fmt: skip

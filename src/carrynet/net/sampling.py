@@ -253,11 +253,12 @@ class DelayAwareFFPI(SamplingBase):
         s, slot = cfg.sampling, cfg.frame.slot_s
         k = max(1, math.ceil(s.t_min_s / slot - 1e-9))
         if k * slot > s.t_max_s + 1e-12:
+            # the neighbouring multiples; not 0 below one slot, since t_min_s must be > 0
+            near = f"{k * slot:g}" + (f" or {(k - 1) * slot:g}" if k > 1 else "")
             raise ConfigError(
                 f"sampling.t_min_s={s.t_min_s:g} .. sampling.t_max_s={s.t_max_s:g} holds no "
                 f"multiple of frame.slot_s={slot:g} (sampling policy 'delay_aware' applies "
-                f"whole slots): widen the bounds to include one, e.g. {k * slot:g} or "
-                f"{(k - 1) * slot:g}"
+                f"whole slots): widen the bounds to include one, e.g. {near}"
             )
         if not s.t_min_s <= s.t_fixed_s <= s.t_max_s:
             raise ConfigError(

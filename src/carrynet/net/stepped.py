@@ -194,7 +194,7 @@ def _dh(a, t_s, v):
 
 
 @njit(cache=True)
-def _to_ns(t_s):
+def to_ns_nb(t_s):
     return np.int64(np.round(t_s * 1e9))
 
 
@@ -328,7 +328,7 @@ def _hand_over(lead, t_s, kp, a):
             a.dh_all[lead] = np.nan
         _copy(a.st_all[lead], a.samp_state)
         fst[PER_S] = a.per_all[lead]
-        ist[PER_NS] = _to_ns(fst[PER_S])
+        ist[PER_NS] = to_ns_nb(fst[PER_S])
         fst[DHAT] = a.dh_all[lead]
         if not kp.triggers:
             _ts(a, t_s, fst[PER_S])

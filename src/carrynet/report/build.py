@@ -40,7 +40,7 @@ def build_report(out_dir: str | Path, *, progress: Callable[[str], None] | None 
     sections = layout_for(ctx.kind)(ctx)
     root = store.root
     page.write_tables(sections, root / "report" / "tables")
-    for t in page._walk(sections, page.Table):
+    for t in page.walk(sections, page.Table):
         say(f"table {t.name}: {len(t.df)} rows")
     header = header_lines(ctx)
     title = title_for(ctx)

@@ -95,20 +95,20 @@ def caption(spec: Any) -> str:
 def write_tables(sections: list[Section], out_dir: Path) -> None:
     """Write every table of ``sections`` (Markdown and CSV) and record the paths."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    for t in _walk(sections, Table):
+    for t in walk(sections, Table):
         md, csv = out_dir / f"{t.name}.md", out_dir / f"{t.name}.csv"
         atomic_write_text(md, to_markdown(t.df))  # whole or not at all
         atomic_write_text(csv, (t.df if t.csv is None else t.csv).to_csv(index=False))
         t.paths = {"md": md, "csv": csv}
 
 
-def _walk(blocks: list[Any], kind: type) -> list[Any]:
+def walk(blocks: list[Any], kind: type) -> list[Any]:
     out = []
     for b in blocks:
         if isinstance(b, kind):
             out.append(b)
         if isinstance(b, (Section, Details)):
-            out += _walk(b.blocks, kind)
+            out += walk(b.blocks, kind)
     return out
 
 
