@@ -10,6 +10,7 @@ from matplotlib.figure import Figure
 
 from carrynet.report.figures.common import NotAvailable, band, ci_errors, new_figure
 from carrynet.report.ns3 import PROFILES, RECEIVED, SCENARIOS, phase_names
+from carrynet.report.ns3_receivers import phase_windows
 from carrynet.store.reader import StoreReader
 
 #: Line style of each simulator; colour of each phase (Okabe-Ito, greyscale-distinct).
@@ -50,16 +51,7 @@ def received_delays_s(pk, t0: float, t1: float) -> np.ndarray:
 
 def _windows(store: StoreReader, experiment: str, cell: str) -> list[tuple[str, float, float]]:
     runs = store.select(experiment, cell=cell)
-    cfg = store.config(str(runs["run_id"].iloc[0])) if not runs.empty else None
-    phases = (cfg or {}).get("channel", {}).get("phases") or []
-    n_seg = (cfg or {}).get("mission", {}).get("n_segments", 20)
-    horizon = float(n_seg) * float((cfg or {}).get("mission", {}).get("segment_s", 10.0))
-    out = []
-    for k, ph in enumerate(phases):
-        end = float(phases[k + 1]["start_s"]) if k + 1 < len(phases) else horizon
-        if float(ph["start_s"]) < horizon:
-            out.append((ph.get("name") or f"phase{k}", float(ph["start_s"]), min(end, horizon)))
-    return out
+    return [] if runs.empty else phase_windows(store, str(runs["run_id"].iloc[0]))
 
 
 def fig_ns3_cdf(store: StoreReader) -> Figure:
