@@ -24,40 +24,14 @@ from __future__ import annotations
 
 import argparse
 import inspect
-import time
 from collections.abc import Callable
-
-import mujoco
-import numpy as np
 
 from carrynet.api import run_config
 from carrynet.cosim import Plants, cosimulate
-from carrynet.physics.model import build_model
 from carrynet.scenarios import scenario_config
+from floor import Stepper, floor_model, interleaved
 
 TARGET = 1.5  # event-triggered run / S1 run
-
-
-class Stepper:
-    """A model stepped by one bare ``mj_step(nstep)`` from its reset state, zero force."""
-
-    def __init__(self, model: mujoco.MjModel, n_steps: int) -> None:
-        self.model, self.data, self.n = model, mujoco.MjData(model), n_steps
-
-    def __call__(self) -> None:
-        mujoco.mj_resetData(self.model, self.data)
-        mujoco.mj_step(self.model, self.data, nstep=self.n)
-
-
-def interleaved(fns: dict[str, Callable[[], object]], repeat: int) -> dict[str, float]:
-    """Best time of each function over ``repeat`` rounds that call every one once."""
-    best = dict.fromkeys(fns, np.inf)
-    for _ in range(repeat):
-        for key, fn in fns.items():
-            t0 = time.perf_counter()
-            fn()
-            best[key] = min(best[key], time.perf_counter() - t0)
-    return best
 
 
 def measure_n(n_robots: int, repeat: int, reference: bool) -> dict[str, float]:
@@ -66,7 +40,7 @@ def measure_n(n_robots: int, repeat: int, reference: bool) -> dict[str, float]:
     n_steps = int(round(s1.horizon_s / s1.plant.timestep_s))
     plants = Plants()
     fns: dict[str, Callable[[], object]] = {
-        "floor": Stepper(build_model(s1.plant, n_robots, actuators=False, visual=False), n_steps),
+        "floor": Stepper(floor_model(s1), n_steps),
         "S1": lambda: run_config(s1, plants=plants),
         "event": lambda: run_config(ev, plants=plants),
     }

@@ -30,7 +30,6 @@ same N in the same run.
 from __future__ import annotations
 
 import argparse
-import time
 from collections.abc import Callable
 
 import mujoco
@@ -43,10 +42,11 @@ from carrynet.cosim import Plants, cosimulate, robot_commands, summarize, trace_
 from carrynet.metrics import control_metrics
 from carrynet.mission import command
 from carrynet.net.network import simulate_network
-from carrynet.physics.model import build_model, geometry, model_xml
+from carrynet.physics.model import geometry, model_xml
 from carrynet.physics.plant import Plant
 from carrynet.physics.reference import ReferencePlant
 from carrynet.scenarios import scenario_config
+from floor import Stepper, best_of, floor_model, interleaved
 
 COUPLINGS = ("callback", "actuators")
 
@@ -70,44 +70,6 @@ def stale_commands(cfg: RunConfig, rng: np.random.Generator, period_s: float = 0
         have = j >= 0
         u[have, i] = command(newest_gen[j[have]], cfg.mission)
     return u
-
-
-def best_of(repeat: int, fn: Callable[[], object]) -> float:
-    best = np.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
-
-
-class Stepper:
-    """A model stepped by one bare ``mj_step(nstep)`` from its reset state, zero force."""
-
-    def __init__(self, model: mujoco.MjModel, n_steps: int) -> None:
-        self.model, self.data, self.n = model, mujoco.MjData(model), n_steps
-
-    def __call__(self) -> None:
-        mujoco.mj_resetData(self.model, self.data)
-        mujoco.mj_step(self.model, self.data, nstep=self.n)
-
-
-def floor_model(cfg: RunConfig, visual: bool = False) -> mujoco.MjModel:
-    """The floor: bodies, joints and damping only (``visual=True``: plus the light, geoms and
-    sites of ``build_model(..., actuators=False)``)."""
-    return build_model(cfg.plant, cfg.n_robots, actuators=False, visual=visual)
-
-
-def interleaved(fns: dict[str, Callable[[], object]], repeat: int) -> dict[str, float]:
-    """Best time of each function over ``repeat`` rounds that call every one of them once (so
-    that a slow spell of the shared machine hits all of them alike)."""
-    best = dict.fromkeys(fns, np.inf)
-    for _ in range(repeat):
-        for key, fn in fns.items():
-            t0 = time.perf_counter()
-            fn()
-            best[key] = min(best[key], time.perf_counter() - t0)
-    return best
 
 
 def measure_n(n_robots: int, repeat: int) -> dict[str, float]:

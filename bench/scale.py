@@ -16,7 +16,6 @@ docs/experiments.md, "Large N"). Below it: least-squares fits ``a + b N`` and th
 from __future__ import annotations
 
 import argparse
-import time
 import tracemalloc
 
 import numpy as np
@@ -24,17 +23,9 @@ import numpy as np
 from carrynet.api import run_config
 from carrynet.cosim import Plants
 from carrynet.scenarios import scenario_config
+from floor import best_of
 
 NS = [2, 4, 8, 12, 16, 20, 24, 32, 48, 64]
-
-
-def best_time(fn, repeat: int) -> float:
-    best = np.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def peak_mib(fn) -> float:
@@ -53,8 +44,8 @@ def measure(scenario: str, n: int, repeat: int) -> dict[str, float]:
     summary = run_config(cfg, plants=plants).summary  # warm-up: the plant and the kernels
     run_config(cfg, comm_only=True)
     return {
-        "comm_s": best_time(lambda: run_config(cfg, comm_only=True), repeat),
-        "plant_s": best_time(lambda: run_config(cfg, plants=plants), repeat),
+        "comm_s": best_of(repeat, lambda: run_config(cfg, comm_only=True)),
+        "plant_s": best_of(repeat, lambda: run_config(cfg, plants=plants)),
         "comm_mib": peak_mib(lambda: run_config(cfg, comm_only=True)),
         "plant_mib": peak_mib(lambda: run_config(cfg, plants=plants)),
         "loss_rate": summary["loss_rate"],
