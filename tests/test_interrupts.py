@@ -159,11 +159,12 @@ def test_interrupted_carries_the_status():
     assert not isinstance(interrupts.Interrupted(), Exception | KeyboardInterrupt)
 
 
-def test_a_second_signal_ends_a_process_that_ignores_the_first(tmp_path):
-    # a command stuck where the first interrupt cannot reach (here: swallowed) still ends
+def _stuck_process(tmp_path, grace_s: float) -> subprocess.Popen:
+    """A process that swallows every :class:`~carrynet.interrupts.Interrupted` (a command stuck
+    where the first interrupt cannot reach), started and ready for signals."""
     script = tmp_path / "stuck.py"
     script.write_text(
-        "import time\nfrom carrynet import interrupts\ninterrupts.install(grace_s=60)\n"
+        f"import time\nfrom carrynet import interrupts\ninterrupts.install(grace_s={grace_s})\n"
         "ready = False\n"
         "while True:\n    try:\n"
         "        if not ready:\n            ready = True\n            print('ready', flush=True)\n"
@@ -173,6 +174,12 @@ def test_a_second_signal_ends_a_process_that_ignores_the_first(tmp_path):
     proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)  # fmt: skip
     assert proc.stdout.readline().strip() == "ready"
+    return proc
+
+
+def test_a_second_signal_ends_a_process_that_ignores_the_first(tmp_path):
+    # a command stuck where the first interrupt cannot reach (here: swallowed) still ends
+    proc = _stuck_process(tmp_path, grace_s=60)
     proc.send_signal(signal.SIGINT)
     time.sleep(0.3)
     proc.send_signal(signal.SIGINT)
@@ -181,18 +188,7 @@ def test_a_second_signal_ends_a_process_that_ignores_the_first(tmp_path):
 
 
 def test_the_watchdog_ends_a_process_that_ignores_the_first_signal(tmp_path):
-    script = tmp_path / "stuck.py"
-    script.write_text(
-        "import time\nfrom carrynet import interrupts\ninterrupts.install(grace_s=0.5)\n"
-        "ready = False\n"
-        "while True:\n    try:\n"
-        "        if not ready:\n            ready = True\n            print('ready', flush=True)\n"
-        "        time.sleep(10)\n"
-        "    except interrupts.Interrupted:\n        pass\n"
-    )
-    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)  # fmt: skip
-    assert proc.stdout.readline().strip() == "ready"
+    proc = _stuck_process(tmp_path, grace_s=0.5)
     proc.send_signal(signal.SIGTERM)
     status, err, _ = _end(proc)
     _assert_interrupted(status, err, 143)

@@ -23,14 +23,22 @@ print(json.dumps([status, heavy]))
 """
 
 
+def _probe(args: list[str], heavy: tuple[str, ...], timeout_s: float) -> tuple[int, list[str]]:
+    """``(exit status, the modules of heavy it imported)`` of ``carrynet ARGS`` in a fresh
+    process."""
+    code = _PROBE.format(args=args, heavy=heavy)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=timeout_s)  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    status, imported = json.loads(out.stdout.splitlines()[-1])
+    return status, imported
+
+
 @pytest.mark.parametrize("args", [["--help"], ["--version"], ["optimize", "--help"],
                                   ["calibrate", "--help"], ["check-part", "--help"]])  # fmt: skip
 def test_help_and_version_import_no_numerical_library(args):
-    code = _PROBE.format(args=args, heavy=HEAVY)
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0, out.stderr
-    status, heavy = json.loads(out.stdout.splitlines()[-1])
-    assert status == 0, out.stdout
+    status, heavy = _probe(args, HEAVY, 120)
+    assert status == 0
     assert heavy == [], f"carrynet {' '.join(args)} imported {heavy}"
 
 
@@ -44,11 +52,8 @@ NOT_FOR_COMM_ONLY = (*HEAVY, "llvmlite", "carrynet.physics.plant", "carrynet.clo
      ["run", "Baseline", "--comm-only", "--profile", "harsh"], ["config", "show", "S2"]],
 )  # fmt: skip
 def test_comm_only_run_imports_no_numba_pandas_or_mujoco(args):
-    code = _PROBE.format(args=args, heavy=NOT_FOR_COMM_ONLY)
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
-    assert out.returncode == 0, out.stderr
-    status, heavy = json.loads(out.stdout.splitlines()[-1])
-    assert status == 0, out.stdout
+    status, heavy = _probe(args, NOT_FOR_COMM_ONLY, 300)
+    assert status == 0
     assert heavy == [], f"carrynet {' '.join(args)} imported {heavy}"
 
 
@@ -59,12 +64,7 @@ def test_writing_a_trace_imports_pandas_and_a_plant_run_no_pandas(tmp_path):
               ["pandas", "pyarrow"]),
              (["run", "S0", "--set", "mission.n_segments=1"], ["mujoco", "numba"])]  # fmt: skip
     for args, expected in cases:
-        code = _PROBE.format(args=args, heavy=("pandas", "pyarrow", "mujoco", "numba",
-                                               "matplotlib"))  # fmt: skip
-        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                             timeout=600)  # fmt: skip
-        assert out.returncode == 0, out.stderr
-        status, heavy = json.loads(out.stdout.splitlines()[-1])
+        status, heavy = _probe(args, ("pandas", "pyarrow", "mujoco", "numba", "matplotlib"), 600)
         assert status == 0 and sorted(heavy) == sorted(expected), (args, heavy)
 
 
