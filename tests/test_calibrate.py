@@ -22,6 +22,7 @@ from carrynet.experiments.calibration import (
     calibration_target,
     fit_logs,
     model_offset_s,
+    ns3_source,
     phase_stats,
     profile_toml,
 )
@@ -182,6 +183,9 @@ def test_cli_calibrate_against_the_model_itself_then_run_it(tmp_path, capsys):
         (["--seeds", "0"], "--seeds must be at least 1"),
         (["--against", "omnet"], "--against 'omnet' is not one of"),
         (["--method", "median"], "--method 'median' is not one of"),
+        (["--ns3-profile", "edge-ns3", "--against", "parametric"], "--ns3-profile needs"),
+        (["--ns3-profile", "edge"], "--ns3-profile 'edge' is not an ns-3 profile"),
+        (["--ns3-profile", "edge-ns3", "--profile", "harsh"], "add --profile nominal"),
     ):
         assert main(["calibrate", "S0", "--out", str(out), *argv]) == 2
         err = capsys.readouterr().err.strip()
@@ -207,3 +211,21 @@ def test_queue_model_none_leaves_only_the_slot_wait():
     assert np.all(base[log.status != 3] >= 0.0)
     args = (0.017, 0.06, 0.012, 0.001)
     assert feedforward_period_s(*args, 2) == feedforward_period_s(*args, 0)
+
+
+def test_the_ns3_source_of_a_target_and_of_a_named_ns3_profile():
+    """``ns3_source``: by default the target profile's ns-3 counterpart; ``edge-ns3`` (which
+    shares nominal's windows) with its radio (-82 + 10 + 48.29 = -23.71 dBm, Rayleigh), the
+    user's own ``network.ns3.*`` settings applied last."""
+    target = scenario_config("S0")
+    plain = ns3_source(target)
+    assert (plain.network.simulator, plain.channel.profile) == ("ns3", "nominal-ns3")
+    assert plain.network.ns3.fading == "none"
+    edge = ns3_source(target, None, "edge-ns3")
+    assert edge.channel.profile == "edge-ns3"
+    assert (edge.network.ns3.fading, edge.network.ns3.nakagami_m) == ("nakagami", 1.0)
+    assert abs(edge.network.ns3.tx_power_dbm - (-82 + 10 + 48.29)) < 0.01
+    mine = ns3_source(target, {"network.ns3.tx_power_dbm": -20.0}, "edge-ns3")
+    assert mine.network.ns3.tx_power_dbm == -20.0 and mine.network.ns3.fading == "nakagami"
+    with pytest.raises(ConfigError, match="phase windows of 'nominal'"):
+        ns3_source(scenario_config("S0", profile="harsh"), None, "edge-ns3")

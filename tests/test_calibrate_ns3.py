@@ -35,3 +35,20 @@ def test_calibrated_parametric_model_matches_ns3_on_a_held_out_seed(tmp_path, ca
     # ns of propagation) above the slot start
     (ph,) = res["phases"]
     assert 229e-6 < ph["jitter_lo_s"] < 231e-6
+
+
+def test_calibrate_on_edge_ns3_fits_its_fading_loss(tmp_path, capsys):
+    """``--ns3-profile edge-ns3`` runs the source under edge-ns3's radio (10 dB of Rayleigh fade
+    margin at the farthest follower): the fitted good phase then carries an extra loss near the
+    outage the margins predict, 1 - exp(-10^-1.161) = 6.67 % at the two adjacent followers and
+    1 - exp(-10^-1.0) = 9.52 % at the diagonal one, mean 7.6 % (plus ~1 % of shared
+    hidden-terminal losses in the good phase, docs/ns3.md), not the 0 of nominal-ns3."""
+    out, js = tmp_path / "edge.toml", tmp_path / "edge.json"
+    rc = main(["calibrate", "S0", "--ns3-profile", "edge-ns3", "--seeds", "1", "--check", "0",
+               "--set", "mission.n_segments=2", "--out", str(out), "--json", str(js), "-q"])  # fmt: skip
+    assert rc == 0, capsys.readouterr().err
+    assert "(profile 'edge-ns3')" in out.read_text()
+    res = json.loads(js.read_text())
+    (ph,) = res["phases"]  # 20 s: 334 packets x 3 followers
+    assert ph["pairs"] == 1002 and 0.04 < ph["lost"] / ph["pairs"] < 0.14
+    assert abs(res["p_loss"] + ph["extra_loss"] - ph["lost"] / ph["pairs"]) < 1e-9

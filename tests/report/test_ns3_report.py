@@ -13,7 +13,13 @@ import pandas as pd
 from carrynet.experiments.definitions import Cell, Experiment
 from carrynet.experiments.executors import execute_run
 from carrynet.experiments.study import plan
-from carrynet.report.figures.ns3 import fig_ns3_cdf, fig_ns3_phases, fig_ns3_ts, received_delays_s
+from carrynet.report.figures.ns3 import (
+    comparisons,
+    fig_ns3_cdf,
+    fig_ns3_phases,
+    fig_ns3_ts,
+    received_delays_s,
+)
 from carrynet.report.ns3 import (
     comparison,
     joint_loss_share,
@@ -26,13 +32,16 @@ from carrynet.store.tables import build_runs_table, build_summary_table
 from carrynet.store.writer import StoreWriter
 
 
-def _store(root) -> StoreReader:
+def _store(root, edge: bool = False) -> StoreReader:
     per_phase = (("metrics.per_phase", True),)
     cells = (
         Cell("nominal/parametric", "S0", "nominal", overrides=per_phase,
              ref_cell="nominal/parametric"),
         Cell("nominal/ns3", "S0", "harsh", overrides=per_phase, ref_cell="nominal/parametric"),
     )  # fmt: skip
+    if edge:  # the study's extra ns-3 cell, compared with nominal's parametric cell
+        cells += (Cell("edge/ns3", "S0", "harsh", overrides=per_phase,
+                       ref_cell="nominal/parametric"),)  # fmt: skip
     exps = [Experiment("ns3_S0", "stand-in", cells)]
     rows = plan(exps, 2, comm_only=True)
     store = StoreWriter(root)
@@ -105,3 +114,22 @@ def test_the_figures_render(tmp_path):
     store = _store(tmp_path / "s")
     for fig in (fig_ns3_cdf(store), fig_ns3_phases(store), fig_ns3_ts(store)):
         assert fig.axes and any(ax.lines or ax.patches for ax in fig.axes)
+
+
+def test_the_figures_show_edge_against_nominal_when_the_store_has_it(tmp_path):
+    """Without an ``edge/ns3`` cell the figures have the paper's two profiles as rows; with
+    it a third row compares edge-ns3 (here its stand-in) with the parametric nominal cell."""
+    plain, edge = _store(tmp_path / "a"), _store(tmp_path / "b", edge=True)
+    assert comparisons(plain) == [("nominal", "nominal"), ("harsh", "harsh")]
+    assert comparisons(edge) == [("nominal", "nominal"), ("harsh", "harsh"), ("edge", "nominal")]
+    cdf = fig_ns3_cdf(edge)
+    assert len(cdf.axes) == 3  # 3 comparisons x 1 scenario
+    last = cdf.axes[2]
+    assert last.get_title() == "S0, edge-ns3 vs nominal"
+    styles = {ln.get_linestyle() for ln in last.lines}
+    assert styles == {"-", "--"}  # the parametric nominal cell and the edge ns-3 cell
+    ts = fig_ns3_ts(edge)
+    assert len(ts.axes) == 3 and {ln.get_label() for ln in ts.axes[2].lines} >= {"parametric", "ns3"}
+    phases = fig_ns3_phases(edge)
+    ticks = [t.get_text() for t in phases.axes[0].get_xticklabels()]
+    assert sum(t.startswith("edg") for t in ticks) == len(ticks) // 3 > 0

@@ -152,6 +152,15 @@ def calibrate_cmd(
             "parametric (the model itself: the method's own round trip).",
         ),
     ] = "ns3",
+    ns3_profile: Annotated[
+        str | None,
+        typer.Option(
+            "--ns3-profile",
+            help="The ns-3 load profile the source runs under (default: the target profile's "
+            "counterpart, nominal -> nominal-ns3), with the radio it is meant with, e.g. "
+            "edge-ns3 (range-limited, faded links) against --profile nominal.",
+        ),
+    ] = None,
     method: Annotated[
         str, typer.Option("--method", help="Delay fit: mle (default) or moments.")
     ] = "mle",
@@ -206,7 +215,9 @@ def calibrate_cmd(
     target = scenario_config(scenario, n_robots=robots, profile=profile, overrides=overrides,
                              config_file=config)  # fmt: skip
     check_calibratable(target)
-    source = target if against == "parametric" else ns3_source(target, overrides)
+    if ns3_profile is not None and against != "ns3":
+        raise ConfigError("--ns3-profile needs --against ns3")
+    source = target if against == "parametric" else ns3_source(target, overrides, ns3_profile)
     check_comm_only(source, not plant)  # ns-3 installed, its options, the MAC: before any work
     cal = calibrate(source, target, list(range(seeds)), list(range(seeds, seeds + check)),
                     comm_only=not plant, method=method, queue_model=queue_model,

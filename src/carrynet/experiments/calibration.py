@@ -31,7 +31,12 @@ from carrynet.errors import ConfigError
 from carrynet.net.episode import prepare
 from carrynet.net.mac.tdma import to_ns
 from carrynet.net.packets import DROPPED, ERASED, LATE, SENDER, PacketLog, TxContext
-from carrynet.ns3config import ns3_profile  # noqa: F401  (re-exported)
+from carrynet.ns3config import (  # ns3_profile re-exported
+    NS3_PROFILE_SETTINGS,
+    NS3_PROFILE_WINDOWS,
+    NS3_PROFILES,
+    ns3_profile,
+)
 
 #: How each calibratable MAC's parametric form is made deterministic given the packet, so that
 #: the fit can subtract its ``access`` and ``post`` terms: the settings the calibrated
@@ -222,12 +227,31 @@ def phase_stats(cfg: RunConfig, logs: list[PacketLog]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def ns3_source(target: RunConfig, overrides: dict[str, Any] | None = None) -> RunConfig:
+def ns3_source(
+    target: RunConfig, overrides: dict[str, Any] | None = None, profile: str | None = None
+) -> RunConfig:
     """The ns-3 counterpart of the parametric configuration ``target``: the same scenario and
-    settings under ``network.simulator = "ns3"`` and the profile's ns-3 counterpart
-    (``overrides`` applied again last, so that ``network.ns3.*`` settings given by the user
-    hold)."""
-    ns3 = {"network.simulator": "ns3", "channel.profile": ns3_profile(target.channel.profile)}
+    settings under ``network.simulator = "ns3"`` and the ns-3 load profile ``profile``
+    (default: the target profile's counterpart, ``nominal`` -> ``nominal-ns3``) with the
+    ``[network.ns3]`` settings that profile is meant with (``NS3_PROFILE_SETTINGS``, e.g.
+    ``edge-ns3``'s radio); ``overrides`` applied again last, so that ``network.ns3.*`` settings
+    given by the user hold. ConfigError when ``profile`` is no ns-3 profile or does not share
+    the target's phase windows (the fit compares them phase by phase)."""
+    name = ns3_profile(target.channel.profile) if profile is None else profile
+    if profile is not None:
+        if profile not in NS3_PROFILES:
+            raise ConfigError(
+                f"--ns3-profile {profile!r} is not an ns-3 profile; choose one of "
+                f"{', '.join(sorted(NS3_PROFILES))}"
+            )
+        windows = NS3_PROFILE_WINDOWS.get(profile, profile)
+        if windows != target.channel.profile:
+            raise ConfigError(
+                f"--ns3-profile {profile!r} has the phase windows of {windows!r}, not of the "
+                f"target profile {target.channel.profile!r}: add --profile {windows}"
+            )
+    ns3 = {"network.simulator": "ns3", "channel.profile": name,
+           **{f"network.ns3.{k}": v for k, v in NS3_PROFILE_SETTINGS.get(name, {}).items()}}
     return target.with_overrides({**ns3, **(overrides or {})})
 
 

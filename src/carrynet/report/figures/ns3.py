@@ -1,6 +1,8 @@
 """Figures of the ns-3 validation study (``carrynet study ns3``): the delay CDFs of the
 parametric model and of ns-3 per phase, the per-phase statistics with their 95 % intervals, and
-the sampling period T_s(t), each for S0, S1, S2 and the Baseline under both profiles."""
+the sampling period T_s(t), each for S0, S1, S2 and the Baseline under each comparison: the
+paper's profiles against their ns-3 counterparts, and ``edge-ns3`` (when the store has it)
+against the parametric ``nominal`` whose windows it shares."""
 
 from __future__ import annotations
 
@@ -9,7 +11,7 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from carrynet.report.figures.common import NotAvailable, band, ci_errors, new_figure
-from carrynet.report.ns3 import PROFILES, RECEIVED, SCENARIOS, phase_names
+from carrynet.report.ns3 import COMPARISONS, PROFILES, RECEIVED, SCENARIOS, phase_names
 from carrynet.report.ns3_receivers import phase_windows
 from carrynet.store.reader import StoreReader
 
@@ -34,6 +36,23 @@ def _experiments(store: StoreReader) -> list[str]:
     return out
 
 
+def comparisons(store: StoreReader) -> list[tuple[str, str]]:
+    """The ``(label, ref)`` comparisons the figures show: the ns-3 cell ``<label>/ns3``
+    against the parametric ``<ref>/parametric`` (:data:`carrynet.report.ns3.COMPARISONS`);
+    the paper's profiles always, an extra one (``edge``) when the store has its ns-3 cells."""
+    cells = set(store.summary["cell"])
+    return [(lab, ref) for lab, ref in COMPARISONS if lab in PROFILES or f"{lab}/ns3" in cells]
+
+
+def _cell(sim: str, label: str, ref: str) -> str:
+    """The cell of ``sim`` in the comparison ``(label, ref)``."""
+    return f"{ref}/parametric" if sim == "parametric" else f"{label}/ns3"
+
+
+def _title(sc: str, label: str, ref: str) -> str:
+    return f"{sc}, {label}" if label == ref else f"{sc}, {label}-ns3 vs {ref}"
+
+
 def received_delays_s(pk, t0: float, t1: float) -> np.ndarray:
     """Delays (s) of the (packet, follower) pairs received of the packets generated in
     ``[t0, t1)``: the per-robot columns ``r{i}_status``/``r{i}_delay_s`` where the log has
@@ -56,16 +75,16 @@ def _windows(store: StoreReader, experiment: str, cell: str) -> list[tuple[str, 
 
 def fig_ns3_cdf(store: StoreReader) -> Figure:
     """Delay CDFs of the received (packet, follower) pairs, all seeds, per phase (colour):
-    the parametric model (solid) against ns-3 (dashed); rows the profiles, columns the
+    the parametric model (solid) against ns-3 (dashed); rows the comparisons, columns the
     scenarios; delay on a log axis."""
-    scs = _experiments(store)
-    fig, axes = new_figure((3.2 * len(scs), 5.6), ncols=len(scs), nrows=len(PROFILES))
-    for r, profile in enumerate(PROFILES):
+    scs, comps = _experiments(store), comparisons(store)
+    fig, axes = new_figure((3.2 * len(scs), 2.8 * len(comps)), ncols=len(scs), nrows=len(comps))
+    for r, (label, ref) in enumerate(comps):
         for c, sc in enumerate(scs):
             ax = axes[r * len(scs) + c]
             exp = f"ns3_{sc}"
             for sim in ("parametric", "ns3"):
-                cell = f"{profile}/{sim}"
+                cell = _cell(sim, label, ref)
                 ids = store.select(exp, cell=cell)["run_id"]
                 for k, (name, t0, t1) in enumerate(_windows(store, exp, cell)):
                     parts = [received_delays_s(pk, t0, t1) for pk in
@@ -77,7 +96,7 @@ def fig_ns3_cdf(store: StoreReader) -> Figure:
                     ax.plot(np.maximum(d, 1e-5) * 1e3, y, color=PHASE_COLORS[k % 5], lw=1.1,
                             label=f"{name}, {sim}", **SIM_STYLE[sim])  # fmt: skip
             ax.set_xscale("log")
-            ax.set_title(f"{sc}, {profile}", fontsize=8)
+            ax.set_title(_title(sc, label, ref), fontsize=8)
             ax.set_xlabel("delay (ms)", fontsize=7)
             ax.set_ylabel("CDF", fontsize=7)
             ax.tick_params(labelsize=6)
@@ -90,27 +109,27 @@ def fig_ns3_cdf(store: StoreReader) -> Figure:
 def fig_ns3_phases(store: StoreReader) -> Figure:
     """Per phase, the parametric model (blue) against ns-3 (orange): loss, mean and p95 delay,
     J_combined and the mean T_s, means with 95 % intervals over the seeds; rows the metrics,
-    columns the scenarios; each panel's groups are the phases of each profile."""
-    scs = _experiments(store)
+    columns the scenarios; each panel's groups are the phases of each comparison."""
+    scs, comps = _experiments(store), comparisons(store)
     s = store.summary
     fig, axes = new_figure((3.2 * len(scs), 9.0), ncols=len(scs), nrows=len(PHASE_PANELS))
     for c, sc in enumerate(scs):
         exp = f"ns3_{sc}"
         phases = phase_names(s, exp)
-        groups = [(p, ph) for p in PROFILES for ph in phases]
+        groups = [(comp, ph) for comp in comps for ph in phases]
         x = np.arange(len(groups))
         for r, (metric, label, scale) in enumerate(PHASE_PANELS):
             ax = axes[r * len(scs) + c]
             for k, sim in enumerate(("parametric", "ns3")):
-                rows = [s[(s["experiment"] == exp) & (s["cell"] == f"{p}/{sim}")
-                          & (s["metric"] == f"{metric}@{ph}")] for p, ph in groups]  # fmt: skip
+                rows = [s[(s["experiment"] == exp) & (s["cell"] == _cell(sim, *comp))
+                          & (s["metric"] == f"{metric}@{ph}")] for comp, ph in groups]  # fmt: skip
                 have = [i for i, rr in enumerate(rows) if not rr.empty]
                 if not have:
                     continue
                 m, err = ci_errors(pd.concat([rows[i] for i in have]), scale)
                 ax.bar(x[have] + (k - 0.5) * 0.38, m, 0.38, yerr=err, capsize=2,
                        color=SIM_COLOR[sim], label=sim)  # fmt: skip
-            ax.set_xticks(x, [f"{p[:3]}\n{ph[:4]}" for p, ph in groups], fontsize=6)
+            ax.set_xticks(x, [f"{comp[0][:3]}\n{ph[:4]}" for comp, ph in groups], fontsize=6)
             ax.set_ylabel(label, fontsize=7)
             ax.tick_params(axis="y", labelsize=6)
             if r == 0:
@@ -123,14 +142,14 @@ def fig_ns3_phases(store: StoreReader) -> Figure:
 
 def fig_ns3_ts(store: StoreReader) -> Figure:
     """The sampling period T_s(t), mean over seeds with its 95 % band (1 s bins), of the
-    parametric model against ns-3; rows the profiles, columns the scenarios."""
-    scs = _experiments(store)
-    fig, axes = new_figure((3.2 * len(scs), 5.0), ncols=len(scs), nrows=len(PROFILES))
-    for r, profile in enumerate(PROFILES):
+    parametric model against ns-3; rows the comparisons, columns the scenarios."""
+    scs, comps = _experiments(store), comparisons(store)
+    fig, axes = new_figure((3.2 * len(scs), 2.5 * len(comps)), ncols=len(scs), nrows=len(comps))
+    for r, (label, ref) in enumerate(comps):
         for c, sc in enumerate(scs):
             ax = axes[r * len(scs) + c]
             for sim in ("parametric", "ns3"):
-                ids = store.select(f"ns3_{sc}", cell=f"{profile}/{sim}")["run_id"]
+                ids = store.select(f"ns3_{sc}", cell=_cell(sim, label, ref))["run_id"]
                 rows, t_ref = [], None
                 for rid in ids:
                     se = store.series(str(rid))
@@ -147,7 +166,7 @@ def fig_ns3_ts(store: StoreReader) -> Figure:
                 ax.plot(t_ref[:k], mean, color=SIM_COLOR[sim], label=sim, **SIM_STYLE[sim])
                 if len(rows) > 1:
                     ax.fill_between(t_ref[:k], lo, hi, color=SIM_COLOR[sim], alpha=0.18, lw=0)
-            ax.set_title(f"{sc}, {profile}", fontsize=8)
+            ax.set_title(_title(sc, label, ref), fontsize=8)
             ax.set_xlabel("time t (s)", fontsize=7)
             ax.set_ylabel("$T_s$ (ms)", fontsize=7)
             ax.tick_params(labelsize=6)
