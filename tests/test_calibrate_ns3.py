@@ -45,7 +45,8 @@ def test_calibrate_on_edge_ns3_fits_its_fading_loss(tmp_path, capsys):
     hidden-terminal losses in the good phase, docs/ns3.md), not the 0 of nominal-ns3."""
     out, js = tmp_path / "edge.toml", tmp_path / "edge.json"
     rc = main(["calibrate", "S0", "--ns3-profile", "edge-ns3", "--seeds", "1", "--check", "0",
-               "--set", "mission.n_segments=2", "--out", str(out), "--json", str(js), "-q"])  # fmt: skip
+               "--set", "mission.n_segments=2", "--out", str(out), "--json", str(js),
+               "-q"])  # fmt: skip
     assert rc == 0, capsys.readouterr().err
     assert "(profile 'edge-ns3')" in out.read_text()
     res = json.loads(js.read_text())

@@ -129,7 +129,8 @@ def test_the_figures_show_edge_against_nominal_when_the_store_has_it(tmp_path):
     styles = {ln.get_linestyle() for ln in last.lines}
     assert styles == {"-", "--"}  # the parametric nominal cell and the edge ns-3 cell
     ts = fig_ns3_ts(edge)
-    assert len(ts.axes) == 3 and {ln.get_label() for ln in ts.axes[2].lines} >= {"parametric", "ns3"}
+    assert len(ts.axes) == 3
+    assert {ln.get_label() for ln in ts.axes[2].lines} >= {"parametric", "ns3"}
     phases = fig_ns3_phases(edge)
     ticks = [t.get_text() for t in phases.axes[0].get_xticklabels()]
     assert sum(t.startswith("edg") for t in ticks) == len(ticks) // 3 > 0
