@@ -250,8 +250,11 @@ def ns3_source(
                 f"--ns3-profile {profile!r} has the phase windows of {windows!r}, not of the "
                 f"target profile {target.channel.profile!r}: add --profile {windows}"
             )
-    ns3 = {"network.simulator": "ns3", "channel.profile": name,
-           **{f"network.ns3.{k}": v for k, v in NS3_PROFILE_SETTINGS.get(name, {}).items()}}
+    ns3 = {
+        "network.simulator": "ns3",
+        "channel.profile": name,
+        **{f"network.ns3.{k}": v for k, v in NS3_PROFILE_SETTINGS.get(name, {}).items()},
+    }
     return target.with_overrides({**ns3, **(overrides or {})})
 
 
