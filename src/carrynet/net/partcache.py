@@ -43,15 +43,16 @@ _NOT_FOLLOWED = frozenset({"numpy", "numba", "llvmlite", "math", "cmath", "built
 _OWN_FILES = ("compiled.py", "packets.py", "partcache.py")
 
 
-def cache_dir() -> Path | None:
-    """The folder of the wrappers, or None when caching is off."""
+def cache_dir(sub: str = "parts") -> Path | None:
+    """The folder ``sub`` of the cache (``parts``: the wrappers), or None when caching is
+    off."""
     env = os.environ.get("CARRYNET_CACHE_DIR")
     if env == "off":
         return None
     if env:
-        return Path(env) / "parts"
+        return Path(env) / sub
     base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "carrynet" / "parts"
+    return Path(base) / "carrynet" / sub
 
 
 def _file_bytes(path: str | None) -> bytes | None:
@@ -219,14 +220,22 @@ def load_wrapper(kind: str, source: str, names: dict[str, Any]) -> Any | None:
     key = part_key(source, names["fn"])
     if key is None:
         return None
-    path = root / f"{kind}_{key}.py"
+    module = load_module(root, f"{kind}_{key}", source, names)
+    return None if module is None else module.wrapper
+
+
+def load_module(root: Path, stem: str, source: str, names: dict[str, Any]) -> Any | None:
+    """The module ``<root>/<stem>.py`` holding ``source`` (written once), run with
+    ``names`` as its globals and kept in ``sys.modules`` (once per process); None when it
+    cannot be written. ``stem`` must carry a key of everything the module depends on."""
+    path = root / f"{stem}.py"
     try:
         _write_once(path, source)
     except OSError:
         return None
-    modname = f"carrynet_partcache_{kind}_{key}"
+    modname = f"carrynet_partcache_{stem}"
     if modname in sys.modules:
-        return sys.modules[modname].wrapper
+        return sys.modules[modname]
     spec = importlib.util.spec_from_file_location(modname, path)
     if spec is None or spec.loader is None:
         return None
@@ -238,4 +247,4 @@ def load_wrapper(kind: str, source: str, names: dict[str, Any]) -> Any | None:
     except BaseException:
         sys.modules.pop(modname, None)
         raise
-    return module.wrapper
+    return module

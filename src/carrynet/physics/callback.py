@@ -29,9 +29,11 @@ sees carrynet's callback, which does nothing for it.
 
 The byte offsets of the ``mjData`` / ``mjModel`` fields the callback reads are found once per
 process on a probe model (:func:`probe_layout`, checked against the arrays' addresses) and are
-compiled into the thin cfunc as constants, on the first simulation of the process: about 0.2 s
-once numba is loaded (the force kernel it calls is cached on disk by numba; the cfunc is not,
-since its constants depend on the MuJoCo build).
+compiled into the thin cfunc as constants. That cfunc is generated as a small module whose
+source holds the layout and cached on disk by numba under a key of that source, the MuJoCo,
+numba and Python versions and this file (:mod:`carrynet.physics.callback_cache`): it compiles
+once per layout and change of the code, not once per process; the force kernel it calls
+(:func:`couple`) is cached by numba as well.
 """
 
 from __future__ import annotations
@@ -46,7 +48,7 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 from mujoco.introspect import structs
-from numba import carray, cfunc, float64, int64, njit, types
+from numba import carray, float64, int64, njit, types
 from numba.extending import intrinsic
 
 from carrynet.physics.geometry import Geometry
@@ -131,7 +133,7 @@ def f64_at(typingctx, address):
 
 
 @intrinsic
-def _i64_at(typingctx, address):
+def i64_at(typingctx, address):
     """``(int64_t*) address`` for an int64 address."""
     sig = types.CPointer(int64)(int64)
 
@@ -142,7 +144,7 @@ def _i64_at(typingctx, address):
 
 
 @intrinsic
-def _address(typingctx, ptr):
+def address(typingctx, ptr):
     """The int64 address of a ``void*``."""
     sig = int64(types.voidptr)
 
@@ -238,30 +240,12 @@ def couple(ctx, q, v, f, time_s):
     _guard(ctx, q, v, k, check, worst_e2, worst_i)
 
 
-def _compile(lay: Layout):
-    """The ``void mjcb_passive(const mjModel*, mjData*)`` cfunc for the layout ``lay``."""
-    m_nud, d_time, d_q, d_v, d_f, d_ud = lay
-    top = max(lay[1:]) + 1
+def compile_fresh(lay: Layout):
+    """The ``void mjcb_passive(const mjModel*, mjData*)`` cfunc for the layout ``lay``,
+    compiled in this process (the reference for the cached one)."""
+    from carrynet.physics import callback_cache
 
-    @cfunc(types.void(types.voidptr, types.voidptr), error_model="numpy")
-    def passive(m, d):
-        if carray(_i64_at(_address(m)), (m_nud + 1,))[m_nud] < N_USERDATA:
-            return
-        dw = carray(_i64_at(_address(d)), (top,))
-        ud = carray(f64_at(dw[d_ud]), (N_USERDATA,))
-        if ud[0] != MAGIC:
-            return
-        head = carray(f64_at(int64(ud[1])), (C_R,))
-        nr = int64(head[C_N])
-        ctx = carray(f64_at(int64(ud[1])), (C_R + 2 * nr,))
-        nv = 3 + 2 * nr
-        q = carray(f64_at(dw[d_q]), (nv,))
-        v = carray(f64_at(dw[d_v]), (nv,))
-        f = carray(f64_at(dw[d_f]), (nv,))
-        time_s = carray(f64_at(_address(d)), (d_time + 1,))[d_time]
-        couple(ctx, q, v, f, time_s)
-
-    return passive
+    return callback_cache.compile_fresh(callback_cache.source(lay))
 
 
 @functools.cache
@@ -272,9 +256,13 @@ def layout() -> Layout:
 
 @functools.cache
 def passive():
-    """The compiled callback, built on first use (about 0.2 s) and kept for the process:
-    MuJoCo holds only its address, so a reference must live as long as it may be called."""
-    return _compile(layout())
+    """The compiled callback, loaded on first use from the disk cache (compiled there once
+    per layout and change of its code, :mod:`carrynet.physics.callback_cache`) and kept for
+    the process: MuJoCo holds only its address, so a reference must live as long as it may
+    be called."""
+    from carrynet.physics import callback_cache
+
+    return callback_cache.compiled(layout())
 
 
 # ---- installing -------------------------------------------------------------------------------
