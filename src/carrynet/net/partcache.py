@@ -226,16 +226,17 @@ def load_wrapper(kind: str, source: str, names: dict[str, Any]) -> Any | None:
 
 def load_module(root: Path, stem: str, source: str, names: dict[str, Any]) -> Any | None:
     """The module ``<root>/<stem>.py`` holding ``source`` (written once), run with
-    ``names`` as its globals and kept in ``sys.modules`` (once per process); None when it
-    cannot be written. ``stem`` must carry a key of everything the module depends on."""
+    ``names`` as its globals and kept in ``sys.modules`` (once per process and folder); None
+    when it cannot be written. ``stem`` must carry a key of everything the module depends on."""
     path = root / f"{stem}.py"
     try:
         _write_once(path, source)
     except OSError:
         return None
     modname = f"carrynet_partcache_{stem}"
-    if modname in sys.modules:
-        return sys.modules[modname]
+    loaded = sys.modules.get(modname)
+    if loaded is not None and getattr(loaded, "__file__", None) == str(path):
+        return loaded
     spec = importlib.util.spec_from_file_location(modname, path)
     if spec is None or spec.loader is None:
         return None

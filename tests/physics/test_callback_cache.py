@@ -1,0 +1,101 @@
+"""The passive-force callback cached on disk (:mod:`carrynet.physics.callback_cache`): the
+same trace as a freshly compiled one, one entry per layout key, a corrupt or unwritable
+cache compiled again without an error."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from carrynet.config import MissionConfig, PlantConfig, RunConfig
+from carrynet.physics import callback, callback_cache
+from carrynet.physics.plant import Plant, delayed_commands, mission_commands
+
+
+def _cfg() -> RunConfig:
+    return RunConfig(
+        n_robots=4,
+        mission=MissionConfig(n_segments=2, segment_s=5.0),
+        plant=PlantConfig(coupling="callback"),
+    )
+
+
+def _trace(monkeypatch, cfunc):
+    """A 10 s episode (two segments, a follower 0.3 s stale so the payload turns) simulated
+    with ``cfunc`` as the process's callback."""
+    monkeypatch.setattr(callback, "passive", lambda: cfunc)
+    cfg = _cfg()
+    u = delayed_commands(mission_commands(cfg), 2, 300)
+    return Plant(cfg).simulate(u)
+
+
+def _entries(root) -> list[str]:
+    return sorted(p.name for p in root.rglob("*") if p.suffix in (".py", ".nbi", ".nbc"))
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("CARRYNET_CACHE_DIR", str(tmp_path))
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)  # numba's files beside the module
+    return tmp_path / "physics"
+
+
+def test_the_cached_callback_gives_the_trace_of_a_fresh_one(cache, monkeypatch):
+    src = callback_cache.source(callback.layout())
+    first = callback_cache.load_cached(src)  # compiled and stored
+    assert first is not None and first.cache_hits == 0
+    loaded = callback_cache.load_cached(src)  # read back from the disk
+    assert loaded is not None and loaded.cache_hits == 1
+    assert loaded.address != first.address
+    fresh = callback.compile_fresh(callback.layout())
+    want = _trace(monkeypatch, fresh)
+    got = _trace(monkeypatch, loaded)
+    assert np.abs(want.payload_pose[:, 2]).max() > 1e-4  # the payload does turn
+    for name in ("time_s", "payload_pose", "robot_pos_m", "force_n", "pos_err_m"):
+        np.testing.assert_array_equal(getattr(got, name), getattr(want, name))
+
+
+def test_another_layout_or_mujoco_gives_another_entry(cache, monkeypatch):
+    lay = callback.layout()
+    src = callback_cache.source(lay)
+    other = callback_cache.source(lay._replace(d_qfrc_passive=lay.d_qfrc_passive + 1))
+    # the layout is in the text: D_F moves by one word, nothing else changes
+    assert f"{lay.d_qfrc_passive + 1}, {lay.d_userdata}" in other and other != src
+    assert callback_cache.key(other) != callback_cache.key(src)
+    assert callback_cache.load_cached(src) is not None
+    one = _entries(cache)
+    assert len(one) == 3  # the module, numba's index and its data
+    assert callback_cache.load_cached(other) is not None  # compiled, never called
+    two = _entries(cache)
+    assert len(two) == 6 and set(one) < set(two)
+    import mujoco
+
+    monkeypatch.setattr(mujoco, "__version__", mujoco.__version__ + ".other")
+    assert callback_cache.key(src) not in "".join(two)
+
+
+def test_a_corrupt_entry_is_compiled_again(cache, monkeypatch):
+    src = callback_cache.source(callback.layout())
+    assert callback_cache.load_cached(src) is not None
+    for p in cache.rglob("*"):
+        if p.suffix in (".nbi", ".nbc"):
+            p.write_bytes(b"\x80\x04not a pickle")
+    again = callback_cache.load_cached(src)  # the index is flushed, the callback compiled
+    assert again is not None and again.cache_hits == 0
+    healed = callback_cache.load_cached(src)  # and stored again: read back
+    assert healed is not None and healed.cache_hits == 1
+    fresh = callback.compile_fresh(callback.layout())
+    np.testing.assert_array_equal(
+        _trace(monkeypatch, healed).payload_pose, _trace(monkeypatch, fresh).payload_pose
+    )
+
+
+def test_an_unwritable_or_disabled_cache_compiles_in_memory(tmp_path, monkeypatch):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    monkeypatch.setenv("CARRYNET_CACHE_DIR", str(blocker))  # <file>/physics cannot be made
+    src = callback_cache.source(callback.layout())
+    assert callback_cache.load_cached(src) is None
+    assert callback_cache.compiled(callback.layout()).address
+    monkeypatch.setenv("CARRYNET_CACHE_DIR", "off")
+    assert callback_cache.load_cached(src) is None
