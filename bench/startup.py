@@ -12,6 +12,12 @@ to it, which is what to compare between machines. Each process's CPU time (user 
 its threads included) is given beside its wall time: on a loaded machine it is the better
 estimate of the wall time the command takes on a quiet one.
 
+Python's byte-code cache is on for the children, as in an installed Python: their ``.pyc``
+files go to the same private folder (``PYTHONPYCACHEPREFIX``), so *cold* compiles them too
+and *warm* reads them; ``PYTHONDONTWRITEBYTECODE`` is dropped from their environment.
+``--no-bytecode`` keeps it set instead (every module compiled from its source in every
+process, as in a container that sets it: about 0.1-0.2 s more per process).
+
 Targets on a quiet machine (warm): ``--help`` <= 0.4 s, ``run S0 --comm-only`` <= 1.5 s,
 ``run S2`` (plant, N = 4) <= 2.5 s; the last column compares the warm wall time, and (in
 brackets) the warm CPU time, with them. A comm-only ``run`` runs the plain loop when it is
@@ -76,10 +82,21 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--only", default=None, help="comma-separated command names of the table")
+    ap.add_argument(
+        "--no-bytecode", action="store_true",
+        help="children run with PYTHONDONTWRITEBYTECODE=1 (no .pyc cache)",
+    )  # fmt: skip
     a = ap.parse_args()
     names = list(COMMANDS) if a.only is None else [n.strip() for n in a.only.split(",")]
     with tempfile.TemporaryDirectory(prefix="carrynet-startup-") as cache:
         env = {**os.environ, "NUMBA_CACHE_DIR": cache, "CARRYNET_CACHE_DIR": cache}
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
+        env.pop("PYTHONPYCACHEPREFIX", None)
+        if a.no_bytecode:
+            env["PYTHONDONTWRITEBYTECODE"] = "1"
+        else:
+            env["PYTHONPYCACHEPREFIX"] = os.path.join(cache, "pyc")
+        print(f"byte-code cache: {'off' if a.no_bytecode else 'on (private folder)'}")
         floor, floor_cpu = best(FLOOR, env, a.repeat)
         print(
             f"floor: python -c 'import numpy', best of {a.repeat}: {floor:.3f} s wall, "
