@@ -41,10 +41,10 @@ def cache(tmp_path, monkeypatch):
 
 
 def test_the_cached_callback_gives_the_trace_of_a_fresh_one(cache, monkeypatch):
-    src = callback_cache.source(callback.layout())
-    first = callback_cache.load_cached(src)  # compiled and stored
+    src = callback.source(callback.layout())
+    first = callback_cache.load_cached(src, callback.names())  # compiled and stored
     assert first is not None and first.cache_hits == 0
-    loaded = callback_cache.load_cached(src)  # read back from the disk
+    loaded = callback_cache.load_cached(src, callback.names())  # read back from the disk
     assert loaded is not None and loaded.cache_hits == 1
     assert loaded.address != first.address
     fresh = callback.compile_fresh(callback.layout())
@@ -57,15 +57,15 @@ def test_the_cached_callback_gives_the_trace_of_a_fresh_one(cache, monkeypatch):
 
 def test_another_layout_or_mujoco_gives_another_entry(cache, monkeypatch):
     lay = callback.layout()
-    src = callback_cache.source(lay)
-    other = callback_cache.source(lay._replace(d_qfrc_passive=lay.d_qfrc_passive + 1))
+    src = callback.source(lay)
+    other = callback.source(lay._replace(d_qfrc_passive=lay.d_qfrc_passive + 1))
     # the layout is in the text: D_F moves by one word, nothing else changes
     assert f"{lay.d_qfrc_passive + 1}, {lay.d_userdata}" in other and other != src
     assert callback_cache.key(other) != callback_cache.key(src)
-    assert callback_cache.load_cached(src) is not None
+    assert callback_cache.load_cached(src, callback.names()) is not None
     one = _entries(cache)
     assert len(one) == 3  # the module, numba's index and its data
-    assert callback_cache.load_cached(other) is not None  # compiled, never called
+    assert callback_cache.load_cached(other, callback.names()) is not None  # compiled, never called
     two = _entries(cache)
     assert len(two) == 6 and set(one) < set(two)
     import mujoco
@@ -75,14 +75,16 @@ def test_another_layout_or_mujoco_gives_another_entry(cache, monkeypatch):
 
 
 def test_a_corrupt_entry_is_compiled_again(cache, monkeypatch):
-    src = callback_cache.source(callback.layout())
-    assert callback_cache.load_cached(src) is not None
+    src = callback.source(callback.layout())
+    assert callback_cache.load_cached(src, callback.names()) is not None
     for p in cache.rglob("*"):
         if p.suffix in (".nbi", ".nbc"):
             p.write_bytes(b"\x80\x04not a pickle")
-    again = callback_cache.load_cached(src)  # the index is flushed, the callback compiled
+    again = callback_cache.load_cached(
+        src, callback.names()
+    )  # the index is flushed, the callback compiled
     assert again is not None and again.cache_hits == 0
-    healed = callback_cache.load_cached(src)  # and stored again: read back
+    healed = callback_cache.load_cached(src, callback.names())  # and stored again: read back
     assert healed is not None and healed.cache_hits == 1
     fresh = callback.compile_fresh(callback.layout())
     np.testing.assert_array_equal(
@@ -94,8 +96,8 @@ def test_an_unwritable_or_disabled_cache_compiles_in_memory(tmp_path, monkeypatc
     blocker = tmp_path / "a-file"
     blocker.write_text("not a folder")
     monkeypatch.setenv("CARRYNET_CACHE_DIR", str(blocker))  # <file>/physics cannot be made
-    src = callback_cache.source(callback.layout())
-    assert callback_cache.load_cached(src) is None
-    assert callback_cache.compiled(callback.layout()).address
+    src = callback.source(callback.layout())
+    assert callback_cache.load_cached(src, callback.names()) is None
+    assert callback_cache.compiled(src, callback.names()).address
     monkeypatch.setenv("CARRYNET_CACHE_DIR", "off")
-    assert callback_cache.load_cached(src) is None
+    assert callback_cache.load_cached(src, callback.names()) is None

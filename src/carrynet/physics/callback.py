@@ -51,6 +51,7 @@ from mujoco.introspect import structs
 from numba import carray, float64, int64, njit, types
 from numba.extending import intrinsic
 
+from carrynet.physics import callback_cache
 from carrynet.physics.geometry import Geometry
 
 #: ``userdata[0]`` of an ``MjData`` the callback acts on (an unlikely double).
@@ -240,12 +241,22 @@ def couple(ctx, q, v, f, time_s):
     _guard(ctx, q, v, k, check, worst_e2, worst_i)
 
 
-def compile_fresh(lay: Layout):
-    """The ``void mjcb_passive(const mjModel*, mjData*)`` cfunc for the layout ``lay``,
-    compiled in this process (the reference for the cached one)."""
-    from carrynet.physics import callback_cache
+def source(lay: Layout) -> str:
+    """The module text of the ``void mjcb_passive(const mjModel*, mjData*)`` cfunc for the
+    layout ``lay`` (:func:`carrynet.physics.callback_cache.source`)."""
+    return callback_cache.source(lay, MAGIC, N_USERDATA, C_N, C_R)
 
-    return callback_cache.compile_fresh(callback_cache.source(lay))
+
+def names() -> dict[str, object]:
+    """The free globals of :func:`source`'s module."""
+    return {"couple": couple, "f64_at": f64_at, "i64_at": i64_at, "address": address,
+            "carray": carray, "int64": int64}  # fmt: skip
+
+
+def compile_fresh(lay: Layout):
+    """The callback cfunc for the layout ``lay`` compiled in this process (the reference
+    for the cached one)."""
+    return callback_cache.compile_fresh(source(lay), names())
 
 
 @functools.cache
@@ -260,9 +271,7 @@ def passive():
     per layout and change of its code, :mod:`carrynet.physics.callback_cache`) and kept for
     the process: MuJoCo holds only its address, so a reference must live as long as it may
     be called."""
-    from carrynet.physics import callback_cache
-
-    return callback_cache.compiled(layout())
+    return callback_cache.compiled(source(layout()), names())
 
 
 # ---- installing -------------------------------------------------------------------------------
