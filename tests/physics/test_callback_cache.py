@@ -101,3 +101,27 @@ def test_an_unwritable_or_disabled_cache_compiles_in_memory(tmp_path, monkeypatc
     assert callback_cache.compiled(src, callback.names()).address
     monkeypatch.setenv("CARRYNET_CACHE_DIR", "off")
     assert callback_cache.load_cached(src, callback.names()) is None
+
+
+def test_a_fresh_process_loads_the_callback_from_the_cache(cache):
+    """The key holds nothing of one process: a second process reads the entry the first
+    stored (numba counts a load from the disk as a cache hit)."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = (
+        "from carrynet.physics import callback\n"
+        "c = callback.passive()\n"
+        "print(c.cache_hits, c.address != 0)\n"
+    )
+    src = str(Path(callback.__file__).resolve().parents[2])
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([src, os.environ.get("PYTHONPATH", "")])}
+    runs = [
+        subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+        for _ in range(2)
+    ]
+    assert [r.returncode for r in runs] == [0, 0], runs[-1].stderr[-2000:]
+    assert [r.stdout.split() for r in runs] == [["0", "True"], ["1", "True"]]
+    assert len(list(cache.glob("passive_*.py"))) == 1

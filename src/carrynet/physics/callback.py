@@ -82,14 +82,16 @@ class Layout(NamedTuple):
 
 
 def _first_word(address: int, match, limit: int = 1 << 17, chunk: int = 64) -> int:
-    """Index of the first 8-byte word at ``address`` for which ``match(words, i)`` holds,
-    reading forward in small chunks (never far past the match)."""
+    """Index of the first 8-byte word at ``address`` where ``match(words)`` is True:
+    ``words`` is a chunk of ``chunk + 4`` int64 words and ``match`` gives the ``(chunk,)``
+    mask of its first ``chunk`` positions (it may look 4 words ahead). Read forward in small
+    chunks (never far past the match)."""
     for start in range(0, limit, chunk):
         words = np.frombuffer((ctypes.c_int64 * (chunk + 4)).from_address(address + 8 * start),
                               dtype=np.int64)  # fmt: skip
-        for i in range(chunk):
-            if match(words, i):
-                return start + i
+        hits = np.flatnonzero(match(words))
+        if hits.size:
+            return start + int(hits[0])
     raise RuntimeError("carrynet.physics.callback: MuJoCo struct layout not recognised")
 
 
@@ -98,17 +100,17 @@ def probe_layout() -> Layout:
     xml = "<mujoco><size nuserdata='{}'/><worldbody><body><joint type='slide'/>"
     xml += "<geom size='0.1'/></body></worldbody></mujoco>"
     probes = [mujoco.MjModel.from_xml_string(xml.format(k)) for k in (7777, 8889)]
-    nud = [_first_word(m._address, lambda w, i, k=k: w[i] == k) for m, k in
+    nud = [_first_word(m._address, lambda w, k=k: w[:-4] == k) for m, k in
            zip(probes, (7777, 8889), strict=True)]  # fmt: skip
     if nud[0] != nud[1]:
         raise RuntimeError("carrynet.physics.callback: mjModel.nuserdata not found")
     d = mujoco.MjData(probes[0])
     qa, va = d.qpos.ctypes.data, d.qvel.ctypes.data
     # mjData: void* buffer; void* arena; mjtNum* qpos; mjtNum* qvel; ... (buffer == qpos)
-    buffer = _first_word(d._address, lambda w, i: w[i] == qa and w[i + 2] == qa and w[i + 3] == va)
+    buffer = _first_word(d._address, lambda w: (w[:-4] == qa) & (w[2:-2] == qa) & (w[3:-1] == va))
     d.time = 12345.678901234567
     t_bits = int(np.float64(d.time).view(np.int64))
-    d_time = _first_word(d._address, lambda w, i: w[i] == t_bits, limit=buffer)
+    d_time = _first_word(d._address, lambda w: w[:-4] == t_bits, limit=buffer)
     names = [f.name for f in structs.STRUCTS["mjData"].fields]
     pos = {n: buffer + names.index(n) - names.index("buffer") for n in
            ("qpos", "qvel", "qfrc_passive", "userdata")}  # fmt: skip
