@@ -86,6 +86,10 @@ def test_a_corrupt_entry_is_compiled_again(cache, monkeypatch):
     assert again is not None and again.cache_hits == 0
     healed = callback_cache.load_cached(src, callback.names())  # and stored again: read back
     assert healed is not None and healed.cache_hits == 1
+    (module,) = cache.glob("passive_*.py")
+    module.write_text("garbage(")  # a damaged module is written again from its source
+    assert callback_cache.load_cached(src, callback.names()) is not None
+    assert module.read_text() == src
     fresh = callback.compile_fresh(callback.layout())
     np.testing.assert_array_equal(
         _trace(monkeypatch, healed).payload_pose, _trace(monkeypatch, fresh).payload_pose
