@@ -19,6 +19,8 @@ class nor a number) is compiled in memory as before, once per process.
 
 Where: ``$CARRYNET_CACHE_DIR``, else ``$XDG_CACHE_HOME/carrynet`` (``~/.cache/carrynet``),
 under ``parts/``; ``CARRYNET_CACHE_DIR=off`` disables it. Deleting the folder is always safe.
+:func:`load_module` also serves the plant's passive-force callback, under ``physics/``
+(:mod:`carrynet.physics.callback_cache`).
 """
 
 from __future__ import annotations
