@@ -29,9 +29,11 @@ sees carrynet's callback, which does nothing for it.
 
 The byte offsets of the ``mjData`` / ``mjModel`` fields the callback reads are found once per
 process on a probe model (:func:`probe_layout`, checked against the arrays' addresses) and are
-compiled into the thin cfunc as constants, on the first simulation of the process: about 0.2 s
-once numba is loaded (the force kernel it calls is cached on disk by numba; the cfunc is not,
-since its constants depend on the MuJoCo build).
+compiled into the thin cfunc as constants. That cfunc is generated as a small module whose
+source holds the layout and cached on disk by numba under a key of that source, the MuJoCo,
+numba and Python versions and this file (:mod:`carrynet.physics.callback_cache`): it compiles
+once per layout and change of the code, not once per process; the force kernel it calls
+(:func:`couple`) is cached by numba as well.
 """
 
 from __future__ import annotations
@@ -46,9 +48,10 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 from mujoco.introspect import structs
-from numba import carray, cfunc, float64, int64, njit, types
+from numba import carray, float64, int64, njit, types
 from numba.extending import intrinsic
 
+from carrynet.physics import callback_cache
 from carrynet.physics.geometry import Geometry
 
 #: ``userdata[0]`` of an ``MjData`` the callback acts on (an unlikely double).
@@ -79,14 +82,16 @@ class Layout(NamedTuple):
 
 
 def _first_word(address: int, match, limit: int = 1 << 17, chunk: int = 64) -> int:
-    """Index of the first 8-byte word at ``address`` for which ``match(words, i)`` holds,
-    reading forward in small chunks (never far past the match)."""
+    """Index of the first 8-byte word at ``address`` where ``match(words)`` is True:
+    ``words`` is a chunk of ``chunk + 4`` int64 words and ``match`` gives the ``(chunk,)``
+    mask of its first ``chunk`` positions (it may look 4 words ahead). Read forward in small
+    chunks (never far past the match)."""
     for start in range(0, limit, chunk):
         words = np.frombuffer((ctypes.c_int64 * (chunk + 4)).from_address(address + 8 * start),
                               dtype=np.int64)  # fmt: skip
-        for i in range(chunk):
-            if match(words, i):
-                return start + i
+        hits = np.flatnonzero(match(words))
+        if hits.size:
+            return start + int(hits[0])
     raise RuntimeError("carrynet.physics.callback: MuJoCo struct layout not recognised")
 
 
@@ -95,17 +100,17 @@ def probe_layout() -> Layout:
     xml = "<mujoco><size nuserdata='{}'/><worldbody><body><joint type='slide'/>"
     xml += "<geom size='0.1'/></body></worldbody></mujoco>"
     probes = [mujoco.MjModel.from_xml_string(xml.format(k)) for k in (7777, 8889)]
-    nud = [_first_word(m._address, lambda w, i, k=k: w[i] == k) for m, k in
+    nud = [_first_word(m._address, lambda w, k=k: w[:-4] == k) for m, k in
            zip(probes, (7777, 8889), strict=True)]  # fmt: skip
     if nud[0] != nud[1]:
         raise RuntimeError("carrynet.physics.callback: mjModel.nuserdata not found")
     d = mujoco.MjData(probes[0])
     qa, va = d.qpos.ctypes.data, d.qvel.ctypes.data
     # mjData: void* buffer; void* arena; mjtNum* qpos; mjtNum* qvel; ... (buffer == qpos)
-    buffer = _first_word(d._address, lambda w, i: w[i] == qa and w[i + 2] == qa and w[i + 3] == va)
+    buffer = _first_word(d._address, lambda w: (w[:-4] == qa) & (w[2:-2] == qa) & (w[3:-1] == va))
     d.time = 12345.678901234567
     t_bits = int(np.float64(d.time).view(np.int64))
-    d_time = _first_word(d._address, lambda w, i: w[i] == t_bits, limit=buffer)
+    d_time = _first_word(d._address, lambda w: w[:-4] == t_bits, limit=buffer)
     names = [f.name for f in structs.STRUCTS["mjData"].fields]
     pos = {n: buffer + names.index(n) - names.index("buffer") for n in
            ("qpos", "qvel", "qfrc_passive", "userdata")}  # fmt: skip
@@ -131,7 +136,7 @@ def f64_at(typingctx, address):
 
 
 @intrinsic
-def _i64_at(typingctx, address):
+def i64_at(typingctx, address):
     """``(int64_t*) address`` for an int64 address."""
     sig = types.CPointer(int64)(int64)
 
@@ -142,7 +147,7 @@ def _i64_at(typingctx, address):
 
 
 @intrinsic
-def _address(typingctx, ptr):
+def address(typingctx, ptr):
     """The int64 address of a ``void*``."""
     sig = int64(types.voidptr)
 
@@ -238,30 +243,22 @@ def couple(ctx, q, v, f, time_s):
     _guard(ctx, q, v, k, check, worst_e2, worst_i)
 
 
-def _compile(lay: Layout):
-    """The ``void mjcb_passive(const mjModel*, mjData*)`` cfunc for the layout ``lay``."""
-    m_nud, d_time, d_q, d_v, d_f, d_ud = lay
-    top = max(lay[1:]) + 1
+def source(lay: Layout) -> str:
+    """The module text of the ``void mjcb_passive(const mjModel*, mjData*)`` cfunc for the
+    layout ``lay`` (:func:`carrynet.physics.callback_cache.source`)."""
+    return callback_cache.source(lay, MAGIC, N_USERDATA, C_N, C_R)
 
-    @cfunc(types.void(types.voidptr, types.voidptr), error_model="numpy")
-    def passive(m, d):
-        if carray(_i64_at(_address(m)), (m_nud + 1,))[m_nud] < N_USERDATA:
-            return
-        dw = carray(_i64_at(_address(d)), (top,))
-        ud = carray(f64_at(dw[d_ud]), (N_USERDATA,))
-        if ud[0] != MAGIC:
-            return
-        head = carray(f64_at(int64(ud[1])), (C_R,))
-        nr = int64(head[C_N])
-        ctx = carray(f64_at(int64(ud[1])), (C_R + 2 * nr,))
-        nv = 3 + 2 * nr
-        q = carray(f64_at(dw[d_q]), (nv,))
-        v = carray(f64_at(dw[d_v]), (nv,))
-        f = carray(f64_at(dw[d_f]), (nv,))
-        time_s = carray(f64_at(_address(d)), (d_time + 1,))[d_time]
-        couple(ctx, q, v, f, time_s)
 
-    return passive
+def names() -> dict[str, object]:
+    """The free globals of :func:`source`'s module."""
+    return {"couple": couple, "f64_at": f64_at, "i64_at": i64_at, "address": address,
+            "carray": carray, "int64": int64}  # fmt: skip
+
+
+def compile_fresh(lay: Layout):
+    """The callback cfunc for the layout ``lay`` compiled in this process (the reference
+    for the cached one)."""
+    return callback_cache.compile_fresh(source(lay), names())
 
 
 @functools.cache
@@ -272,9 +269,11 @@ def layout() -> Layout:
 
 @functools.cache
 def passive():
-    """The compiled callback, built on first use (about 0.2 s) and kept for the process:
-    MuJoCo holds only its address, so a reference must live as long as it may be called."""
-    return _compile(layout())
+    """The compiled callback, loaded on first use from the disk cache (compiled there once
+    per layout and change of its code, :mod:`carrynet.physics.callback_cache`) and kept for
+    the process: MuJoCo holds only its address, so a reference must live as long as it may
+    be called."""
+    return callback_cache.compiled(source(layout()), names())
 
 
 # ---- installing -------------------------------------------------------------------------------
