@@ -177,11 +177,13 @@ class ProcessPoolRunner(Executor):
 
         futures = {self.pool.submit(fn, *task): i for i, task in enumerate(tasks)}
         try:
-            for fut in as_completed(futures):
+            for fut in as_completed(list(futures)):
+                i = futures.pop(fut)  # a finished future (and its result) is not kept
                 exc = fut.exception()
                 if isinstance(exc, OSError):
                     raise exc  # the store cannot be written (a full disk): the study stops
-                yield futures[fut], (exc if exc is not None else fut.result())
+                yield i, (exc if exc is not None else fut.result())
+                del fut
         finally:
             for fut in futures:
                 fut.cancel()

@@ -50,6 +50,7 @@ from carrynet.experiments.planning import (  # noqa: F401  (re-exported: importe
 )
 from carrynet.experiments.readings import plans as reading_plans
 from carrynet.experiments.studies import get_study
+from carrynet.store.index import compact_entry
 from carrynet.store.integrity import Quarantine
 from carrynet.store.layout import Layout
 from carrynet.store.lock import StoreLock
@@ -220,7 +221,7 @@ def _run_pending(
         rid: (pending.unique[rid], opts.comm_only, str(store.root), opts.plugins, pending.keep[rid])
         for rid in pending.todo
     }
-    done: dict[str, dict[str, Any]] = {}  # the workers' results, with their index entries
+    done: dict[str, dict[str, Any]] = {}  # the workers' index entries, by run id
     lost = _execute(tasks, pool or opts.executor, opts.jobs, opts.progress, len(pending.unique),
                     label, pending.n_reused, done)  # fmt: skip
     store.clean_temp()  # a worker killed while writing (Dask reran its task) left one
@@ -265,7 +266,8 @@ def _execute(
     """Run ``tasks`` (run id -> :func:`execute_run` arguments) on the executor (an open one,
     left open, or the spec of one made and closed here); returns the error of each run that
     left no record (its worker died or the store failed), by run id; ``done`` receives the
-    result of every other, by run id."""
+    index entry of every other (``{"index": entry}``, its keys shared:
+    :func:`~carrynet.store.index.compact_entry`), by run id."""
     lost: dict[str, str] = {}
     run_ids = list(tasks)
     if progress is not None:
@@ -282,8 +284,8 @@ def _execute(
                         ok = False
                     else:
                         ok = res["status"] == "ok"
-                        if done is not None:
-                            done[run_ids[i]] = res
+                        if done is not None:  # its index entry only, keys shared
+                            done[run_ids[i]] = {"index": compact_entry(res.get("index"))}
                     if progress is not None:
                         progress.advance(ok)
             finally:

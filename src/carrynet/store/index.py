@@ -28,6 +28,7 @@ import hashlib
 import json
 import os
 import stat
+import sys
 import time
 from typing import Any
 
@@ -98,6 +99,26 @@ def index_entry(layout: Layout, record: dict[str, Any]) -> dict[str, Any] | None
     signatures of its files as they are now (None when one is not a regular file)."""
     sigs = run_signatures(layout, record["run_id"], list(record.get("files", [])))
     return None if sigs is None else {"sig": sigs, "rec": entry_record(record)}
+
+
+#: Strings at most this long are interned by :func:`compact_entry` (a status, a version, a
+#: file kind, a scenario's name; never a run id or a checksum, which are each run's own).
+SHORT_STR = 12
+
+
+def compact_entry(entry: Any) -> Any:
+    """``entry`` (an :func:`index_entry`, as a worker's result brings it: unpickled, with
+    its own copy of every key) with its dict keys and short strings interned
+    (:func:`sys.intern`), so that every entry a study keeps shares them: the same values,
+    about half the memory of a fresh entry. Lists stay lists (the index's JSON)."""
+    t = type(entry)
+    if t is dict:
+        return {sys.intern(k) if type(k) is str else k: compact_entry(v) for k, v in entry.items()}
+    if t is list:
+        return [compact_entry(v) for v in entry]
+    if t is str and len(entry) <= SHORT_STR:
+        return sys.intern(entry)
+    return entry
 
 
 class RunIndex:

@@ -154,16 +154,20 @@ def build_runs_table(
     ``carrynet_version`` and the flattened configuration ``cfg.<section>.<field>``.
     """
     lost = dict(lost or {})
-    cache: dict[str, dict[str, Any] | None] = {k: row_record(v) for k, v in (records or {}).items()}
-    out = []
+    records = records or {}
+    checked: dict[str, dict[str, Any] | None] = {}  # the runs not in ``records``
+    cols = _Columns()
     for r in rows:
-        if r.run_id not in cache:
-            chk = check_run(layout, r.run_id, hash_files=False)
-            cache[r.run_id] = row_record(chk.record) if chk.ok else None
-            if chk.problems:
-                lost.setdefault(r.run_id, chk.problems[0].line(layout.root))
-        out.append(_row(r, cache[r.run_id], lost.get(r.run_id)))
-    df = pd.DataFrame(out)
+        rec = records.get(r.run_id)
+        if rec is None:
+            if r.run_id not in checked:
+                chk = check_run(layout, r.run_id, hash_files=False)
+                checked[r.run_id] = row_record(chk.record) if chk.ok else None
+                if chk.problems:
+                    lost.setdefault(r.run_id, chk.problems[0].line(layout.root))
+            rec = checked[r.run_id]
+        cols.add(_row(r, rec, lost.get(r.run_id)))
+    df = cols.frame()
     if df.empty:
         return pd.DataFrame(columns=list(ID_COLUMNS))
     air = sorted(
@@ -176,6 +180,34 @@ def build_runs_table(
     for col in ("param", "error"):
         df[col] = df[col].astype("string")
     return df
+
+
+class _Columns:
+    """Rows (dicts) gathered column by column, one row at a time: what
+    ``pd.DataFrame(list_of_rows)`` gives (the columns in the order they first appear, a
+    value missing from a row as nan), without holding every row's dict (about 3 KiB a run,
+    most of a large study's memory when its table is built)."""
+
+    def __init__(self) -> None:
+        self.n = 0
+        self.cols: dict[str, list[Any]] = {}
+
+    def add(self, row: dict[str, Any]) -> None:
+        cols, n = self.cols, self.n
+        for k, v in row.items():
+            col = cols.get(k)
+            if col is None:
+                col = cols[k] = [np.nan] * n
+            elif len(col) < n:
+                col += [np.nan] * (n - len(col))
+            col.append(v)
+        self.n = n + 1
+
+    def frame(self) -> pd.DataFrame:
+        for col in self.cols.values():
+            if len(col) < self.n:
+                col += [np.nan] * (self.n - len(col))
+        return pd.DataFrame(self.cols) if self.n else pd.DataFrame()
 
 
 def metric_columns(runs: pd.DataFrame) -> list[str]:
