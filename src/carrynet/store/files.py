@@ -8,6 +8,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import io
+import itertools
 import json
 import math
 import os
@@ -116,8 +117,8 @@ def atomic_write(
 
 
 def atomic_write_text(path: str | Path, text: str, *, durable: bool = True) -> None:
-    """:func:`atomic_write` of UTF-8 ``text``."""
-    atomic_write(path, lambda fh: fh.write(text.encode()), durable=durable)
+    """:func:`atomic_write` of UTF-8 ``text`` (:func:`atomic_write_bytes`)."""
+    atomic_write_bytes(path, text.encode(), durable=durable)
 
 
 def atomic_write_json(
@@ -183,20 +184,67 @@ def parquet_bytes(df: pd.DataFrame, *, floats_split: bool = False) -> bytes:
         floats = [c for c, v in zip(names, columns, strict=True) if v.dtype.kind == "f"]
         kw = {"use_dictionary": [c for c in names if c not in floats],
               "use_byte_stream_split": floats or False, "write_statistics": False}  # fmt: skip
-    buf = io.BytesIO()
     table = _arrow_table(df, columns) if columns is not None else None
     if table is None:
+        buf = io.BytesIO()
         df.to_parquet(buf, index=False, compression="zstd", **kw)
-    else:
-        import pyarrow.parquet as pq
+        return buf.getvalue()
+    import pyarrow as pa
+    import pyarrow.parquet as pq
 
-        pq.write_table(table, buf, compression="zstd", **kw)
-    return buf.getvalue()
+    out = pa.BufferOutputStream()  # Arrow's own buffer: no Python file object written to
+    pq.write_table(table, out, compression="zstd", **kw)
+    return out.getvalue().to_pybytes()
 
 
 def atomic_write_bytes(path: str | Path, data: bytes, *, durable: bool = True) -> None:
-    """:func:`atomic_write` of ``data``."""
-    atomic_write(path, lambda fh: fh.write(data), durable=durable)
+    """:func:`atomic_write` of ``data``; ``durable=False`` (a run's own files) in the fewest
+    system calls (:func:`_replace_fast`), with the same guarantees."""
+    if durable or not _replace_fast(path, data):
+        atomic_write(path, lambda fh: fh.write(data), durable=durable)
+
+
+_counter = itertools.count()
+
+
+def _replace_fast(path: str | Path, data: bytes) -> bool:
+    """:func:`atomic_write` of ``data`` without its fsyncs, in four system calls: the
+    temporary file ``.<name>.<pid>-<k>.tmp`` (this process's own name, so no random name
+    is drawn) opened exclusively with its mode at once (``0666`` less the umask, what
+    :func:`atomic_write` sets), written, closed and moved over ``path``. Returns False,
+    having written nothing, when that name is taken or the directory is missing (then
+    :func:`atomic_write` does it)."""
+    path = os.fspath(path)
+    head, name = os.path.split(path)
+    tmp = os.path.join(head, f".{name}.{os.getpid()}-{next(_counter)}{TMP_SUFFIX}")
+    try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | _O_CLOEXEC, 0o666)
+    except (FileExistsError, FileNotFoundError):
+        return False
+    except OSError as exc:
+        raise with_path(exc, Path(path)) from None
+    interrupts.remove_on_exit(tmp)  # a second Ctrl-C ends the process: no temp file left
+    try:
+        view = memoryview(data)
+        while view:
+            view = view[os.write(fd, view) :]
+        os.close(fd)
+        fd = -1
+        os.replace(tmp, path)
+    except BaseException as exc:
+        if fd >= 0:
+            os.close(fd)
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        if isinstance(exc, OSError):  # a full disk, a size limit: name the file being written
+            raise with_path(exc, Path(path)) from None
+        raise
+    finally:
+        interrupts.forget(tmp)
+    return True
+
+
+_O_CLOEXEC = getattr(os, "O_CLOEXEC", 0)
 
 
 def atomic_write_parquet(path: str | Path, df: pd.DataFrame, *, floats_split: bool = False) -> str:
