@@ -173,20 +173,47 @@ class ProcessPoolRunner(Executor):
         self.pool = ProcessPoolExecutor(max_workers=jobs, initializer=_die_with_parent)
 
     def run(self, fn, tasks):
-        from concurrent.futures import as_completed
+        """At most :meth:`window` tasks are in the pool at a time (each one finished makes
+        room for the next), so that a study of many runs does not hold a future, its
+        arguments and its result for each of them at once. A pool that breaks (a worker
+        killed) gives its exception for every task not yet finished."""
+        from concurrent.futures import FIRST_COMPLETED, wait
 
-        futures = {self.pool.submit(fn, *task): i for i, task in enumerate(tasks)}
+        todo = iter(enumerate(tasks))
+        futures: dict[Any, int] = {}
+        broken: BaseException | None = None
         try:
-            for fut in as_completed(list(futures)):
-                i = futures.pop(fut)  # a finished future (and its result) is not kept
-                exc = fut.exception()
-                if isinstance(exc, OSError):
-                    raise exc  # the store cannot be written (a full disk): the study stops
-                yield i, (exc if exc is not None else fut.result())
-                del fut
+            while True:
+                while broken is None and len(futures) < self.window:
+                    nxt = next(todo, None)
+                    if nxt is None:
+                        break
+                    try:
+                        futures[self.pool.submit(fn, *nxt[1])] = nxt[0]
+                    except Exception as exc:  # noqa: BLE001 - a broken pool: every task left
+                        broken = exc
+                        yield nxt[0], exc
+                if broken is not None:
+                    for i, _task in todo:
+                        yield i, broken
+                if not futures:
+                    return
+                done, _ = wait(futures, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    i = futures.pop(fut)  # a finished future (and its result) is not kept
+                    exc = fut.exception()
+                    if isinstance(exc, OSError):
+                        raise exc  # the store cannot be written (a full disk): the study stops
+                    yield i, (exc if exc is not None else fut.result())
+                del done
         finally:
             for fut in futures:
                 fut.cancel()
+
+    @property
+    def window(self) -> int:
+        """How many tasks are in the pool at once: four a worker (enough that none waits)."""
+        return max(4 * self.jobs, 8)
 
     def close(self) -> None:
         self.pool.shutdown(wait=True, cancel_futures=True)
