@@ -86,3 +86,20 @@ def test_compact_entry_shares_keys_and_strings():
 def test_compact_entry_keeps_values(value):
     entry = {"sig": [], "rec": {"summary": {"v": value}}}
     assert compact_entry(entry)["rec"]["summary"]["v"] == value
+
+
+@pytest.mark.parametrize("n", [0, 1, 3])
+def test_index_written_entry_by_entry_is_the_whole_dump(tmp_path, n):
+    import io
+    import json
+
+    from carrynet.store.index import read_index, write_index
+
+    entries = {f"r{i}": {"sig": [[1, 2, 3, i]], "rec": {"run_id": f"r{i}", "x": 0.1 * i, "é": None}}
+               for i in range(n)}  # fmt: skip
+    buf = io.BytesIO()
+    write_index(buf, entries, 1_700_000_000_000_000_000)
+    head, _, body = buf.getvalue().partition(b"\n")
+    assert body == json.dumps(entries, separators=(",", ":"), allow_nan=False).encode()
+    (tmp_path / "index.json").write_bytes(buf.getvalue())
+    assert read_index(tmp_path / "index.json") == (entries, 1_700_000_000_000_000_000)

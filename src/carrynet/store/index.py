@@ -30,7 +30,7 @@ import os
 import stat
 import sys
 import time
-from typing import Any
+from typing import IO, Any
 
 from carrynet.store.files import atomic_write
 from carrynet.store.layout import RUN_FILES, Layout
@@ -180,14 +180,36 @@ class RunIndex:
         """Write the index when it changed (atomically, durably); returns whether it did."""
         if not self._dirty or self._entries is None:
             return False
-        body = json.dumps(self._entries, separators=(",", ":"), allow_nan=False).encode()
         written_ns = time.time_ns()
-        head = {"format": INDEX_FORMAT, "written_ns": written_ns,
-                "sha256": hashlib.sha256(body).hexdigest()}  # fmt: skip
-        line = json.dumps(head).encode() + b"\n"
-        atomic_write(self.path, lambda fh: (fh.write(line), fh.write(body)))  # no joined copy
+        atomic_write(self.path, lambda fh: write_index(fh, self._entries or {}, written_ns))
         self._dirty = False
         return True
+
+
+def _head(written_ns: int, sha256: str) -> bytes:
+    head = {"format": INDEX_FORMAT, "written_ns": written_ns, "sha256": sha256}
+    return json.dumps(head).encode() + b"\n"
+
+
+def write_index(fh: IO[bytes], entries: dict[str, Any], written_ns: int) -> None:
+    """Write the index file of ``entries`` to the seekable ``fh``: the header, then the body
+    entry by entry (the bytes of ``json.dumps(entries, separators=(",", ":"))``, never held
+    whole: a large study's index is several MiB), hashed as it goes; the header is written
+    first with a placeholder of the same length for its sha256, then again in place."""
+    fh.write(_head(written_ns, "0" * 64))
+    enc = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
+    h = hashlib.sha256()
+    sep = "{"
+    for rid, entry in entries.items():
+        chunk = f"{sep}{enc(rid)}:{enc(entry)}".encode()
+        h.update(chunk)
+        fh.write(chunk)
+        sep = ","
+    end = b"}" if sep == "," else b"{}"
+    h.update(end)
+    fh.write(end)
+    fh.seek(0)
+    fh.write(_head(written_ns, h.hexdigest()))
 
 
 def read_index(path: os.PathLike) -> tuple[dict[str, dict[str, Any]] | None, int]:
