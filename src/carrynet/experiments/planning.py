@@ -18,7 +18,7 @@ from carrynet.store.layout import Layout, run_key, run_keys
 from carrynet.store.writer import satisfies
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)  # slots: one of these per run, kept for the whole study
 class PlannedRun:
     """One (experiment, cell, seed) of a study with its resolved configuration (as
     :meth:`RunConfig.to_dict`) and run id; ``profile`` and ``n_robots`` as resolved (an

@@ -1,6 +1,7 @@
 """Atomic files and plain JSON: every file of the store is written to a temporary file in the
 same directory, fsynced and moved into place with :func:`os.replace`, so a reader never sees
-half a file and a writer killed at any moment leaves at most a ``.<name>.<random>.tmp`` file.
+half a file and a writer killed at any moment leaves at most a ``.<name>.<random>.tmp`` file
+(``.<name>.<pid>-<k>.tmp`` for a file written without fsync, :func:`atomic_write_bytes`).
 """
 
 from __future__ import annotations

@@ -113,12 +113,18 @@ def compact_entry(entry: Any) -> Any:
     about half the memory of a fresh entry. Lists stay lists (the index's JSON)."""
     t = type(entry)
     if t is dict:
-        return {sys.intern(k) if type(k) is str else k: compact_entry(v) for k, v in entry.items()}
+        return {
+            sys.intern(k) if type(k) is str else k: v if type(v) in _NUMBERS else compact_entry(v)
+            for k, v in entry.items()
+        }
     if t is list:
-        return [compact_entry(v) for v in entry]
+        return [v if type(v) in _NUMBERS else compact_entry(v) for v in entry]
     if t is str and len(entry) <= SHORT_STR:
         return sys.intern(entry)
     return entry
+
+
+_NUMBERS = frozenset((float, int, bool, type(None)))  # kept as they are, without a call
 
 
 class RunIndex:
