@@ -103,3 +103,84 @@ def test_index_written_entry_by_entry_is_the_whole_dump(tmp_path, n):
     assert body == json.dumps(entries, separators=(",", ":"), allow_nan=False).encode()
     (tmp_path / "index.json").write_bytes(buf.getvalue())
     assert read_index(tmp_path / "index.json") == (entries, 1_700_000_000_000_000_000)
+
+
+class _FakePool:
+    """Runs each task at once in a Future; refuses submissions after ``break_after``."""
+
+    def __init__(self, break_after: int | None = None):
+        self.live: list = []
+        self.most = 0
+        self.n = 0
+        self.break_after = break_after
+
+    def submit(self, fn, *args):
+        from concurrent.futures import Future
+        from concurrent.futures.process import BrokenProcessPool
+
+        if self.break_after is not None and self.n >= self.break_after:
+            raise BrokenProcessPool("a worker died")
+        self.n += 1
+        fut: Future = Future()
+        self.live = [f for f in self.live if not f.done()] + [fut]
+        self.most = max(self.most, len(self.live))
+        fut.set_result(fn(*args))
+        return fut
+
+
+def _runner(pool):
+    from carrynet.experiments.executors import ProcessPoolRunner
+
+    r = ProcessPoolRunner.__new__(ProcessPoolRunner)
+    r.jobs, r.pool = 1, pool
+    return r
+
+
+def test_pool_keeps_a_window_of_tasks_and_yields_each_once():
+    pool = _FakePool()
+    runner = _runner(pool)
+    got = dict(runner.run(lambda x: {"x": 2 * x}, [(i,) for i in range(50)]))
+    assert got == {i: {"x": 2 * i} for i in range(50)}  # every task once, with its result
+    assert runner.window == 8  # max(4 x 1 worker, 8)
+    assert pool.most <= runner.window
+
+
+def test_a_broken_pool_gives_its_error_for_every_task_left():
+    runner = _runner(_FakePool(break_after=5))
+    got = dict(runner.run(lambda x: x, [(i,) for i in range(12)]))
+    assert sorted(got) == list(range(12))
+    assert [got[i] for i in range(5)] == [0, 1, 2, 3, 4]
+    assert all(type(got[i]).__name__ == "BrokenProcessPool" for i in range(5, 12))
+
+
+def test_a_run_file_is_written_whole_with_no_temporary_left(tmp_path, monkeypatch):
+    import errno
+    import os
+
+    from carrynet.store import files
+
+    p = tmp_path / "a.parquet"
+    files.atomic_write_bytes(p, b"x" * 100_000, durable=False)
+    files.atomic_write_bytes(p, b"new", durable=False)  # over an older one
+    assert p.read_bytes() == b"new"
+    assert sorted(q.name for q in tmp_path.iterdir()) == ["a.parquet"]
+    assert (p.stat().st_mode & 0o777) == 0o666 & ~files._UMASK  # atomic_write's mode
+    # its temporary name taken (a killed writer's, same pid and counter): the slow path
+    nxt = next(files._counter) + 1
+    stale = tmp_path / f".b.parquet.{os.getpid()}-{nxt}{files.TMP_SUFFIX}"
+    stale.write_bytes(b"stale")
+    files.atomic_write_bytes(tmp_path / "b.parquet", b"b", durable=False)
+    assert (tmp_path / "b.parquet").read_bytes() == b"b"
+    assert stale.read_bytes() == b"stale"  # never opened (clean_temp removes it later)
+    stale.unlink()
+
+    # a full disk at the rename: named, and no temporary left behind
+    def full(src, dst):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(os, "replace", full)
+    with pytest.raises(OSError, match="c.parquet"):
+        files.atomic_write_bytes(tmp_path / "c.parquet", b"c", durable=False)
+    monkeypatch.undo()
+    assert not (tmp_path / "c.parquet").exists()
+    assert [q.name for q in tmp_path.iterdir() if q.name.startswith(".c.")] == []
