@@ -28,8 +28,9 @@ import hashlib
 import json
 import os
 import stat
+import sys
 import time
-from typing import Any
+from typing import IO, Any
 
 from carrynet.store.files import atomic_write
 from carrynet.store.layout import RUN_FILES, Layout
@@ -100,6 +101,32 @@ def index_entry(layout: Layout, record: dict[str, Any]) -> dict[str, Any] | None
     return None if sigs is None else {"sig": sigs, "rec": entry_record(record)}
 
 
+#: Strings at most this long are interned by :func:`compact_entry` (a status, a version, a
+#: file kind, a scenario's name; never a run id or a checksum, which are each run's own).
+SHORT_STR = 12
+
+
+def compact_entry(entry: Any) -> Any:
+    """``entry`` (an :func:`index_entry`, as a worker's result brings it: unpickled, with
+    its own copy of every key) with its dict keys and short strings interned
+    (:func:`sys.intern`), so that every entry a study keeps shares them: the same values,
+    about half the memory of a fresh entry. Lists stay lists (the index's JSON)."""
+    t = type(entry)
+    if t is dict:
+        return {
+            sys.intern(k) if type(k) is str else k: v if type(v) in _NUMBERS else compact_entry(v)
+            for k, v in entry.items()
+        }
+    if t is list:
+        return [v if type(v) in _NUMBERS else compact_entry(v) for v in entry]
+    if t is str and len(entry) <= SHORT_STR:
+        return sys.intern(entry)
+    return entry
+
+
+_NUMBERS = frozenset((float, int, bool, type(None)))  # kept as they are, without a call
+
+
 class RunIndex:
     """The index of the store ``layout`` (read at the first :meth:`lookup`); entries added
     by :meth:`add` are trusted in this process and written by :meth:`flush`."""
@@ -159,14 +186,36 @@ class RunIndex:
         """Write the index when it changed (atomically, durably); returns whether it did."""
         if not self._dirty or self._entries is None:
             return False
-        body = json.dumps(self._entries, separators=(",", ":"), allow_nan=False).encode()
         written_ns = time.time_ns()
-        head = {"format": INDEX_FORMAT, "written_ns": written_ns,
-                "sha256": hashlib.sha256(body).hexdigest()}  # fmt: skip
-        line = json.dumps(head).encode() + b"\n"
-        atomic_write(self.path, lambda fh: (fh.write(line), fh.write(body)))  # no joined copy
+        atomic_write(self.path, lambda fh: write_index(fh, self._entries or {}, written_ns))
         self._dirty = False
         return True
+
+
+def _head(written_ns: int, sha256: str) -> bytes:
+    head = {"format": INDEX_FORMAT, "written_ns": written_ns, "sha256": sha256}
+    return json.dumps(head).encode() + b"\n"
+
+
+def write_index(fh: IO[bytes], entries: dict[str, Any], written_ns: int) -> None:
+    """Write the index file of ``entries`` to the seekable ``fh``: the header, then the body
+    entry by entry (the bytes of ``json.dumps(entries, separators=(",", ":"))``, never held
+    whole: a large study's index is several MiB), hashed as it goes; the header is written
+    first with a placeholder of the same length for its sha256, then again in place."""
+    fh.write(_head(written_ns, "0" * 64))
+    enc = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
+    h = hashlib.sha256()
+    sep = "{"
+    for rid, entry in entries.items():
+        chunk = f"{sep}{enc(rid)}:{enc(entry)}".encode()
+        h.update(chunk)
+        fh.write(chunk)
+        sep = ","
+    end = b"}" if sep == "," else b"{}"
+    h.update(end)
+    fh.write(end)
+    fh.seek(0)
+    fh.write(_head(written_ns, h.hexdigest()))
 
 
 def read_index(path: os.PathLike) -> tuple[dict[str, dict[str, Any]] | None, int]:
