@@ -79,10 +79,10 @@ def ns3_own_cpu(cfg: RunConfig, plants: Plants) -> tuple[float, float]:
         def __getattr__(self, name: str) -> object:
             return getattr(self.ep, name)
 
-        def RunUntil(self, t_ns: int) -> None:  # noqa: N802 - the C++ name
+        def SendAndRun(self, n_sends: int, t_ns: int) -> int:  # noqa: N802 - the C++ name
             c0 = time.process_time()
             try:
-                self.ep.RunUntil(t_ns)
+                return self.ep.SendAndRun(n_sends, t_ns)
             finally:
                 spent[0] += time.process_time() - c0
 

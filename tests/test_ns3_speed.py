@@ -250,3 +250,38 @@ def test_tail_outcomes_equal_summarize_receivers(seed):
     np.testing.assert_array_equal(delay, want_delay)
     a = on_air[first:n]
     np.testing.assert_array_equal(tx, np.where((a >= 0) & (a <= sync), a * 1e-9, np.nan))
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_take_receptions_equals_the_numpy_form(seed):
+    """The compiled receptions (:func:`receive.take_receptions`) against the numpy form it
+    replaced (:func:`receive.take_receptions_plain`): the same per-receiver arrays, delays and
+    availability entries, in the same order, with receptions on both sides of ``d_max``."""
+    from carrynet.net.ns3.plantloop import Availability
+    from carrynet.net.ns3.receive import take_receptions, take_receptions_plain
+    from carrynet.net.packets import ERASED, LATE
+
+    rng = np.random.default_rng(seed)
+    n_packets, n, d_max_s = 50, 4, 0.15
+    gen_ns = np.cumsum(rng.integers(20_000_000, 80_000_000, n_packets))
+    pairs = rng.permutation(n_packets * n)[:120]  # distinct (packet, robot)
+    packet, robot = pairs // n, pairs % n
+    t_ns = gen_ns[packet] + rng.integers(100_000, int(1.3e9 * d_max_s), packet.size)
+    order = np.argsort(t_ns, kind="stable")  # ns-3 records in time order
+    packet, robot, t_ns = packet[order], robot[order], t_ns[order]
+    want = [np.full((n_packets, n), np.nan), np.full((n_packets, n), ERASED, np.int8),
+            np.full((n_packets, n), -1, np.int64)]  # fmt: skip
+    got = [a.copy() for a in want]
+    d_want, entries = take_receptions_plain(packet, robot, t_ns, gen_ns, d_max_s, *want)
+    av, d_got = Availability(8, n), np.zeros(packet.size)
+    av.add_one(0.5, 1, 0.25, 7)  # an entry before: kept in front
+    av.reserve(packet.size)
+    av.count = take_receptions(packet, robot, t_ns, gen_ns, d_max_s, *got, d_got, av.t_s,
+                               av.robot, av.gen_s, av.packet, av.count)  # fmt: skip
+    for a, b in zip(got, want, strict=True):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(d_got, d_want)
+    assert (want[1] == LATE).any() and av.count == 1 + entries[0].size < 1 + packet.size
+    for a, b in zip((av.t_s, av.robot, av.gen_s, av.packet), entries, strict=True):
+        np.testing.assert_array_equal(a[1 : av.count], b)
+    assert (av.t_s[0], av.robot[0], av.gen_s[0], av.packet[0]) == (0.5, 1, 0.25, 7)

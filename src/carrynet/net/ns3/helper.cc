@@ -111,6 +111,12 @@ class Episode {
         for (uint32_t i = 0; i < m_nRobots; ++i) SetPosition(i, xy[2 * i], xy[2 * i + 1]);
     }
 
+    // The same from the caller's array (numpy, 2 N doubles: x0, y0, x1, ...): no vector built.
+    void SetRobotPositionsFrom(const double* xy)
+    {
+        for (uint32_t i = 0; i < m_nRobots; ++i) SetPosition(i, xy[2 * i], xy[2 * i + 1]);
+    }
+
     // Interferer k offers rateBps (payload bits) from tNs on (0: silent).
     void ScheduleInterfererRate(uint32_t k, int64_t tNs, double rateBps)
     {
@@ -147,6 +153,34 @@ class Episode {
         Simulator::Run();
     }
 
+    // Schedule the first nSends sends of the caller's array (set by SetSendsIn: triples
+    // sender, packet, txNs, in the order ScheduleSend would have been called), then run to tNs
+    // as RunUntil; returns the number of receptions recorded so far. One crossing per stop:
+    // the sends are only queued by the caller between two runs (ns-3 schedules nothing in
+    // between), so their events and the stop's get the same order (uids) as calling
+    // ScheduleSend at once and RunUntil after.
+    int64_t SendAndRun(int64_t nSends, int64_t tNs)
+    {
+        for (int64_t k = 0; k < nSends; ++k)
+            ScheduleSend((uint32_t)m_sendsIn[3 * k], m_sendsIn[3 * k + 1], m_sendsIn[3 * k + 2]);
+        RunUntil(tNs);
+        return (int64_t)rxPacket.size();
+    }
+
+    // The caller's array of pending sends read by SendAndRun (int64, 3 per send).
+    void SetSendsIn(const int64_t* sends) { m_sendsIn = sends; }
+
+    // Write each reception (packet, robot, time ns) through to the caller's arrays too (numpy,
+    // `room` entries each) while they have room; Python reads [from, count) as views, with no
+    // copy call. Beyond `room` the receptions are only in the helper (CopyReceptions).
+    void SetReceptionsOut(int64_t* packet, int64_t* robot, int64_t* timeNs, int64_t room)
+    {
+        m_rxPacketOut = packet;
+        m_rxRobotOut = robot;
+        m_rxTimeOut = timeNs;
+        m_rxRoom = room;
+    }
+
     // The log's file descriptor (-1: none) that fd 2 is pointed to inside RunUntil: one
     // dup/dup2 pair per call here, no Python context manager per window.
     void SetLogFd(int fd) { m_logFd = fd; }
@@ -162,6 +196,8 @@ class Episode {
         m_rxSock.clear();
         m_txSock.clear();
         m_gap.clear();
+        m_rxRoom = 0;
+        m_sendsIn = nullptr;
         Simulator::Destroy();
     }
 
@@ -214,9 +250,15 @@ class Episode {
         while ((p = s->Recv())) {
             int64_t packet = 0;
             p->CopyData(reinterpret_cast<uint8_t*>(&packet), 8);
+            int64_t k = (int64_t)rxPacket.size(), t = Simulator::Now().GetNanoSeconds();
             rxPacket.push_back(packet);
             rxRobot.push_back(robot);
-            rxTimeNs.push_back(Simulator::Now().GetNanoSeconds());
+            rxTimeNs.push_back(t);
+            if (k < m_rxRoom) {
+                m_rxPacketOut[k] = packet;
+                m_rxRobotOut[k] = robot;
+                m_rxTimeOut[k] = t;
+            }
         }
     }
 
@@ -273,6 +315,9 @@ class Episode {
 
     int m_logFd = -1;
     int64_t* m_onAirOut = nullptr;
+    const int64_t* m_sendsIn = nullptr;
+    int64_t *m_rxPacketOut = nullptr, *m_rxRobotOut = nullptr, *m_rxTimeOut = nullptr;
+    int64_t m_rxRoom = 0;
     uint32_t m_nRobots = 0, m_payload = 64, m_interfBytes = 1000;
     NodeContainer m_nodes;
     NetDeviceContainer m_devs;

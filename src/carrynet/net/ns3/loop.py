@@ -37,6 +37,7 @@ from carrynet.net.lazyjit import njit
 from carrynet.net.mac.tdma import to_ns
 from carrynet.net.ns3 import runtime, topology
 from carrynet.net.ns3.plantloop import Availability
+from carrynet.net.ns3.receive import take_receptions
 from carrynet.net.packets import DELIVERED, DROPPED, ERASED, LATE, SENDER, PacketLog, TxContext
 from carrynet.net.reference import ARRIVAL, ReferenceLoop
 
@@ -44,6 +45,8 @@ from carrynet.net.reference import ARRIVAL, ReferenceLoop
 #: in flight; a packet that has not arrived by then counts as erased at that receiver.
 TAIL_S = 1.0
 _READ = 4096
+#: Sends queued between two crossings before they are handed to ns-3 without a run.
+_SENDS = 64
 
 
 class Ns3Loop(ReferenceLoop):
@@ -76,11 +79,24 @@ class Ns3Loop(ReferenceLoop):
             self.d_max_s = cfg.channel.d_max_s
             self.available = Availability(cap * n, n)  # what each robot can use, not yet used
             self._buf = [np.zeros(_READ, dtype=np.int64) for _ in range(3)]
+            # the receptions, written through by the helper (packet, robot, time ns), and
+            # their delays: every robot receives a packet at most once
+            room = cap * n
+            self.rx_packet, self.rx_robot, self.rx_ns = (np.zeros(room, np.int64)
+                                                         for _ in range(3))  # fmt: skip
+            self.rx_d = np.zeros(room)
+            # the sends generated since the last crossing: (sender, packet, tx ns), handed to
+            # ns-3 by the next SendAndRun in their order (ns-3 schedules nothing in between)
+            self._sends = np.zeros((_SENDS, 3), dtype=np.int64)
+            self.n_sends = 0
+            self._xy = np.zeros(2 * n)
             self._log = open(self.log_file, "ab")  # noqa: SIM115 - closed in close()
             with runtime.stderr_to_log(self._log):
                 self.net = topology.build(self.cppyy, cfg, np.asarray(positions_m, float), cap)
             self.net.SetLogFd(self._log.fileno())
             self.net.SetOnAirOut(self.on_air_ns)
+            self.net.SetReceptionsOut(self.rx_packet, self.rx_robot, self.rx_ns, room)
+            self.net.SetSendsIn(self._sends)
         except Exception as exc:  # a C++ exception from the helper or ns-3
             self.close()
             if isinstance(exc, CarrynetError):
@@ -94,35 +110,61 @@ class Ns3Loop(ReferenceLoop):
         return runtime.Ns3Failure(f"ns-3 failed at t={t:.3f} s ({msg}); its log: {self.log_file}")
 
     def _run_ns3(self, t_ns: int) -> None:
-        """Run ns-3 up to ``t_ns`` (fd 2 to the log meanwhile, in the helper) and turn its new
-        receptions into arrival events."""
+        """Run ns-3 up to ``t_ns`` (fd 2 to the log meanwhile, in the helper), the sends queued
+        since the last run scheduled first in the same call, and turn its new receptions into
+        arrival events."""
         t_ns = int(t_ns)
         if t_ns <= self.ns3_ns:
             return
         try:
-            self.net.RunUntil(t_ns)
+            total = int(self.net.SendAndRun(self.n_sends, t_ns))
+            self.n_sends = 0
             self.ns3_ns = t_ns
-            total = int(self.net.NReceptions())
         except SimulationError:
             raise
         except Exception as exc:
             raise self._failure(exc) from None
+        if total > self.n_read:
+            self._take(total)
+
+    def _queue_send(self, sender: int, packet: int, tx_ns: int) -> None:
+        """``ScheduleSend(sender, packet, tx_ns)`` at the next crossing (at once when the
+        queue is full: ns-3 has not moved since, so the order of its events is the same)."""
+        if self.n_sends == _SENDS:
+            try:
+                self.net.SendAndRun(self.n_sends, self.ns3_ns)  # schedules only: no run
+            except Exception as exc:
+                raise self._failure(exc) from None
+            self.n_sends = 0
+        row = self._sends[self.n_sends]
+        row[0], row[1], row[2] = sender, packet, tx_ns
+        self.n_sends += 1
+
+    def _take(self, total: int) -> None:
+        """Receptions ``n_read..total`` (the helper's write-through arrays, beyond their room
+        copied out of the helper) to the per-receiver arrays and arrival events."""
+        k0, k1 = self.n_read, min(total, self.rx_packet.size)
+        if k1 > k0:
+            self._receive(self.rx_packet[k0:k1], self.rx_robot[k0:k1], self.rx_ns[k0:k1],
+                          self.rx_d[k0:k1])  # fmt: skip
+        self.n_read = max(k0, k1)
         pk, rb, tn = self._buf
-        while self.n_read < total:
+        while self.n_read < total:  # never in practice: a robot receives a packet once
             k = int(self.net.CopyReceptions(self.n_read, pk, rb, tn, _READ))
             self.n_read += k
-            self._receive(pk[:k].copy(), rb[:k].copy(), tn[:k].copy())
+            self._receive(pk[:k].copy(), rb[:k].copy(), tn[:k].copy(), np.zeros(k))
 
-    def _receive(self, packet: np.ndarray, robot: np.ndarray, t_ns: np.ndarray) -> None:
-        d = (t_ns - self.gen_ns[packet]) * 1e-9
-        self.rx_delay[packet, robot] = d
-        self.rx_status[packet, robot] = np.where(d > self.d_max_s, LATE, DELIVERED)
-        self.rx_time_ns[packet, robot] = t_ns
-        ok = d <= self.d_max_s  # delivered: the robot can use it from its arrival on
-        gen_s = self.gen_ns[packet[ok]] * 1e-9
-        self.available.add(gen_s + d[ok], robot[ok], gen_s, packet[ok])
+    def _receive(self, packet: np.ndarray, robot: np.ndarray, t_ns: np.ndarray,
+                 d_out: np.ndarray) -> None:  # fmt: skip
+        """Receptions ``(K,)`` into the per-receiver arrays (a delivered one available to its
+        robot from its arrival on) and the event heap; ``d_out (K,)`` gets their delays."""
+        av = self.available
+        av.reserve(packet.size)
+        av.count = take_receptions(packet, robot, t_ns, self.gen_ns, self.d_max_s,
+                                   self.rx_delay, self.rx_status, self.rx_time_ns, d_out,
+                                   av.t_s, av.robot, av.gen_s, av.packet, av.count)  # fmt: skip
         push, events = heapq.heappush, self.events
-        for j, t, dj in zip(packet.tolist(), t_ns.tolist(), d.tolist(), strict=True):
+        for j, t, dj in zip(packet.tolist(), t_ns.tolist(), d_out.tolist(), strict=True):
             push(events, (t * 1e-9, ARRIVAL, j, dj))
 
     def _ahead_ns(self) -> int:
@@ -171,9 +213,9 @@ class Ns3Loop(ReferenceLoop):
         self.gen_ns[j], self.sender[j], self.release_status[j] = t_ns, lead, status
         self.rx_status[j, lead] = SENDER
         if status != DROPPED:  # the sender uses its own packet from its generation on
-            self.available.add(t_ns * 1e-9, lead, t_ns * 1e-9, j)
+            self.available.add_one(t_s, lead, t_s, j)
         if status == DELIVERED:
-            self.net.ScheduleSend(lead, j, max(to_ns(release_s), t_ns))
+            self._queue_send(lead, j, max(to_ns(release_s), t_ns))
         else:  # never on the air: every receiver misses it
             self.rx_status[j, :] = DROPPED if status == DROPPED else ERASED
             self.rx_status[j, lead] = SENDER
@@ -195,8 +237,8 @@ class Ns3Loop(ReferenceLoop):
         now = self.sync_ns  # where the plain scheme's ns-3 stands (never behind ns-3 here)
         if pos is not None and self.move_due(now):
             self._run_ns3(now)
-            xy = np.ascontiguousarray(pos, dtype=np.float64).ravel().tolist()
-            self.net.SetRobotPositions(self.cppyy.gbl.std.vector["double"](xy))
+            self._xy[:] = np.asarray(pos, dtype=np.float64).ravel()
+            self.net.SetRobotPositionsFrom(self._xy)
             self.last_move_ns = now
         super().advance(t1_ns, plant)
 

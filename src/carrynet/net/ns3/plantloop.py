@@ -48,13 +48,24 @@ class Availability:
         """Append entries (scalars or equal-length arrays)."""
         t_s = np.atleast_1d(t_s)
         c, k = self.count, t_s.size
-        if c + k > self.t_s.size:  # more than expected: grow (never in practice)
-            for name in ("t_s", "robot", "gen_s", "packet"):
-                old = getattr(self, name)
-                setattr(self, name, np.concatenate((old, np.empty(max(k, old.size), old.dtype))))
+        self.reserve(k)
         self.t_s[c : c + k], self.robot[c : c + k] = t_s, robot
         self.gen_s[c : c + k], self.packet[c : c + k] = gen_s, packet
         self.count = c + k
+
+    def add_one(self, t_s: float, robot: int, gen_s: float, packet: int) -> None:
+        """Append one entry (what :meth:`add` does with scalars, without its arrays)."""
+        c = self.count
+        self.reserve(1)
+        self.t_s[c], self.robot[c], self.gen_s[c], self.packet[c] = t_s, robot, gen_s, packet
+        self.count = c + 1
+
+    def reserve(self, k: int) -> None:
+        """Room for ``k`` more entries: grow when there is not (never in practice)."""
+        if self.count + k > self.t_s.size:
+            for name in ("t_s", "robot", "gen_s", "packet"):
+                old = getattr(self, name)
+                setattr(self, name, np.concatenate((old, np.empty(max(k, old.size), old.dtype))))
 
 
 @njit(cache=True)
