@@ -2,7 +2,8 @@
 the same episode with the parametric channel, measured in the same run.
 
 Run: ``python bench/ns3.py [--n 4 12] [--repeat 1] [--horizon-s 200] [--split] [--profile]
-[--profile-n 4] [--profile-horizon-s T] [--comm-only]`` (``--n`` with no size: the profile only).
+[--profile-n 4] [--profile-horizon-s T] [--comm-only] [--what-if]`` (``--n`` with no size: the
+profile only).
 
 - start: the process start ns-3 costs, measured apart: ``carrynet.net.ns3.runtime.load()``
   (the ``ns3`` import, in which cling compiles ns-3's headers, and carrynet's C++ helper), paid
@@ -17,6 +18,9 @@ Run: ``python bench/ns3.py [--n 4 12] [--repeat 1] [--horizon-s 200] [--split] [
 - ``--split``: one more ns-3 episode per N with ns-3's own simulation (the helper's
   ``RunUntil``) timed apart in CPU time, against the parametric floor: the part no change
   of carrynet's loop can remove while the packet log stays the same;
+- ``--what-if``: ns-3's own simulation of comm-only episodes under other loads than
+  ``nominal-ns3``'s (none; the congested phase's 4.5 Mbit/s from 2 interferers instead of
+  4): what the cost is made of, not a default (it would change every validation number);
 - ``--profile``: cProfile of one ns-3 episode at the first N, its time split into ns-3's own
   simulation (the helper's ``RunUntil``), the receptions handed back to Python, the plant, and
   the rest of the loop.
@@ -57,16 +61,43 @@ def timed(repeat: int, fn: Callable[[], object]) -> tuple[float, float]:
     return best
 
 
-def configs(n: int, horizon_s: float) -> tuple[RunConfig, RunConfig]:
-    """The parametric S1 at team size ``n`` and its ns-3 counterpart."""
+def configs(n: int, horizon_s: float, ns3_over: dict | None = None) -> tuple[RunConfig, RunConfig]:
+    """The parametric S1 at team size ``n`` and its ns-3 counterpart (with ``ns3_over``)."""
     over = {"mission.n_segments": int(round(horizon_s / 10.0))}
     param = scenario_config("S1", n_robots=n, overrides=over)
-    ns3 = scenario_config("S1", n_robots=n, profile="nominal-ns3",
-                          overrides={**over, "network.simulator": "ns3"})  # fmt: skip
+    over3 = {**over, "network.simulator": "ns3", **(ns3_over or {})}
+    ns3 = scenario_config("S1", n_robots=n, profile="nominal-ns3", overrides=over3)
     return param, ns3
 
 
-def ns3_own_cpu(cfg: RunConfig, plants: Plants) -> tuple[float, float]:
+#: ``--what-if``: the nominal-ns3 load phases of other designs (not defaults: they would change
+#: every validation number), to tell what ns-3's own cost is made of.
+WHAT_IF = {
+    "nominal-ns3 (2, 4, 2 interferers)": None,
+    "no interferers": [{"start_s": 0.0, "interferers": 0, "load_mbps": 0.0, "name": "good"}],
+    "congested by 2 interferers (same 4.5 Mbit/s)": [
+        {"start_s": 0.0, "interferers": 2, "load_mbps": 0.5, "name": "good"},
+        {"start_s": 60.0, "interferers": 2, "load_mbps": 4.5, "name": "congested"},
+        {"start_s": 120.0, "interferers": 2, "load_mbps": 0.5, "name": "recovery"},
+    ],
+}
+
+
+def what_if(n: int, horizon_s: float, floor_cpu_s: float) -> None:
+    """ns-3's own CPU time (``SendAndRun``) of a comm-only episode under each load of
+    :data:`WHAT_IF`, against the parametric floor ``floor_cpu_s`` (the episode with the plant)."""
+    for name, phases in WHAT_IF.items():
+        cfg = configs(n, horizon_s, {} if phases is None else {"network.ns3.phases": phases})[1]
+        total, own = ns3_own_cpu(cfg, None, comm_only=True)
+        print(
+            f"       what-if comm-only N={n} {name}: ns-3's own {own:6.2f} s = "
+            f"{own / floor_cpu_s:5.1f}x the parametric (episode {total:.2f} s)",
+            flush=True,
+        )
+
+
+def ns3_own_cpu(cfg: RunConfig, plants: Plants | None, comm_only: bool = False
+                ) -> tuple[float, float]:  # fmt: skip
     """``(episode, ns-3)`` CPU seconds of one ns-3 episode, ns-3's own simulation timed around
     each call of the helper's ``RunUntil`` (the built episode wrapped: without cProfile's
     distortion of the Python share)."""
@@ -88,7 +119,7 @@ def ns3_own_cpu(cfg: RunConfig, plants: Plants) -> tuple[float, float]:
 
     topology.build = lambda *a: Timed(real(*a))
     try:
-        total = timed(1, lambda: run_config(cfg, plants=plants))[1]
+        total = timed(1, lambda: run_config(cfg, plants=plants, comm_only=comm_only))[1]
     finally:
         topology.build = real
     return total, spent[0]
@@ -147,6 +178,8 @@ def main() -> None:
     ap.add_argument("--comm-only", action="store_true", help="also ns-3 without the plant")
     ap.add_argument("--split", action="store_true",
                     help="also one episode with ns-3's own simulation timed apart")  # fmt: skip
+    ap.add_argument("--what-if", action="store_true",
+                    help="also ns-3's own cost comm-only under other loads (WHAT_IF)")  # fmt: skip
     args = ap.parse_args()
 
     w0, c0 = time.perf_counter(), time.process_time()
@@ -175,6 +208,8 @@ def main() -> None:
             print(f"       split (one more episode, {total:.2f} s CPU): ns-3's own simulation "
                   f"{own:7.2f} s = {own / floor[1]:5.1f}x the parametric, the rest "
                   f"{rest:7.2f} s = {rest / floor[1]:5.1f}x", flush=True)  # fmt: skip
+        if args.what_if:
+            what_if(n, args.horizon_s, floor[1])
     if args.profile:
         n, horizon = args.profile_n, args.profile_horizon_s or args.horizon_s
         cfg = configs(n, horizon)[1]
