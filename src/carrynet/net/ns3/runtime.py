@@ -11,7 +11,6 @@ reaches the user's terminal. A failure names that file.
 from __future__ import annotations
 
 import contextlib
-import gc
 import importlib.util
 import os
 import sys
@@ -102,10 +101,6 @@ def load() -> Any:
             raise Ns3Failure(
                 f"ns-3 failed to load ({type(exc).__name__}); its log: {path}"
             ) from None
-    # the import leaves a great many long-lived Python objects (cppyy's proxies of ns-3's
-    # classes): out of the collector's way, so that its full collections during an episode
-    # (the loop allocates events and rows) do not walk them each time
-    gc.freeze()
     _LOADED["cppyy"] = cppyy
     return cppyy
 
