@@ -240,10 +240,10 @@ def test_ns3_failure_mid_run_is_one_line_exit_1_with_the_log(
         def __getattr__(self, name):
             return getattr(self.ep, name)
 
-        def RunUntil(self, t_ns):  # noqa: N802 - the C++ name
+        def SendAndRun(self, n_sends, t_ns):  # noqa: N802 - the C++ name
             if t_ns > 1_000_000_000:
                 raise RuntimeError("simulated failure inside ns-3")
-            return self.ep.RunUntil(t_ns)
+            return self.ep.SendAndRun(n_sends, t_ns)
 
     monkeypatch.setattr(topology, "build", lambda *a: Failing(real(*a)))
     status = main(
