@@ -131,6 +131,50 @@ def test_the_plain_windows_over_the_loop_give_the_same_digest():
     assert _plain_digest(case_config(scenario, n, seconds, over)) == BEFORE[name]
 
 
+@needs_ns3
+def test_receptions_past_the_write_through_room_keep_the_log():
+    """A path an episode never takes: receptions beyond the write-through arrays' room
+    (copied out of the helper: here all but the first 5). The comm-only case's pinned digest
+    still."""
+    from carrynet.cosim import start_positions_m
+    from carrynet.net.episode import prepare
+    from carrynet.net.ns3 import Ns3Loop
+
+    runtime.load()
+    name, scenario, n, seconds, over, comm_only = CASES[4]
+    assert comm_only
+    cfg = case_config(scenario, n, seconds, over)
+    loop = Ns3Loop(prepare(cfg), start_positions_m(cfg))
+    room = 5
+    loop.rx_packet, loop.rx_robot = loop.rx_packet[:room].copy(), loop.rx_robot[:room].copy()
+    loop.rx_ns, loop.rx_d = loop.rx_ns[:room].copy(), loop.rx_d[:room].copy()
+    loop.net.SetReceptionsOut(loop.rx_packet, loop.rx_robot, loop.rx_ns, room)
+    log = loop.finish()
+    assert loop.n_read > room
+    assert log_digest(log) == BEFORE[name]
+
+
+def test_a_full_send_queue_goes_to_ns3_in_order_without_a_run(monkeypatch):
+    """The queue of sends between two crossings (at most one in an episode: every generation
+    comes after ns-3 ran to it): when full, its sends go to ns-3 in their order with the stop
+    at where ns-3 stands (the helper's ``SendAndRun`` then schedules them and does not run),
+    and the new send starts the next queue. No ns-3 needed: a stand-in records the calls."""
+    from types import SimpleNamespace
+
+    from carrynet.net.ns3 import loop as ns3_loop
+
+    monkeypatch.setattr(ns3_loop, "_SENDS", 2)
+    calls = []
+    fake = SimpleNamespace(n_sends=0, _sends=np.zeros((2, 3), np.int64), ns3_ns=500)
+    fake.net = SimpleNamespace(
+        SendAndRun=lambda k, t: calls.append((k, t, fake._sends[:k].tolist())) or 0
+    )
+    for sender, packet, tx in [(1, 10, 600), (2, 11, 700), (3, 12, 800)]:
+        ns3_loop.Ns3Loop._queue_send(fake, sender, packet, tx)
+    assert calls == [(2, 500, [[1, 10, 600], [2, 11, 700]])]
+    assert fake.n_sends == 1 and fake._sends[0].tolist() == [3, 12, 800]
+
+
 if __name__ == "__main__":  # print the digests of this tree's co-simulation
     for case in CASES:
         print(f'    "{case[0]}": "{run_case(*case[1:])}",', flush=True)
