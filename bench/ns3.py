@@ -16,14 +16,15 @@ profile only).
   10 s episode), and with ``--comm-only`` the same without the plant (fixed positions),
   which separates the plant's share;
 - ``--split``: one more ns-3 episode per N with ns-3's own simulation (the helper's
-  ``RunUntil``) timed apart in CPU time, against the parametric floor: the part no change
-  of carrynet's loop can remove while the packet log stays the same;
+  ``SendAndRun``: the queued sends, then the run) timed apart in CPU time, against the
+  parametric floor: the part no change of carrynet's loop can remove while the packet log
+  stays the same;
 - ``--what-if``: ns-3's own simulation of comm-only episodes under other loads than
   ``nominal-ns3``'s (none; the congested phase's 4.5 Mbit/s from 2 interferers instead of
   4): what the cost is made of, not a default (it would change every validation number);
 - ``--profile``: cProfile of one ns-3 episode at the first N, its time split into ns-3's own
-  simulation (the helper's ``RunUntil``), the receptions handed back to Python, the plant, and
-  the rest of the loop.
+  simulation (the helper's ``SendAndRun``), the receptions handed back to Python, the plant,
+  and the rest of the loop.
 
 Every time is the best of ``--repeat`` rounds, wall and process CPU time (the CPU time is
 what the ratio uses: the machine is shared, and ns-3 runs in this process). Target: ns-3 at
@@ -99,7 +100,7 @@ def what_if(n: int, horizon_s: float, floor_cpu_s: float) -> None:
 def ns3_own_cpu(cfg: RunConfig, plants: Plants | None, comm_only: bool = False
                 ) -> tuple[float, float]:  # fmt: skip
     """``(episode, ns-3)`` CPU seconds of one ns-3 episode, ns-3's own simulation timed around
-    each call of the helper's ``RunUntil`` (the built episode wrapped: without cProfile's
+    each call of the helper's ``SendAndRun`` (the built episode wrapped: without cProfile's
     distortion of the Python share)."""
     real, spent = topology.build, [0.0]
 
@@ -129,9 +130,9 @@ def ns3_own_cpu(cfg: RunConfig, plants: Plants | None, comm_only: bool = False
 TOP = 15
 #: How a profiled episode's time is split: (part, substrings of the profiled function names).
 PARTS = (
-    ("ns-3 simulation (RunUntil)", ("RunUntil", "_run_ns3")),
-    ("receptions to Python", ("_receive", "CopyReceptions", "_push_arrival", "NReceptions",
-                              "plantloop.py:add")),
+    ("ns-3 simulation (SendAndRun)", ("SendAndRun", "_run_ns3")),
+    ("receptions to Python", ("_receive", "_take", "take_receptions", "CopyReceptions",
+                              "plantloop.py:add", "plantloop.py:reserve")),
     ("commands (newest packet per robot)", ("window_commands", "robot_commands", "_available",
                                             "newest_generation_s", "_fill_commands")),
     ("packet log (tail per window, final)", ("tail_outcomes", "summarize_receivers",
