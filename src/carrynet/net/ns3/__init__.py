@@ -4,6 +4,7 @@ in ns-3's Python wheel, co-simulated with the plant.
 - :mod:`~carrynet.net.ns3.runtime`: ns-3 loaded once per process, C-level stderr to a log;
 - :mod:`~carrynet.net.ns3.topology`: one episode's nodes, 802.11 options, seeds, interferers;
 - :mod:`~carrynet.net.ns3.loop`: the episode driver, the reference loop over ns-3;
+- :mod:`~carrynet.net.ns3.receive`: ns-3's receptions into the per-receiver arrays;
 - ``helper.cc``: the C++ side (sends, receptions, interferers), compiled by cling.
 
 :func:`simulate_ns3` runs one episode without the plant, robots at ``positions_m``.

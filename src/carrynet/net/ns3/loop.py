@@ -18,9 +18,13 @@ Speed (docs/ns3.md, "Speed"), with the outcome of the plain scheme above unchang
 triggering policy's next tick, the earliest next position update, the horizon), so that the
 plant's 10 ms windows in between cross into ns-3 not at all; :attr:`Ns3Loop.sync_ns` keeps the
 time the plain scheme would have run ns-3 to, at which positions are set and up to which
-:meth:`Ns3Loop.log` shows receptions (later ones still count as in flight). fd 2 is pointed to
-the log inside the helper's ``RunUntil``; the packet log is kept in preallocated arrays and a
-window's tail is summarised in one compiled call (:func:`tail_outcomes`).
+:meth:`Ns3Loop.log` shows receptions (later ones still count as in flight). A crossing is one
+call, the helper's ``SendAndRun``: it schedules the sends queued since the last one (ns-3
+schedules nothing in between, so the order of its events is that of sending at once), runs,
+and returns the reception count; the helper writes the receptions through into this loop's
+numpy arrays, taken in one compiled pass (:mod:`carrynet.net.ns3.receive`). fd 2 is pointed to
+the log inside the helper's run; the packet log is kept in preallocated arrays and a window's
+tail is summarised in one compiled call (:func:`tail_outcomes`).
 """
 
 from __future__ import annotations
