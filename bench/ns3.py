@@ -2,7 +2,8 @@
 the same episode with the parametric channel, measured in the same run.
 
 Run: ``python bench/ns3.py [--n 4 12] [--repeat 1] [--horizon-s 200] [--split] [--profile]
-[--profile-n 4] [--profile-horizon-s T] [--comm-only]`` (``--n`` with no size: the profile only).
+[--profile-n 4] [--profile-horizon-s T] [--comm-only] [--what-if]`` (``--n`` with no size: the
+profile only).
 
 - start: the process start ns-3 costs, measured apart: ``carrynet.net.ns3.runtime.load()``
   (the ``ns3`` import, in which cling compiles ns-3's headers, and carrynet's C++ helper), paid
@@ -15,11 +16,15 @@ Run: ``python bench/ns3.py [--n 4 12] [--repeat 1] [--horizon-s 200] [--split] [
   10 s episode), and with ``--comm-only`` the same without the plant (fixed positions),
   which separates the plant's share;
 - ``--split``: one more ns-3 episode per N with ns-3's own simulation (the helper's
-  ``RunUntil``) timed apart in CPU time, against the parametric floor: the part no change
-  of carrynet's loop can remove while the packet log stays the same;
+  ``SendAndRun``: the queued sends, then the run) timed apart in CPU time, against the
+  parametric floor: the part no change of carrynet's loop can remove while the packet log
+  stays the same;
+- ``--what-if``: ns-3's own simulation of comm-only episodes under other loads than
+  ``nominal-ns3``'s (none; the congested phase's 4.5 Mbit/s from 2 interferers instead of
+  4): what the cost is made of, not a default (it would change every validation number);
 - ``--profile``: cProfile of one ns-3 episode at the first N, its time split into ns-3's own
-  simulation (the helper's ``RunUntil``), the receptions handed back to Python, the plant, and
-  the rest of the loop.
+  simulation (the helper's ``SendAndRun``), the receptions handed back to Python, the plant,
+  and the rest of the loop.
 
 Every time is the best of ``--repeat`` rounds, wall and process CPU time (the CPU time is
 what the ratio uses: the machine is shared, and ns-3 runs in this process). Target: ns-3 at
@@ -57,18 +62,45 @@ def timed(repeat: int, fn: Callable[[], object]) -> tuple[float, float]:
     return best
 
 
-def configs(n: int, horizon_s: float) -> tuple[RunConfig, RunConfig]:
-    """The parametric S1 at team size ``n`` and its ns-3 counterpart."""
+def configs(n: int, horizon_s: float, ns3_over: dict | None = None) -> tuple[RunConfig, RunConfig]:
+    """The parametric S1 at team size ``n`` and its ns-3 counterpart (with ``ns3_over``)."""
     over = {"mission.n_segments": int(round(horizon_s / 10.0))}
     param = scenario_config("S1", n_robots=n, overrides=over)
-    ns3 = scenario_config("S1", n_robots=n, profile="nominal-ns3",
-                          overrides={**over, "network.simulator": "ns3"})  # fmt: skip
+    over3 = {**over, "network.simulator": "ns3", **(ns3_over or {})}
+    ns3 = scenario_config("S1", n_robots=n, profile="nominal-ns3", overrides=over3)
     return param, ns3
 
 
-def ns3_own_cpu(cfg: RunConfig, plants: Plants) -> tuple[float, float]:
+#: ``--what-if``: the nominal-ns3 load phases of other designs (not defaults: they would change
+#: every validation number), to tell what ns-3's own cost is made of.
+WHAT_IF = {
+    "nominal-ns3 (2, 4, 2 interferers)": None,
+    "no interferers": [{"start_s": 0.0, "interferers": 0, "load_mbps": 0.0, "name": "good"}],
+    "congested by 2 interferers (same 4.5 Mbit/s)": [
+        {"start_s": 0.0, "interferers": 2, "load_mbps": 0.5, "name": "good"},
+        {"start_s": 60.0, "interferers": 2, "load_mbps": 4.5, "name": "congested"},
+        {"start_s": 120.0, "interferers": 2, "load_mbps": 0.5, "name": "recovery"},
+    ],
+}
+
+
+def what_if(n: int, horizon_s: float, floor_cpu_s: float) -> None:
+    """ns-3's own CPU time (``SendAndRun``) of a comm-only episode under each load of
+    :data:`WHAT_IF`, against the parametric floor ``floor_cpu_s`` (the episode with the plant)."""
+    for name, phases in WHAT_IF.items():
+        cfg = configs(n, horizon_s, {} if phases is None else {"network.ns3.phases": phases})[1]
+        total, own = ns3_own_cpu(cfg, None, comm_only=True)
+        print(
+            f"       what-if comm-only N={n} {name}: ns-3's own {own:6.2f} s = "
+            f"{own / floor_cpu_s:5.1f}x the parametric (episode {total:.2f} s)",
+            flush=True,
+        )
+
+
+def ns3_own_cpu(cfg: RunConfig, plants: Plants | None, comm_only: bool = False
+                ) -> tuple[float, float]:  # fmt: skip
     """``(episode, ns-3)`` CPU seconds of one ns-3 episode, ns-3's own simulation timed around
-    each call of the helper's ``RunUntil`` (the built episode wrapped: without cProfile's
+    each call of the helper's ``SendAndRun`` (the built episode wrapped: without cProfile's
     distortion of the Python share)."""
     real, spent = topology.build, [0.0]
 
@@ -79,16 +111,16 @@ def ns3_own_cpu(cfg: RunConfig, plants: Plants) -> tuple[float, float]:
         def __getattr__(self, name: str) -> object:
             return getattr(self.ep, name)
 
-        def RunUntil(self, t_ns: int) -> None:  # noqa: N802 - the C++ name
+        def SendAndRun(self, n_sends: int, t_ns: int) -> int:  # noqa: N802 - the C++ name
             c0 = time.process_time()
             try:
-                self.ep.RunUntil(t_ns)
+                return self.ep.SendAndRun(n_sends, t_ns)
             finally:
                 spent[0] += time.process_time() - c0
 
     topology.build = lambda *a: Timed(real(*a))
     try:
-        total = timed(1, lambda: run_config(cfg, plants=plants))[1]
+        total = timed(1, lambda: run_config(cfg, plants=plants, comm_only=comm_only))[1]
     finally:
         topology.build = real
     return total, spent[0]
@@ -98,9 +130,9 @@ def ns3_own_cpu(cfg: RunConfig, plants: Plants) -> tuple[float, float]:
 TOP = 15
 #: How a profiled episode's time is split: (part, substrings of the profiled function names).
 PARTS = (
-    ("ns-3 simulation (RunUntil)", ("RunUntil", "_run_ns3")),
-    ("receptions to Python", ("_receive", "CopyReceptions", "_push_arrival", "NReceptions",
-                              "plantloop.py:add")),
+    ("ns-3 simulation (SendAndRun)", ("SendAndRun", "_run_ns3")),
+    ("receptions to Python", ("_receive", "_take", "take_receptions", "CopyReceptions",
+                              "plantloop.py:add", "plantloop.py:reserve")),
     ("commands (newest packet per robot)", ("window_commands", "robot_commands", "_available",
                                             "newest_generation_s", "_fill_commands")),
     ("packet log (tail per window, final)", ("tail_outcomes", "summarize_receivers",
@@ -147,6 +179,8 @@ def main() -> None:
     ap.add_argument("--comm-only", action="store_true", help="also ns-3 without the plant")
     ap.add_argument("--split", action="store_true",
                     help="also one episode with ns-3's own simulation timed apart")  # fmt: skip
+    ap.add_argument("--what-if", action="store_true",
+                    help="also ns-3's own cost comm-only under other loads (WHAT_IF)")  # fmt: skip
     args = ap.parse_args()
 
     w0, c0 = time.perf_counter(), time.process_time()
@@ -175,6 +209,8 @@ def main() -> None:
             print(f"       split (one more episode, {total:.2f} s CPU): ns-3's own simulation "
                   f"{own:7.2f} s = {own / floor[1]:5.1f}x the parametric, the rest "
                   f"{rest:7.2f} s = {rest / floor[1]:5.1f}x", flush=True)  # fmt: skip
+        if args.what_if:
+            what_if(n, args.horizon_s, floor[1])
     if args.profile:
         n, horizon = args.profile_n, args.profile_horizon_s or args.horizon_s
         cfg = configs(n, horizon)[1]
