@@ -106,12 +106,7 @@ class Episode {
         m_nodes.Get(node)->GetObject<MobilityModel>()->SetPosition(Vector(x, y, 0.0));
     }
 
-    void SetRobotPositions(std::vector<double> xy)
-    {
-        for (uint32_t i = 0; i < m_nRobots; ++i) SetPosition(i, xy[2 * i], xy[2 * i + 1]);
-    }
-
-    // The same from the caller's array (numpy, 2 N doubles: x0, y0, x1, ...): no vector built.
+    // The robots' positions from the caller's array (numpy, 2 N doubles: x0, y0, x1, ...).
     void SetRobotPositionsFrom(const double* xy)
     {
         for (uint32_t i = 0; i < m_nRobots; ++i) SetPosition(i, xy[2 * i], xy[2 * i + 1]);
@@ -274,19 +269,6 @@ class Episode {
             timeNs[k] = rxTimeNs[from + k];
         }
         return n;
-    }
-
-    int64_t NReceptions() { return (int64_t)rxPacket.size(); }
-
-    // Copy the PHY start (ns, -1 if never on the air) of packets [from, from + n) into out.
-    void CopyOnAir(int64_t from, int64_t n, int64_t* out)
-    {
-        for (int64_t k = 0; k < n; ++k) out[k] = OnAirNs(from + k);
-    }
-
-    int64_t OnAirNs(int64_t packet)
-    {
-        return packet < (int64_t)onAirNs.size() ? onAirNs[packet] : -1;
     }
 
   private:
