@@ -292,10 +292,7 @@ class CompiledClosedLoop(Windows):
                 self.newest, self.u, self.view_array, ctx.array, data.qpos, data.qvel,
                 self.rx, self.ry, mission.DIRECTIONS, hw,
             )  # fmt: skip
-            if code[0] == PLANT_FAILED:
-                self._failed = True
-                return min(self.plant.n_steps, self.k0 + self.run.stride)
-            return self.k0
+            return self._k_end(code[0])
 
         try:
             self.run.drive(drive)  # raises PlantDiverged as the plain loop's window would
@@ -305,6 +302,60 @@ class CompiledClosedLoop(Windows):
         if code[0] == NET_ERROR:
             self.net.check()
         return code[0]
+
+    def _k_end(self, code: int) -> int:
+        """The steps done after :func:`run_windows` answered ``code`` (a failed window counts
+        whole, as the plain loop's ``mj_step`` of it)."""
+        if code == PLANT_FAILED:
+            self._failed = True
+            return min(self.plant.n_steps, self.k0 + self.run.stride)
+        return self.k0
+
+    # ---- a batched caller (carrynet.gym.plant_batched) -----------------------------------------
+    def attach(self) -> tuple:
+        """Let a caller run :func:`run_windows` on this loop itself, from compiled code in any
+        thread: the callback attached to this run's ``MjData`` (and installed) until
+        :meth:`settle` or :meth:`detach`; returns the arguments of ``run_windows`` after
+        ``tick_ns``: ``(wp, kp, a, cursor, ages, newest, u, view, ctx, qpos, qvel, rx, ry,
+        directions, hw)``. Between :meth:`attach` and :meth:`settle` the run's
+        ``steps_done`` is not kept (the caller settles before anything reads it)."""
+        if self._attached is None:
+            run = self.run
+            ctx, data = run.context, run.data
+            ctx.set_commands(self.u, 0)
+            self._attached = callback.attached(data, ctx)
+            self._attached.__enter__()
+        data, net = self.run.data, self.net
+        hw = np.array([self.plant.model._address, data._address, self._fns.mj_step],
+                      dtype=np.int64)  # fmt: skip
+        return (self.wp, net.kp, net.a, self.cursor, self.ages, self.newest, self.u,
+                self.view_array, self.run.context.array, data.qpos, data.qvel, self.rx,
+                self.ry, mission.DIRECTIONS, hw)  # fmt: skip
+
+    def detach(self) -> None:
+        """End :meth:`attach` (idempotent)."""
+        if self._attached is not None:
+            attached, self._attached = self._attached, None
+            try:
+                attached.__exit__(None, None, None)
+            finally:
+                self.run.context.set_commands(None, 0)
+
+    def settle(self, code: int, warnings: list[str] | tuple[str, ...] = ()) -> None:
+        """After the caller's :func:`run_windows` answered ``code`` (anything but
+        :data:`AT_TICK`, which needs nothing): detach, then what :meth:`until_tick` does
+        after its own call (the steps done, ``PlantDiverged`` for a failed window, a network
+        part's ``SimulationError``)."""
+        self.detach()
+        try:
+            self.run.settle(self._k_end(code), warnings)
+        except PlantDiverged as exc:
+            self.diverged = exc
+            raise
+        if code == NET_ERROR:
+            self.net.check()
+
+    _attached = None
 
     def until_tick(self) -> int | None:
         """Run windows until the network stands just before its next tick, inside the window

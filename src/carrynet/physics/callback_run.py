@@ -74,6 +74,23 @@ class CallbackRun(PlantRun):
                     k_end = int(fn(self._ctx, self._data))
             finally:
                 self._ctx.set_commands(None, 0)
+        self.settle(k_end, warnings)
+
+    @property
+    def data(self) -> mujoco.MjData:
+        """This run's ``MjData`` (for a caller that attaches the callback itself)."""
+        return self._data
+
+    @property
+    def context(self) -> callback.Context:
+        """The callback's context of this run (its trace bound)."""
+        return self._ctx
+
+    def settle(self, k_end: int, warnings: list[str] | tuple[str, ...] = ()) -> None:
+        """After compiled code stepped this run to step ``k_end`` (in :meth:`drive`, or
+        outside it under :attr:`context` attached by its caller): keep the MuJoCo
+        ``warnings`` of those steps, stand at ``k_end`` and check as after :meth:`step`
+        (``PlantDiverged``)."""
         self._warnings.extend(warnings)
         self.steps_done = k_end
         self._check(k_end)
