@@ -30,6 +30,7 @@ from gymnasium.vector.utils import batch_space, concatenate, create_empty_array,
 from carrynet.gym.batched import SamplingPeriodVecEnv
 from carrynet.gym.leadership_env import LeadershipEnv
 from carrynet.gym.options import resolve_config, vector_seeds
+from carrynet.gym.plant_batched import NotBatchable, PlantVecEnv
 from carrynet.gym.sampling_env import SamplingPeriodEnv
 from carrynet.net.leadership import is_dynamic
 
@@ -180,20 +181,28 @@ def batchable(cfg: Any) -> bool:
 
 
 def sampling_vec(num_envs: int = 1, scenario: str = "S1", *, workers: int | None = None,
-                 **options: Any) -> VectorEnv:  # fmt: skip
+                 threads: int | None = None, **options: Any) -> VectorEnv:  # fmt: skip
     """The ``vector_entry_point`` of ``SamplingPeriod-v0``: the batched compiled form
     (:class:`~carrynet.gym.batched.SamplingPeriodVecEnv`) for communication only over the
     parametric channel with a leader schedule and one shared controller state
-    (:func:`batchable`), else (the plant, ns-3, a dynamic leadership policy, a per-robot
-    handover) :class:`ParallelVecEnv`."""
+    (:func:`batchable`); with the plant in the compiled closed loop
+    (:func:`~carrynet.gym.plant_batched.plant_batchable`) the threaded batched form
+    (:class:`~carrynet.gym.plant_batched.PlantVecEnv`, ``threads``); else (ns-3, a per-robot
+    handover or a dynamic leadership policy without the plant, ``reference=True``, or
+    ``workers`` given) :class:`ParallelVecEnv`."""
 
-    comm_only = options.get("comm_only", True) is True
-    if comm_only and workers is None:
+    comm_only = options.get("comm_only", True)
+    if workers is None:
         cfg = resolve_config(scenario, profile=options.get("profile"),
                              n_robots=options.get("n_robots"), horizon_s=None,
                              overrides=options.get("overrides"), sampling_policy=None)  # fmt: skip
-        if batchable(cfg):
+        if comm_only is True and batchable(cfg):
             return SamplingPeriodVecEnv(num_envs, scenario, **options)
+        if comm_only is False and not options.get("reference", False):
+            try:
+                return PlantVecEnv(num_envs, scenario, threads=threads, **options)
+            except NotBatchable:
+                pass
     return ParallelVecEnv(functools.partial(SamplingPeriodEnv, scenario, **options), num_envs,
                           workers)  # fmt: skip
 

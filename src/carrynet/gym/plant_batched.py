@@ -19,6 +19,7 @@ environments whose ``MjData`` counted one.
 from __future__ import annotations
 
 import os
+import weakref
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
@@ -45,10 +46,15 @@ FAST, PYTHON = 0, 1
 REWARD, DHAT_RAW = pk.N_PARTS, pk.N_PARTS + 1
 
 
+class NotBatchable(ValueError):
+    """The options run a plant that the batched form cannot step (:func:`plant_batchable`)."""
+
+
 def plant_batchable(cfg: Any, plants: Plants) -> bool:
     """True when the plant of ``cfg`` runs in the compiled closed loop (what the batched form
-    steps): every network part compiled and ``plant.coupling = "callback"``."""
-    if cfg.network.simulator != "parametric":
+    steps): the parametric channel, every network part compiled, ``plant.coupling =
+    "callback"``, and at most 64 robots (:data:`~carrynet.gym.plant_kernel.MAX_TERMS`)."""
+    if cfg.network.simulator != "parametric" or 2 * cfg.n_robots > pk.MAX_TERMS:
         return False
     return closedloop.supported(prepare(cfg), plants.get(cfg))
 
@@ -65,6 +71,14 @@ def _params(env: SamplingPeriodEnv) -> pk.PlantGymParams:
         segment_ns=env._seg_ns, observe_phase=int(env.opts.observe_phase),
         err_cap_m=10.0 * cfg.plant.max_formation_error_m, horizon_s=cfg.horizon_s,
     )  # fmt: skip
+
+
+def _detach_all(envs: list[SamplingPeriodEnv]) -> None:
+    """Detach every environment's loop (at :meth:`PlantVecEnv.close`, or at exit)."""
+    for env in envs:
+        closed = env.run.closed if env.run is not None else None
+        if isinstance(closed, CompiledClosedLoop):
+            closed.detach()
 
 
 def _warning_count(data) -> int:
@@ -95,7 +109,7 @@ class PlantVecEnv(VectorEnv):
         self._plants = plants if plants is not None else Plants(1)
         probe = SamplingPeriodEnv(scenario, plants=self._plants, **options)
         if not plant_batchable(probe.opts.cfg, self._plants):
-            raise ValueError(
+            raise NotBatchable(
                 "the batched form with the plant needs the compiled closed loop (the "
                 "parametric channel, compiled parts, plant.coupling='callback'): use "
                 "ParallelVecEnv"
@@ -120,6 +134,8 @@ class PlantVecEnv(VectorEnv):
         self._threads = min(threads, n)
         self._pool = ThreadPoolExecutor(self._threads - 1) if self._threads > 1 else None
         self._closed = False
+        # an environment left open at exit is detached before MuJoCo's module goes
+        self._detach_at_exit = weakref.finalize(self, _detach_all, self.envs)
 
     # ---- state handed between an environment and the arrays -----------------------------------
     def _load(self, i: int) -> None:
@@ -310,8 +326,9 @@ class PlantVecEnv(VectorEnv):
         if self._closed:
             return
         self._closed = True
+        self._detach_at_exit()
         for i in range(self.num_envs):
-            self._detach(i)
+            self._mode[i], self._args[i] = PYTHON, None
             self.envs[i].close()
         if self._pool is not None:
             self._pool.shutdown()

@@ -80,30 +80,37 @@ class PlantGymParams(NamedTuple):
     horizon_s: float
 
 
+#: the most terms :func:`pairwise_sum` adds (NumPy's pairwise block; so at most 64 robots)
+MAX_TERMS = 128
+
+
 @njit(cache=True)
 def pairwise_sum(x, lo, n):
-    """``sum(x[lo:lo+n])`` in the order of NumPy's pairwise summation (``x`` contiguous):
-    sequential below 8 terms, 8 accumulators up to 128, halves above."""
+    """``sum(x[lo:lo+n])`` in the order of NumPy's pairwise summation (``x`` contiguous,
+    ``n <= MAX_TERMS``): sequential below 8 terms, else 8 accumulators. (Beyond 128 NumPy
+    splits in halves; a recursive form here broke numba's cache, so larger sums are not
+    batched.)"""
     if n < 8:
         s = 0.0
         for i in range(lo, lo + n):
             s += x[i]
         return s
-    if n <= 128:
-        r = np.empty(8)
-        for j in range(8):
-            r[j] = x[lo + j]
-        m = n - n % 8
-        for i in range(8, m, 8):
-            for j in range(8):
-                r[j] += x[lo + i + j]
-        s = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
-        for i in range(lo + m, lo + n):
-            s += x[i]
-        return s
-    n2 = n // 2
-    n2 -= n2 % 8
-    return pairwise_sum(x, lo, n2) + pairwise_sum(x, lo + n2, n - n2)
+    r0, r1, r2, r3 = x[lo], x[lo + 1], x[lo + 2], x[lo + 3]
+    r4, r5, r6, r7 = x[lo + 4], x[lo + 5], x[lo + 6], x[lo + 7]
+    m = n - n % 8
+    for i in range(lo + 8, lo + m, 8):
+        r0 += x[i]
+        r1 += x[i + 1]
+        r2 += x[i + 2]
+        r3 += x[i + 3]
+        r4 += x[i + 4]
+        r5 += x[i + 5]
+        r6 += x[i + 6]
+        r7 += x[i + 7]
+    s = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    for i in range(lo + m, lo + n):
+        s += x[i]
+    return s
 
 
 @njit(cache=True)
