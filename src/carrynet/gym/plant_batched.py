@@ -242,15 +242,15 @@ class PlantVecEnv(VectorEnv):
         self._autoreset = terms | truncs
         return self._obs.copy(), rewards, terms, truncs, infos
 
-    def _run_fast(self, fast: list[int], periods: np.ndarray) -> tuple[np.ndarray, dict]:
+    def _run_fast(self, fast: list[int], periods: np.ndarray) -> tuple[list[int], dict]:
         """The compiled steps of the environments ``fast``, over the threads; their codes and
         the MuJoCo warnings of each environment that had one."""
-        codes = np.full(self.num_envs, AT_TICK, dtype=np.int64)
-        args, step = self._args, pk.env_step
+        codes = [AT_TICK] * self.num_envs
+        args, step, p = self._args, pk.env_step, periods.tolist()
 
-        def run(share: list[int]) -> None:
+        def run(share: list[int]) -> None:  # the GIL is held only between the calls
             for i in share:
-                codes[i] = step(periods[i], *args[i])
+                codes[i] = step(p[i], *args[i])
 
         k = self._threads
         shares = [fast[j * len(fast) // k : (j + 1) * len(fast) // k] for j in range(k)]
