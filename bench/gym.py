@@ -40,6 +40,7 @@ import numpy as np
 import carrynet.gym  # noqa: F401  (registers the environments)
 from carrynet.cosim import Plants
 from carrynet.gym import SAMPLING_ID, SamplingPeriodEnv
+from floor import Stepper, best_of, floor_model
 
 try:
     from carrynet.gym.plant_batched import PlantVecEnv
@@ -165,11 +166,25 @@ def plant_rows(sec: float, cores: int, repeat: int = 1) -> None:
                     PlantVecEnv(n, "S1", comm_only=False, plants=plants, threads=t), sec
                 )
             )
+    env = make()
+    plant = plants.get(env.opts.cfg)
+    per_step = env.opts.tick_ns * 1e-9 / plant.timestep_s  # physics steps per env step
+    stepper = Stepper(floor_model(env.opts.cfg), plant.n_steps)
+    floor_us = best_of(3, stepper) / plant.n_steps * per_step * 1e6
     print("with the plant (S1, N=4):" + " " * 40 + "steps/s   CPU µs/step here")
     for name, rate in rows.items():
         shown = "n/a" if rate is None else f"{rate:12,.0f}"
         cpu = "" if rate is None or "process" in name else f"{rate.cpu_us:10,.0f}"
         print(f"  {name:52s} {shown:>12s} {cpu}")
+    print(f"  floor: bare MuJoCo stepping of the bodies, {per_step:.0f} steps = one env step: "
+          f"{floor_us:.0f} µs")  # fmt: skip
+    threaded = [r for k, r in rows.items() if "thread" in k]
+    if threaded and rows["single env, compiled closed loop"] is not None:
+        lean = min(r.cpu_us for r in threaded)
+        single_cpu = rows["single env, compiled closed loop"].cpu_us
+        print(f"  CPU per env step, threaded batched form vs single env: {lean:.0f} vs "
+              f"{single_cpu:.0f} µs ({single_cpu / lean:.2f}x less; a second idle core "
+              "doubles the batched form's share)")  # fmt: skip
     plain, single = rows["single env, plain closed loop"], rows["single env, compiled closed loop"]
     batched = [r for k, r in rows.items() if k.startswith("batched") and r is not None]
     if single is not None:
