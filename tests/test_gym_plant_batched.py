@@ -12,9 +12,9 @@ from tests.test_gym_compiled import _same_steps
 
 import carrynet.gym  # noqa: F401  (registers the environments)
 from carrynet.cosim import Plants
-from carrynet.gym import ParallelVecEnv, SamplingPeriodEnv
+from carrynet.gym import ParallelVecEnv, PlantVecEnv, SamplingPeriodEnv
 from carrynet.gym import plant_kernel as pk
-from carrynet.gym.plant_batched import NotBatchable, PlantVecEnv
+from carrynet.gym.plant_batched import NotBatchable
 from carrynet.metrics import force_imbalance, lyapunov
 
 SAMPLING_ID = "carrynet/SamplingPeriod-v0"

@@ -5,8 +5,9 @@ Importing this package registers:
 - ``carrynet/SamplingPeriod-v0`` (:class:`SamplingPeriodEnv`): the action is the next
   sampling period, one step per controller update; ``gymnasium.make_vec(...,
   vectorization_mode="vector_entry_point")`` gives :class:`SamplingPeriodVecEnv`, a batched
-  compiled form for the communication-only mode, and :class:`ParallelVecEnv` (one process per
-  core) with the plant or a dynamic leadership policy;
+  compiled form for the communication-only mode, :class:`PlantVecEnv` (one thread per core
+  over compiled steps) with the plant, and :class:`ParallelVecEnv` (one process per core)
+  for the rest (ns-3, a dynamic leadership policy without the plant, ``workers=...``);
 - ``carrynet/Leadership-v0`` (:class:`LeadershipEnv`): the action is the leader of the next
   rotation epoch (batched: :class:`ParallelVecEnv`).
 
@@ -20,6 +21,7 @@ from carrynet.gym.batched import SamplingPeriodVecEnv
 from carrynet.gym.leadership_env import LeadershipEnv
 from carrynet.gym.options import SAMPLING_WEIGHTS, sampling_options
 from carrynet.gym.parallel import ParallelVecEnv
+from carrynet.gym.plant_batched import PlantVecEnv
 from carrynet.gym.sampling_env import SamplingPeriodEnv, observation_names
 
 SAMPLING_ID = "carrynet/SamplingPeriod-v0"
@@ -45,6 +47,7 @@ __all__ = [
     "FfpiPolicy",
     "LeadershipEnv",
     "ParallelVecEnv",
+    "PlantVecEnv",
     "SamplingPeriodEnv",
     "SamplingPeriodVecEnv",
     "observation_names",

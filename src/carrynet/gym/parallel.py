@@ -1,7 +1,9 @@
-"""Many environments stepped together, one process per core: the batched form with the plant
-(and of ``Leadership-v0``, and of any leadership policy, dynamic ones included).
+"""Many environments stepped together, one process per core: the batched form of
+``Leadership-v0``, of any leadership policy (dynamic ones included) and of any plant (with the
+plant in the compiled closed loop ``make_vec`` gives the faster threaded form,
+:mod:`carrynet.gym.plant_batched`, unless ``workers`` is given).
 
-    envs = gymnasium.make_vec("carrynet/SamplingPeriod-v0", num_envs=8,
+    envs = gymnasium.make_vec("carrynet/SamplingPeriod-v0", num_envs=8, workers=2,
                               vectorization_mode="vector_entry_point", comm_only=False)
 
 Each worker process holds a contiguous share of the environments (the single environments of
