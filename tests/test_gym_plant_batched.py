@@ -5,6 +5,8 @@ through autoresets and plant divergences; its compiled sums against NumPy's; its
 
 from __future__ import annotations
 
+import os
+
 import gymnasium
 import numpy as np
 import pytest
@@ -84,6 +86,23 @@ def test_plant_vec_env_equals_sync_vector_env_step_for_step(kw, n, threads, plan
     assert vec._threads == threads
     steps = 230 if kw["horizon_s"] == 20.0 else 120  # through the end of the first episodes
     _compare(sync, vec, steps)
+
+
+FULL = os.environ.get("CARRYNET_FULL") == "1"
+
+
+@pytest.mark.slow
+def test_whole_episodes_equal_sync_vector_env(plants):
+    # CARRYNET_FULL=1: the mission's 200 s (1960 decisions) and on into the next episode;
+    # by default two 10 s segments (195 decisions) and on
+    horizon = None if FULL else 20.0
+    steps = 2000 if FULL else 230
+    kw = {"scenario": "S2", "horizon_s": horizon, "reward_weights": {"J_imb": 1e-6, "V": 0.5}}
+    sync = gymnasium.vector.SyncVectorEnv(
+        [lambda: SamplingPeriodEnv(comm_only=False, plants=plants, **kw)] * 4
+    )
+    vec = PlantVecEnv(4, comm_only=False, plants=plants, threads=2, **kw)
+    _compare(sync, vec, steps, seed=5)
 
 
 def test_plant_divergence_ends_the_episode_in_the_batch(plants):
