@@ -1,7 +1,8 @@
 """The batched form of ``SamplingPeriod-v0`` with the plant: many environments stepped together
-in one process, one thread per core, each step of each environment one compiled call that
-holds no GIL (:func:`carrynet.gym.plant_kernel.env_step`: the decision, the closed loop's
-windows with their MuJoCo steps, the reward and the observation).
+in one process, one thread per core taking the environments one by one, each step of each
+environment one compiled call that holds no GIL (:func:`carrynet.gym.plant_kernel.env_step`:
+the decision, the closed loop's windows with their MuJoCo steps, the reward and the
+observation).
 
     envs = gymnasium.make_vec("carrynet/SamplingPeriod-v0", num_envs=8, comm_only=False,
                               vectorization_mode="vector_entry_point")
@@ -247,17 +248,18 @@ class PlantVecEnv(VectorEnv):
         the MuJoCo warnings of each environment that had one."""
         codes = [AT_TICK] * self.num_envs
         args, step, p = self._args, pk.env_step, periods.tolist()
+        queue = iter(fast)  # each thread takes the next environment (a thread the machine
+        # holds back takes fewer); ``next`` runs under the GIL, so each is taken once
 
-        def run(share: list[int]) -> None:  # the GIL is held only between the calls
-            for i in share:
+        def run() -> None:  # the GIL is held only between the calls
+            for i in queue:
                 codes[i] = step(p[i], *args[i])
 
-        k = self._threads
-        shares = [fast[j * len(fast) // k : (j + 1) * len(fast) // k] for j in range(k)]
+        n_pool = min(self._threads, len(fast)) - 1
         with callback.installed(), captured_mujoco_warnings() as messages:
-            futures = [self._pool.submit(run, s) for s in shares[1:] if s] if self._pool else []
+            futures = [self._pool.submit(run) for _ in range(n_pool)] if self._pool else []
             try:
-                run(shares[0])
+                run()
             finally:
                 for f in futures:
                     f.result()
