@@ -96,12 +96,12 @@ class CarrynetEnv(gymnasium.Env):
             raise RuntimeError("the episode has ended (or not begun): call reset() first")
         return self.run
 
-    def _reached_ns(self) -> int:
+    def reached_ns(self) -> int:
         """How far the network has run when a plant window failed: that window's end."""
         closed = self.run.closed
         return min(closed.window_end_ns, to_ns(self._cfg.horizon_s))
 
-    def _end_info(self, info: dict[str, Any], exc: SimulationError | None) -> None:
+    def end_info(self, info: dict[str, Any], exc: SimulationError | None) -> None:
         """The reason the episode ended and, at the horizon, its summary metrics."""
         self._ended = True
         if exc is not None:

@@ -100,7 +100,7 @@ class LeadershipEnv(CarrynetEnv):
                 run.until(self.epoch * self._trot_ns)
             self.t_ns = to_ns(run.cfg.horizon_s) if last else self.epoch * self._trot_ns
         except PlantDiverged as err:
-            exc, last, self.t_ns = err, True, self._reached_ns()
+            exc, last, self.t_ns = err, True, self.reached_ns()
         self.ledger.update(run.loop, self.t_ns)
         air = self._airtime()
         self._jain = jain(air)
@@ -110,7 +110,7 @@ class LeadershipEnv(CarrynetEnv):
         self._prev = now
         info = self._info()
         if last:
-            self._end_info(info, exc)
+            self.end_info(info, exc)
         return self._observe(air), float(reward), last, False, info
 
     def _airtime(self) -> np.ndarray:

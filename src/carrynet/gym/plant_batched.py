@@ -63,13 +63,13 @@ def plant_batchable(cfg: Any, plants: Plants) -> bool:
 def _params(env: SamplingPeriodEnv) -> pk.PlantGymParams:
     cfg, w = env.opts.cfg, env.opts.weights
     w_d, w_rate, alpha, beta, window, w0, w1 = metric_constants(cfg)
-    rw = env._w
+    rw = env.part_weights
     return pk.PlantGymParams(
         d_star_s=cfg.metrics.d_star_s, frame_s=cfg.frame_s, w_d=w_d, w_rate=w_rate,
         alpha=alpha, beta=beta, window_s=window, w0=w0, w1=w1, rw_d=rw[0], rw_rate=rw[1],
         rw_loss=rw[2], rw_delay=rw[3], rw_imb=w["J_imb"], rw_v=w["V"],
-        d_max_ns=to_ns(cfg.channel.d_max_s), loss_window_ns=env._window_ns,
-        segment_ns=env._seg_ns, observe_phase=int(env.opts.observe_phase),
+        d_max_ns=to_ns(cfg.channel.d_max_s), loss_window_ns=env.loss_window_ns,
+        segment_ns=env.segment_ns, observe_phase=int(env.opts.observe_phase),
         err_cap_m=10.0 * cfg.plant.max_formation_error_m, horizon_s=cfg.horizon_s,
     )  # fmt: skip
 
@@ -155,7 +155,7 @@ class PlantVecEnv(VectorEnv):
         )  # fmt: skip
         li[[pk.READ, pk.T_NS, pk.N_WINDOW]] = pt.read, env.t_ns, pt.n_window
         closed = env.run.closed
-        if env._pending is not None or not isinstance(closed, CompiledClosedLoop):
+        if env.pending_error is not None or not isinstance(closed, CompiledClosedLoop):
             self._mode[i], self._args[i] = PYTHON, None
             return
         tr = closed.run.trace_arrays
@@ -285,13 +285,13 @@ class PlantVecEnv(VectorEnv):
             run.finish()  # no tick left before the horizon
             t_end = to_ns(run.cfg.horizon_s)
         except PlantDiverged as err:
-            exc, t_end = err, env._reached_ns()
+            exc, t_end = err, env.reached_ns()
         env.t_ns = t_end
         env.ledger.update(run.loop, t_end)
-        reward, parts = env._reward(exc is not None)
-        info = env._info(action_clipped=clipped, **parts)
-        env._end_info(info, exc)
-        return env._observe(), reward, True, False, info
+        reward, parts = env.reward_terms(exc is not None)
+        info = env.step_info(action_clipped=clipped, **parts)
+        env.end_info(info, exc)
+        return env.observe(), reward, True, False, info
 
     def _fast_infos(self, ok: np.ndarray, periods: np.ndarray, clipped: np.ndarray) -> dict:
         """The infos of the environments ``ok`` (compiled steps), as ``_add_info`` merges

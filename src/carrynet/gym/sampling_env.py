@@ -88,9 +88,9 @@ class SamplingPeriodEnv(CarrynetEnv):
         self.action_space = action_space(self.opts)
         self.observation_names = observation_names(self.opts)
         w = self.opts.weights
-        self._w = tuple(w[k] for k in PARTS)
-        self._window_ns = to_ns(self.opts.loss_window_s)
-        self._seg_ns = to_ns(self.opts.cfg.mission.segment_s)
+        self.part_weights = tuple(w[k] for k in PARTS)  # the reward weights in PARTS order
+        self.loss_window_ns = to_ns(self.opts.loss_window_s)
+        self.segment_ns = to_ns(self.opts.cfg.mission.segment_s)
 
     # ---- gymnasium API ----------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -100,32 +100,32 @@ class SamplingPeriodEnv(CarrynetEnv):
         self.plant_terms = PlantTerms(run)
         self._prev = (0.0, 0.0, 0.0, 0.0)
         self._prev_plant = (0.0, 0.0)
-        self._pending = None  # a divergence before the first decision ends the first step
+        self.pending_error = None  # a divergence before the first decision ends the first step
         try:
             self.t_ns = run.until_tick()
         except PlantDiverged as err:
-            self._pending, self.t_ns = err, self._reached_ns()
+            self.pending_error, self.t_ns = err, self.reached_ns()
         self.ledger.update(run.loop, self.t_ns)
-        return self._observe(), self._info()
+        return self.observe(), self.step_info()
 
     def step(self, action: Any):
         """Apply ``action`` as the period from this tick on and run to the next decision (or
         the horizon). Returns ``(obs, reward, terminated, False, info)``."""
         run = self._check_running()
         period, clipped = period_of(action, self.opts)
-        exc, t_next, t_end = self._pending, None, self.t_ns
+        exc, t_next, t_end = self.pending_error, None, self.t_ns
         if exc is None:
             try:
                 t_next, t_end = self._advance(run, period)
             except PlantDiverged as err:
-                exc, t_next, t_end = err, None, self._reached_ns()
+                exc, t_next, t_end = err, None, self.reached_ns()
         self.t_ns = t_end
         self.ledger.update(run.loop, t_end)
-        reward, parts = self._reward(exc is not None)
-        info = self._info(action_clipped=clipped, **parts)
+        reward, parts = self.reward_terms(exc is not None)
+        info = self.step_info(action_clipped=clipped, **parts)
         if t_next is None:
-            self._end_info(info, exc)
-        return self._observe(), reward, t_next is None, False, info
+            self.end_info(info, exc)
+        return self.observe(), reward, t_next is None, False, info
 
     def _advance(self, run, period: float) -> tuple[int | None, int]:
         """Run the tick with ``period`` and on to the next decision: ``(its time or None at
@@ -140,9 +140,9 @@ class SamplingPeriodEnv(CarrynetEnv):
         return t_next, t_next
 
     # ---- observation, reward, info ------------------------------------------------------------
-    def _reward(self, diverged: bool) -> tuple[float, dict[str, float]]:
+    def reward_terms(self, diverged: bool) -> tuple[float, dict[str, float]]:
         now = self.ledger.objective()
-        reward = reward_of(self._prev, now, self._w)
+        reward = reward_of(self._prev, now, self.part_weights)
         parts = {f"d{k}": b - a for k, a, b in zip(PARTS, self._prev, now, strict=True)}
         self._prev = now
         if not self._comm_only:
@@ -154,14 +154,14 @@ class SamplingPeriodEnv(CarrynetEnv):
             self._prev_plant = plant
         return float(reward), parts
 
-    def _observe(self) -> np.ndarray:
+    def observe(self) -> np.ndarray:
         run, t_ns, cfg = self.run, self.t_ns, self.run.cfg
         dhat = run.loop.dhat
         obs = [
             0.0 if math.isnan(dhat) else dhat,
-            self.ledger.recent_loss(t_ns, self._window_ns),
+            self.ledger.recent_loss(t_ns, self.loss_window_ns),
             self.ledger.period_s,
-            (t_ns % self._seg_ns) * 1e-9,
+            (t_ns % self.segment_ns) * 1e-9,
         ]
         if self.opts.observe_phase:
             obs.append(float(phase_index(t_ns * 1e-9, run.ep.phases.start_s)))
@@ -169,7 +169,7 @@ class SamplingPeriodEnv(CarrynetEnv):
             obs += _plant_observation(run, cfg)
         return np.array(obs, dtype=np.float64)
 
-    def _info(self, **extra: Any) -> dict[str, Any]:
+    def step_info(self, **extra: Any) -> dict[str, Any]:
         return {
             "t_s": self.t_ns * 1e-9,
             "dhat_s": self.run.loop.dhat,
