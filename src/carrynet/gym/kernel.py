@@ -17,27 +17,21 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from carrynet.gym.ledger import (
-    objective_nb,
-    overlap_s_nb,
-    packet_counts_nb,
-    rate_area_nb,
-    recent_loss_nb,
-    violation_area_nb,
+from carrynet.gym.ledger import recent_loss_nb
+from carrynet.gym.ledger_row import (
+    L_DHAT,
+    N_LFSTATE,  # noqa: F401  (the ledger's columns, re-exported for the batched env)
+    N_LSTATE,  # noqa: F401
+    PREV,
+    TICK_NS,
+    close_pieces,
+    objective_step,
+    read_packets,
+    read_points,
 )
 from carrynet.net import stepped
 from carrynet.net.channel import phase_index_nb
-from carrynet.net.packets import DELIVERED
 from carrynet.net.stepped import DHAT, ERR, N_DH, N_PK, PER_NS, PER_S
-
-# the ledger's integer columns: the decision's tick (ns), packet rows read, packets counted,
-# lost, with a delay
-TICK_NS, ROWS, N_TOT, N_LOST, N_DEL = range(5)
-N_LSTATE = 5
-# its float columns: D_hat of the last point read, the two areas and their ends, delay sum,
-# J parts at the previous decision (4)
-L_DHAT, AREA_D, AREA_R, LAST_D, LAST_R, SUM_D, PREV = range(7)
-N_LFSTATE = PREV + 4
 
 
 class GymParams(NamedTuple):
@@ -85,48 +79,20 @@ def _run(b, t_stop, kp, gp, a, g, view):
     if r.ist[ERR] != 0:
         raise ValueError("too many packets in flight for the pending buffer")
     lst, lfs = g.lst[b], g.lfs[b]
-    size = g.ring_gen.shape[1]
-    for j in range(lst[ROWS], r.ist[N_PK]):
-        t_ns, st = r.gen_ns[j], r.status[j]
-        c, lost, has_d = packet_counts_nb(t_ns * 1e-9, st, gp.w0, gp.w1)
-        lst[N_TOT] += c
-        lst[N_LOST] += lost
-        if has_d:
-            lfs[SUM_D] += r.delay_s[j]
-            lst[N_DEL] += 1
-        g.ring_gen[b, j % size] = t_ns
-        g.ring_lost[b, j % size] = 1 if st != DELIVERED else 0
-    lst[ROWS] = r.ist[N_PK]
-    for k in range(r.ist[N_DH]):
-        width = overlap_s_nb(lfs[LAST_D], r.dh_t[k], gp.w0, gp.w1)
-        lfs[AREA_D] = violation_area_nb(lfs[AREA_D], width, lfs[L_DHAT], gp.d_star_s)
-        lfs[LAST_D], lfs[L_DHAT] = r.dh_t[k], r.dh_v[k]
+    read_packets(lst, lfs, r.gen_ns, r.status, r.delay_s, r.ist[N_PK], gp.w0, gp.w1,
+                 g.ring_gen[b], g.ring_lost[b])  # fmt: skip
+    read_points(lfs, r.dh_t, r.dh_v, 0, r.ist[N_DH], gp.w0, gp.w1, gp.d_star_s)
     r.ist[N_DH] = 0  # read: the series holds one decision's points at most
-    t_s = t_stop * 1e-9
-    width_d = overlap_s_nb(lfs[LAST_D], t_s, gp.w0, gp.w1)
-    width_r = overlap_s_nb(lfs[LAST_R], t_s, gp.w0, gp.w1)
-    lfs[AREA_D] = violation_area_nb(lfs[AREA_D], width_d, lfs[L_DHAT], gp.d_star_s)
-    lfs[AREA_R] = rate_area_nb(lfs[AREA_R], width_r, kp.frame_s, r.fst[PER_S])
-    lfs[LAST_D] = t_s
-    lfs[LAST_R] = t_s
+    close_pieces(lfs, t_stop * 1e-9, gp.w0, gp.w1, gp.d_star_s, kp.frame_s, r.fst[PER_S])
 
 
 @njit(cache=True)
 def _reward(b, gp, g):
     """Minus the weighted increment of the objective since the previous decision."""
-    lst, lfs = g.lst[b], g.lfs[b]
-    now = objective_nb(lfs[AREA_D], lfs[AREA_R], lst[N_TOT], lst[N_LOST], lfs[SUM_D],
-                       lst[N_DEL], gp.w_d, gp.w_rate, gp.alpha, gp.beta,
-                       gp.window_s)  # fmt: skip
-    p = PREV
-    r = -(
-        gp.rw_d * (now[0] - lfs[p])
-        + gp.rw_rate * (now[1] - lfs[p + 1])
-        + gp.rw_loss * (now[2] - lfs[p + 2])
-        + gp.rw_delay * (now[3] - lfs[p + 3])
-    )
+    lfs = g.lfs[b]
+    r, now = objective_step(g.lst[b], lfs, gp)
     for i in range(4):
-        lfs[p + i] = now[i]
+        lfs[PREV + i] = now[i]
     return r
 
 

@@ -26,29 +26,39 @@ import numpy as np
 from numba import njit
 
 from carrynet.closedloop import AT_TICK, run_windows
-from carrynet.gym.ledger import (
-    objective_nb,
-    overlap_s_nb,
-    packet_counts_nb,
-    rate_area_nb,
-    recent_loss_nb,
-    violation_area_nb,
+from carrynet.gym.ledger import recent_loss_nb
+from carrynet.gym.ledger_row import (  # the ledger's columns, re-exported for the batched env
+    AREA_D,  # noqa: F401
+    AREA_R,  # noqa: F401
+    LAST_D,  # noqa: F401
+    LAST_R,  # noqa: F401
+    N_DEL,  # noqa: F401
+    N_LFSTATE,
+    N_LOST,  # noqa: F401
+    N_LSTATE,
+    N_TOT,  # noqa: F401
+    PREV,
+    ROWS,
+    SUM_D,  # noqa: F401
+    close_pieces,
+    objective_step,
+    read_packets,
+    read_points,
 )
+from carrynet.gym.ledger_row import L_DHAT as DHAT  # noqa: F401  (for the batched env)
+from carrynet.gym.ledger_row import TICK_NS as T_NS
 from carrynet.net import stepped
 from carrynet.net.channel import phase_index_nb
-from carrynet.net.packets import DELIVERED
 
-# float state: the ledger's areas, delay sum, ends of its pieces, D_hat and period in force;
-# the objective's parts at the previous decision (4) and the plant terms there (2); the
-# plant terms' running sums
-AREA_D, AREA_R, SUM_D, LAST_D, LAST_R, DHAT, PERIOD, PREV, PPREV, SUM_IMB, SUM_V = (
-    0, 1, 2, 3, 4, 5, 6, 7, 11, 13, 14,
-)  # fmt: skip
-N_LF = 15
-# int state: packets counted, lost, with a delay; packet rows and D_hat points read; trace
-# samples read; the decision's time (ns); the trace samples in the evaluation window
-N_TOT, N_LOST, N_DEL, ROWS, POINTS, READ, T_NS, N_WINDOW = range(8)
-N_LI = 8
+# float state: the ledger's (carrynet.gym.ledger_row: D_hat in force, areas, ends of their
+# pieces, delay sum, the objective's parts at the previous decision), then the period in
+# force, the plant terms at the previous decision (2) and their running sums
+PERIOD, PPREV, SUM_IMB, SUM_V = N_LFSTATE, N_LFSTATE + 1, N_LFSTATE + 3, N_LFSTATE + 4
+N_LF = N_LFSTATE + 5
+# int state: the ledger's (the decision's time (ns), packet rows read, packets counted, lost,
+# with a delay), then D_hat points read, trace samples read, trace samples in the window
+POINTS, READ, N_WINDOW = N_LSTATE, N_LSTATE + 1, N_LSTATE + 2
+N_LI = N_LSTATE + 3
 #: ``parts`` columns: the increments of J_D, J_rate, C_loss, C_delay, J_imb, V
 N_PARTS = 6
 
@@ -160,29 +170,12 @@ def _max_or_nan(x, lo, hi):
 def ledger_update(t_end_ns, gp, a, lf, li, gen_ns, lost):
     """:meth:`Ledger.update` on the compiled loop's arrays ``a``: read its new packet rows and
     ``D_hat`` points, integrate to ``t_end_ns``."""
-    for j in range(li[ROWS], a.ist[stepped.N_PK]):
-        t_ns, st = a.gen_ns[j], a.status[j]
-        c, ls, has_d = packet_counts_nb(t_ns * 1e-9, st, gp.w0, gp.w1)
-        li[N_TOT] += c
-        li[N_LOST] += ls
-        if has_d:
-            lf[SUM_D] += a.delay_s[j]
-            li[N_DEL] += 1
-        gen_ns[j] = t_ns
-        lost[j] = 1 if st != DELIVERED else 0
-    li[ROWS] = a.ist[stepped.N_PK]
-    for k in range(li[POINTS], a.ist[stepped.N_DH]):
-        width = overlap_s_nb(lf[LAST_D], a.dh_t[k], gp.w0, gp.w1)
-        lf[AREA_D] = violation_area_nb(lf[AREA_D], width, lf[DHAT], gp.d_star_s)
-        lf[LAST_D], lf[DHAT] = a.dh_t[k], a.dh_v[k]
+    read_packets(li, lf, a.gen_ns, a.status, a.delay_s, a.ist[stepped.N_PK], gp.w0, gp.w1,
+                 gen_ns, lost)  # fmt: skip
+    read_points(lf, a.dh_t, a.dh_v, li[POINTS], a.ist[stepped.N_DH], gp.w0, gp.w1,
+                gp.d_star_s)  # fmt: skip
     li[POINTS] = a.ist[stepped.N_DH]
-    t_s = t_end_ns * 1e-9
-    width_d = overlap_s_nb(lf[LAST_D], t_s, gp.w0, gp.w1)
-    width_r = overlap_s_nb(lf[LAST_R], t_s, gp.w0, gp.w1)
-    lf[AREA_D] = violation_area_nb(lf[AREA_D], width_d, lf[DHAT], gp.d_star_s)
-    lf[AREA_R] = rate_area_nb(lf[AREA_R], width_r, gp.frame_s, lf[PERIOD])
-    lf[LAST_D] = t_s
-    lf[LAST_R] = t_s
+    close_pieces(lf, t_end_ns * 1e-9, gp.w0, gp.w1, gp.d_star_s, gp.frame_s, lf[PERIOD])
 
 
 @njit(cache=True)
@@ -207,15 +200,8 @@ def plant_totals(k0, stride, dt, gp, lf, li, force, pos_err, vel_err, scratch):
 def reward_parts(gp, lf, li, k0, stride, dt, force, pos_err, vel_err, scratch, parts):
     """``SamplingPeriodEnv._reward`` (no divergence): the reward; ``parts (6,)`` its
     increments."""
-    now = objective_nb(lf[AREA_D], lf[AREA_R], li[N_TOT], li[N_LOST], lf[SUM_D], li[N_DEL],
-                       gp.w_d, gp.w_rate, gp.alpha, gp.beta, gp.window_s)  # fmt: skip
+    r, now = objective_step(li, lf, gp)
     p = PREV
-    r = -(
-        gp.rw_d * (now[0] - lf[p])
-        + gp.rw_rate * (now[1] - lf[p + 1])
-        + gp.rw_loss * (now[2] - lf[p + 2])
-        + gp.rw_delay * (now[3] - lf[p + 3])
-    )
     for i in range(4):
         parts[i] = now[i] - lf[p + i]
         lf[p + i] = now[i]
