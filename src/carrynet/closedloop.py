@@ -32,6 +32,7 @@ from carrynet import mission
 from carrynet.config import RunConfig
 from carrynet.metrics import force_imbalance, lyapunov
 from carrynet.net import stepped, stepped_run
+from carrynet.net.command import epoch_nb, set_command_nb
 from carrynet.net.episode import Episode
 from carrynet.net.mac.tdma import to_ns
 from carrynet.net.packets import DELIVERED, DROPPED, PacketLog
@@ -103,17 +104,12 @@ def _fill_commands(k0, k1, first, wp, a, directions, newest, u, ages):
                     gen = g
                 if a.sender[p] == i and st != DROPPED and g <= t and g > gen:
                     gen = g
-            e = min(max(int(np.floor(t / wp.t_rot_s + 1e-12)), 0), n_epochs - 1)
+            e = epoch_nb(t, wp.t_rot_s, n_epochs)
             lead = a.leaders[e] if (not wp.lead_dynamic or e <= last_e) else lead_now
-            src = t if lead == i else gen
-            if lead == i or np.isfinite(gen):
-                seg = min(max(int(np.floor(src / wp.segment_s)), 0), wp.n_segments - 1)
-                u[k - k0, i, 0] = directions[seg % 4, 0]
-                u[k - k0, i, 1] = directions[seg % 4, 1]
-            else:
-                u[k - k0, i, 0] = 0.0
-                u[k - k0, i, 1] = 0.0
-            ages[k, i] = 0.0 if lead == i else t - gen
+            u[k - k0, i, 0] = 0.0  # no command while the robot holds no packet
+            u[k - k0, i, 1] = 0.0
+            ages[k, i] = set_command_nb(u, k - k0, i, t, lead, gen, wp.segment_s, wp.n_segments,
+                                        directions)  # fmt: skip
         newest[i] = gen
 
 

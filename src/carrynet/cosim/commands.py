@@ -14,6 +14,7 @@ import numpy as np
 
 from carrynet import mission
 from carrynet.config import RunConfig
+from carrynet.net.command import epoch_nb, set_command_nb
 from carrynet.net.lazyjit import njit
 from carrynet.net.packets import DELIVERED, DROPPED, PacketLog
 
@@ -94,11 +95,5 @@ def _fill_commands(t_s, avail, newest, offsets, before, leaders, t_rot_s, segmen
             gen = before[i]
             if p > offsets[i] and newest[p - 1] > gen:
                 gen = newest[p - 1]
-            e = int(np.floor(t / t_rot_s + 1e-12))
-            lead = leaders[min(max(e, 0), n_epochs - 1)]
-            src = t if lead == i else gen
-            if lead == i or np.isfinite(gen):
-                seg = min(max(int(np.floor(src / segment_s)), 0), n_segments - 1)
-                u[k, i, 0] = directions[seg % 4, 0]
-                u[k, i, 1] = directions[seg % 4, 1]
-            age[k, i] = 0.0 if lead == i else t - gen
+            lead = leaders[epoch_nb(t, t_rot_s, n_epochs)]
+            age[k, i] = set_command_nb(u, k, i, t, lead, gen, segment_s, n_segments, directions)

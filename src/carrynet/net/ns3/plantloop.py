@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from carrynet.mission import DIRECTIONS
+from carrynet.net.command import epoch_nb, set_command_nb
 from carrynet.net.lazyjit import njit
 from carrynet.net.mac.tdma import to_ns
 
@@ -83,16 +84,10 @@ def window_commands(t_s, first, t_av, robot, gen, packet, count, newest, leaders
         for e in range(count):
             if packet[e] >= first and t_av[e] <= t and gen[e] > newest[robot[e]]:
                 newest[robot[e]] = gen[e]
-        ep = int(np.floor(t / t_rot_s + 1e-12))
-        lead = leaders[min(max(ep, 0), n_epochs - 1)]
+        lead = leaders[epoch_nb(t, t_rot_s, n_epochs)]
         for i in range(newest.shape[0]):
-            g = newest[i]
-            src = t if lead == i else g
-            if lead == i or np.isfinite(g):
-                seg = min(max(int(np.floor(src / segment_s)), 0), n_segments - 1)
-                u[k, i, 0] = directions[seg % 4, 0]
-                u[k, i, 1] = directions[seg % 4, 1]
-            age[k, i] = 0.0 if lead == i else t - g
+            age[k, i] = set_command_nb(u, k, i, t, lead, newest[i], segment_s, n_segments,
+                                       directions)  # fmt: skip
     last, kept = t_s[-1], 0
     for e in range(count):
         if packet[e] >= first and t_av[e] > last:
